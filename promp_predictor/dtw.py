@@ -1,0 +1,76 @@
+"""Dynamic Time Warping: fastdtw alignment with the paper's "jump" rescaling, and exact DTW.
+
+``fastdtw_align`` and ``jump_rescale`` are the paper's §3.2.2. ``dtw_distance`` is the exact
+dynamic programme of the paper's Algorithm 1 with Euclidean local cost; with ``open_end=True``
+the observed series must be matched whole but may end anywhere on the template (the start is
+anchored), which is what a partial movement needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from fastdtw import fastdtw
+
+
+def fastdtw_align(
+    template: np.ndarray, observed: np.ndarray, radius: int = 1
+) -> tuple[float, list[tuple[int, int]]]:
+    """fastdtw with Euclidean local distance (its default would be L1).
+
+    Returns the distance and the warp path of (template index j, observed index i) pairs.
+    """
+    distance, path = fastdtw(np.asarray(template, float), np.asarray(observed, float),
+                             radius=radius, dist=2)
+    return float(distance), [(int(j), int(i)) for j, i in path]
+
+
+def jump_rescale(observed: np.ndarray, path: list[tuple[int, int]]) -> np.ndarray:
+    """The observed movement at the template's time scale (paper §3.2.2).
+
+    The warp path is walked pair by pair; ``observed[i]`` is appended each time both the template
+    index ``j`` and the observed index ``i`` differ from the pair last appended (a "jump"). The
+    path's first pair is appended first. Our reading: "since the last stored value" means the
+    last appended pair, so a stretch where only one index moves contributes one sample.
+    """
+    observed = np.asarray(observed, float)
+    j0, i0 = path[0]
+    out = [observed[i0]]
+    for j, i in path[1:]:
+        if j != j0 and i != i0:
+            out.append(observed[i])
+            j0, i0 = j, i
+    return np.array(out)
+
+
+def cost_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distances between every sample of ``a`` (n, d) and ``b`` (m, d)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=-1))
+
+
+def dtw_distance(observed: np.ndarray, template: np.ndarray, open_end: bool = False) -> float:
+    """Exact DTW distance (sum of Euclidean costs along the best path).
+
+    Steps are (1, 0), (0, 1) and (1, 1). With ``open_end`` the path must start at (0, 0) and cover
+    all of ``observed`` but may stop at any template sample.
+    """
+    cost = cost_matrix(observed, template)
+    row = np.cumsum(cost[0])
+    for i in range(1, len(cost)):
+        row = open_end_row(row, cost[i])
+    return float(row.min() if open_end else row[-1])
+
+
+def open_end_row(previous: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """One new row of the accumulated DTW cost, given the previous row and this row's costs.
+
+    ``D[i, j] = cost[j] + min(D[i-1, j], D[i-1, j-1], D[i, j-1])``: one row per observed sample,
+    O(template length), which is what makes DTW incremental.
+    """
+    diag = np.minimum(previous, np.concatenate(([np.inf], previous[:-1])))
+    out = np.empty_like(previous)
+    acc = np.inf
+    for j in range(len(cost)):
+        acc = cost[j] + min(diag[j], acc)
+        out[j] = acc
+    return out

@@ -1,0 +1,111 @@
+"""What every classification method shares: scikit-learn style fit/predict/predict_proba/classes_,
+the decision rule with a threshold, and a per-sample stream for online use."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import DEFAULT_N_BASIS, DEFAULT_RATE_HZ, MovementModel
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One prediction for a partial movement.
+
+    ``proba`` sums to 1 over the classes; ``label`` is None below the threshold; ``goal`` is the
+    predicted end position (3,) and ``path`` the predicted rest of the movement (m, 3).
+    """
+
+    proba: np.ndarray
+    label: str | None
+    goal: np.ndarray
+    path: np.ndarray
+
+
+class Method:
+    """Base of the classification methods. Subclasses implement ``_predict_one``."""
+
+    name = "base"
+
+    def __init__(self, threshold: float = 0.0) -> None:
+        if not 0.0 <= threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {threshold}")
+        self.threshold = threshold
+
+    # ----- estimator API -----
+    def fit(
+        self,
+        X: Sequence[np.ndarray],
+        y: Sequence[str],
+        rate_hz: float = DEFAULT_RATE_HZ,
+        n_basis: int = DEFAULT_N_BASIS,
+    ) -> Method:
+        """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``."""
+        return self.use_model(MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis))
+
+    def use_model(self, model: MovementModel) -> Method:
+        """Use an already learned model (as loaded from a file) instead of fitting."""
+        self.model_ = model
+        self._prepare()
+        return self
+
+    @property
+    def classes_(self) -> np.ndarray:
+        return np.array(self.model_.classes)
+
+    def predict_proba(self, X: Sequence[np.ndarray]) -> np.ndarray:
+        """Class probabilities (n, n_classes) of partial trajectories of unknown total length."""
+        return np.stack([self.predict_one(x).proba for x in X])
+
+    def predict(self, X: Sequence[np.ndarray]) -> list[str | None]:
+        """The label of each partial trajectory, or None below the threshold."""
+        return [self.predict_one(x).label for x in X]
+
+    def predict_one(self, x: np.ndarray) -> Prediction:
+        """Prediction for one partial trajectory (n, 3), sampled at the model's rate."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim != 2 or x.shape[1] != 3 or len(x) < 1:
+            raise ValueError(f"a trajectory is an (n >= 1, 3) array, got shape {x.shape}")
+        return self._predict_one(x)
+
+    def predict_prefixes(self, x: np.ndarray, lengths: Sequence[int]) -> list[Prediction]:
+        """Predictions for the first ``n`` samples of ``x``, for each ``n`` in ``lengths``."""
+        return [self.predict_one(x[:n]) for n in lengths]
+
+    def new_stream(self) -> Stream:
+        """A stream that takes one movement sample by sample (the online path)."""
+        return Stream(self)
+
+    # ----- for subclasses -----
+    def _prepare(self) -> None:
+        """Precompute what predictions need from ``self.model_``."""
+
+    def _predict_one(self, x: np.ndarray) -> Prediction:
+        raise NotImplementedError
+
+    def _decide(self, proba: np.ndarray, choice: int | None = None) -> str | None:
+        """The chosen class (argmax by default), or None when its probability is below threshold."""
+        k = int(np.argmax(proba)) if choice is None else choice
+        return self.model_.classes[k] if proba[k] >= self.threshold else None
+
+
+class Stream:
+    """One movement fed sample by sample. This generic form keeps the samples and predicts on the
+    whole buffer; methods with an incremental update override it."""
+
+    def __init__(self, method: Method) -> None:
+        self.method = method
+        self._points: list[np.ndarray] = []
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    def extend(self, points: np.ndarray) -> None:
+        """Append samples (k, 3) at the model's rate."""
+        self._points.extend(np.asarray(points, dtype=float).reshape(-1, 3))
+
+    def predict(self) -> Prediction:
+        return self.method.predict_one(np.array(self._points))

@@ -1,0 +1,134 @@
+"""Our method: a joint posterior over class and speed, updated sample by sample.
+
+For every class ``c`` and every candidate movement duration ``T_k`` (a log-spaced grid), sample
+``i`` of the movement lies at phase ``z = min(i / (rate T_k), 1)``. The start-relative position
+``y_i = x_i - x_0`` is then a linear-Gaussian observation of the class's ProMP weights,
+``y_i = (I ⊗ φ(z)ᵀ) w + ε``. A Kalman filter per (class, duration) in weight space gives the
+exact marginal likelihood ``p(y_0..y_n | c, T_k)`` under the full-covariance ProMP, one
+O(basis²) update per sample with no T×T matrix (Maeda et al. 2017, phase estimation by
+candidate time scalings).
+
+The class posterior is ``p(c | y) ∝ Σ_k p(T_k | c) p(y | c, T_k)^(1/τ)``: a log-normal duration
+prior per class from the demonstrations (widened by ``duration_spread``), and a temperature ``τ``
+that accounts for the correlation of real residuals, which the i.i.d. noise model ignores.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import logsumexp
+
+from ..promp import N_DOF, basis
+from .base import Method, Prediction, Stream
+from .kalman import FilterBank
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+class DefaultMethod(Method):
+    """Joint class-and-speed posterior with incremental Kalman filters in ProMP weight space."""
+
+    name = "default"
+
+    def __init__(
+        self,
+        threshold: float = 0.0,
+        n_durations: int = 24,
+        duration_range: tuple[float, float] = (0.5, 2.0),
+        duration_spread: float = 2.0,
+        noise_floor: float = 0.002,
+        temperature: float = 3.0,
+        path_points: int = 20,
+        relative: bool = True,
+    ) -> None:
+        super().__init__(threshold)
+        self.n_durations = n_durations
+        self.duration_range = duration_range
+        self.duration_spread = duration_spread
+        self.noise_floor = noise_floor
+        self.temperature = temperature
+        self.path_points = path_points
+        self.relative = relative
+
+    def _prepare(self) -> None:
+        model = self.model_
+        all_durations = np.concatenate(model.durations)
+        lo = all_durations.min() * self.duration_range[0]
+        hi = all_durations.max() * self.duration_range[1]
+        self.durations_ = np.geomspace(lo, hi, self.n_durations)  # (K,)
+        log_t = np.log(self.durations_)
+        priors = []
+        for d in model.durations:
+            mean, std = np.log(d).mean(), max(np.log(d).std(), 0.1) * self.duration_spread
+            lp = -0.5 * ((log_t - mean) / std) ** 2
+            priors.append(lp - logsumexp(lp))
+        self.log_prior_ = np.array(priors)  # (C, K)
+        promps = model.relative if self.relative else model.absolute
+        self._mu0 = np.array([p.mu_w for p in promps])  # (C, D*B)
+        self._cov0 = np.array([p.cov_w for p in promps])  # (C, D*B, D*B)
+        self._noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
+
+    def new_stream(self) -> DefaultStream:
+        return DefaultStream(self)
+
+    def _predict_one(self, x: np.ndarray) -> Prediction:
+        stream = self.new_stream()
+        stream.extend(x)
+        return stream.predict()
+
+    def predict_prefixes(self, x: np.ndarray, lengths) -> list[Prediction]:
+        """One pass over ``x``, read out after each prefix length (same result as predict_one)."""
+        stream, out = self.new_stream(), []
+        for n in sorted(lengths):
+            stream.extend(x[len(stream):n])
+            out.append(stream.predict())
+        order = np.argsort(np.argsort(lengths))
+        return [out[i] for i in order]
+
+    def phases(self, i: int) -> np.ndarray:
+        """Phase of sample ``i`` under every candidate duration: (K,)."""
+        return np.minimum(i / (self.model_.rate_hz * self.durations_), 1.0)
+
+
+class DefaultStream(Stream):
+    """Incremental state of one movement: O(C K basis²) per sample, constant in its length."""
+
+    def __init__(self, method: DefaultMethod) -> None:
+        self.method = method
+        self.n = 0
+        self.origin = np.zeros(N_DOF)
+        n_k = len(method.durations_)
+        self.bank = FilterBank(method._mu0, method._cov0, method._noise, n_k)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def extend(self, points: np.ndarray) -> None:
+        m = self.method
+        for p in np.asarray(points, dtype=float).reshape(-1, N_DOF):
+            if self.n == 0 and m.relative:
+                self.origin = p.copy()
+            phi = basis(m.phases(self.n), m.model_.n_basis)  # (K, B)
+            self.bank.update(phi, p - self.origin)
+            self.n += 1
+
+    def log_joint(self) -> np.ndarray:
+        """log p(c, T_k, y) up to a constant: (C, K)."""
+        m = self.method
+        return m.log_prior_ + self.bank.loglik / m.temperature
+
+    def predict(self) -> Prediction:
+        m = self.method
+        if self.n == 0:
+            raise ValueError("no samples in the stream")
+        joint = self.log_joint()
+        log_post = logsumexp(joint, axis=1)
+        proba = np.exp(log_post - logsumexp(log_post))
+        c = int(np.argmax(proba))
+        k = int(np.argmax(joint[c]))
+        z_now = float(m.phases(self.n - 1)[k])
+        z = np.linspace(z_now, 1.0, m.path_points)
+        b = m.model_.n_basis
+        weights = self.bank.mean[c, k].reshape(N_DOF, b)
+        path = self.origin + basis(z, b) @ weights.T
+        return Prediction(proba, m._decide(proba, c), path[-1], path)

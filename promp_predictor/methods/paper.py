@@ -1,0 +1,103 @@
+"""The paper's method, reproduced: fastdtw rescaling, a rolling window for the phase, per-DOF MVND
+probabilities averaged over the DOFs, and the DTW-distance refinement of Algorithm 3.
+
+Where the paper is ambiguous we read it as follows.
+
+- Template: each class's learned mean trajectory on absolute positions, sampled at
+  ``template_len`` points (the median training length), the "learned time scale" of §3.1/§4.1.
+- Rescaling (§3.2.2): ``fastdtw(template, observed)`` with Euclidean distance, then the "jump"
+  construction of ``dtw.jump_rescale``. The DTW distance is kept for Algorithm 3.
+- Rolling window (§3.2.4): the rescaled movement (length L, at most the template's) slides over
+  the template; at each offset the per-DOF probability of eq. 10 uses the ProMP's trajectory
+  distribution over that window, mean ``Φμ_k`` and covariance ``ΦΣ_kΦᵀ + σ_k²I``. We take the best
+  offset (highest mean probability over the DOFs).
+- Eq. 10 read per sample: ``P = exp(-½ d²/L)``, the geometric mean of the per-sample factors of
+  ``exp(-½ d²)``; unscaled, ``exp(-½ d²)`` vanishes for any window of more than a few samples and no
+  threshold of 0.8 could ever be met.
+- Threshold: "the MVND had to return a probability of more than 80%" (§4.6), so the threshold
+  (default 0.8) applies to the chosen class's own mean-over-DOF probability, not normalised.
+- ``predict_proba``: the per-class probabilities normalised to sum to 1 over the classes.
+- Algorithm 3: starting from the highest-scoring class, every other class b, in decreasing score,
+  replaces the best when ``P_b >= P_best - (dist_best - dist_b) / dist_best``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..dtw import fastdtw_align, jump_rescale
+from ..promp import N_DOF, basis
+from .base import Method, Prediction
+
+
+class PaperMethod(Method):
+    """ProMP + DTW classification as in the paper (slow by design: fastdtw in pure Python)."""
+
+    name = "paper"
+
+    def __init__(self, threshold: float = 0.8, radius: int = 1) -> None:
+        super().__init__(threshold)
+        self.radius = radius
+
+    def _prepare(self) -> None:
+        model = self.model_
+        n = model.template_len
+        self._z = np.linspace(0.0, 1.0, n)
+        phi = basis(self._z, model.n_basis)
+        self._templates = [p.mean(self._z) for p in model.absolute]  # (n, 3) each
+        # Σ = σ²I + U Uᵀ with U = Φ chol(Σ_w) per DOF: windows are cheap row slices of U.
+        self._factors = []
+        for p in model.absolute:
+            per_dof = []
+            for k in range(N_DOF):
+                _, cov = p.block(k)
+                chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(cov)))
+                per_dof.append((phi @ chol, p.noise_var[k]))
+            self._factors.append(per_dof)
+
+    def window_score(self, c: int, rescaled: np.ndarray) -> tuple[float, int]:
+        """Best mean-over-DOF probability of eq. 10 over all window offsets, and that offset."""
+        template = self._templates[c]
+        n, length = len(template), min(len(rescaled), len(template))
+        r = rescaled[:length]
+        offsets = np.arange(n - length + 1)
+        scores = np.zeros(len(offsets))
+        idx = offsets[:, None] + np.arange(length)[None, :]  # (O, L)
+        for k, (u_full, noise) in enumerate(self._factors[c]):
+            resid = r[None, :, k] - template[idx, k]  # (O, L)
+            u = u_full[idx]  # (O, L, B)
+            utr = np.einsum("olb,ol->ob", u, resid)
+            gram = np.einsum("olb,olc->obc", u, u) + noise * np.eye(u.shape[-1])
+            quad = np.einsum("ob,ob->o", utr, np.linalg.solve(gram, utr[..., None])[..., 0])
+            d2 = (np.einsum("ol,ol->o", resid, resid) - quad) / noise
+            scores += np.exp(-0.5 * np.maximum(d2, 0.0) / length)
+        scores /= N_DOF
+        best = int(np.argmax(scores))
+        return float(scores[best]), int(offsets[best])
+
+    def _predict_one(self, x: np.ndarray) -> Prediction:
+        n_classes = len(self.model_.classes)
+        scores, dists, offsets, lengths = (np.zeros(n_classes) for _ in range(4))
+        for c in range(n_classes):
+            dist, path = fastdtw_align(self._templates[c], x, self.radius)
+            rescaled = jump_rescale(x, path)
+            scores[c], offsets[c] = self.window_score(c, rescaled)
+            dists[c], lengths[c] = dist, min(len(rescaled), len(self._templates[c]))
+        best = self.refine(scores, dists)
+        total = scores.sum()
+        proba = scores / total if total > 0 else np.full(n_classes, 1.0 / n_classes)
+        template = self._templates[best]
+        phase_end = int(offsets[best] + lengths[best]) - 1
+        label = self.model_.classes[best] if scores[best] >= self.threshold else None
+        return Prediction(proba, label, template[-1], template[phase_end:])
+
+    @staticmethod
+    def refine(scores: np.ndarray, dists: np.ndarray) -> int:
+        """Algorithm 3: the DTW distance may overrule the best MVND probability."""
+        order = np.argsort(-scores, kind="stable")
+        best = int(order[0])
+        for b in order[1:]:
+            tolerance = (dists[best] - dists[b]) / dists[best] if dists[best] > 0 else 0.0
+            if scores[b] >= scores[best] - tolerance:
+                best = int(b)
+        return best

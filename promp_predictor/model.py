@@ -1,0 +1,191 @@
+"""The learned movement model: one ProMP per class, and its versioned file (npz, no pickle)."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import Movement, atomic_write_bytes, resample
+from .promp import N_DOF, ProMP
+
+FORMAT = "promp_predictor.model"
+VERSION = 1
+DEFAULT_N_BASIS = 12
+DEFAULT_RATE_HZ = 100.0
+
+
+class ModelError(ValueError):
+    """A model file that cannot be loaded, or a model that cannot be learned."""
+
+
+@dataclass(frozen=True)
+class MovementModel:
+    """ProMPs learned per class, on absolute positions and on positions relative to the start.
+
+    ``absolute`` serves the paper's method, ``relative`` our default one. ``durations`` holds the
+    demonstration durations (s) per class, ``end_points`` the mean absolute end position per class.
+    """
+
+    classes: tuple[str, ...]
+    rate_hz: float
+    absolute: tuple[ProMP, ...]
+    relative: tuple[ProMP, ...]
+    durations: tuple[np.ndarray, ...]
+    end_points: np.ndarray  # (C, 3)
+    template_len: int
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def n_basis(self) -> int:
+        return self.absolute[0].n_basis
+
+    def index(self, label: str) -> int:
+        return self.classes.index(label)
+
+    @classmethod
+    def fit(
+        cls,
+        trajectories: Sequence[np.ndarray],
+        labels: Sequence[str],
+        rate_hz: float = DEFAULT_RATE_HZ,
+        n_basis: int = DEFAULT_N_BASIS,
+        metadata: dict | None = None,
+    ) -> MovementModel:
+        """Learn from whole demonstrations, each (n_i, 3) sampled at ``rate_hz``."""
+        if len(trajectories) != len(labels):
+            raise ModelError(f"{len(trajectories)} trajectories but {len(labels)} labels")
+        classes = tuple(sorted(set(labels)))
+        if len(classes) < 2:
+            raise ModelError(f"need at least 2 classes to classify, got {list(classes)}")
+        trajs = [np.asarray(x, dtype=float) for x in trajectories]
+        for i, x in enumerate(trajs):
+            if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < 3:
+                raise ModelError(f"trajectory {i}: shape {x.shape}, expected (n>=3, 3)")
+        absolute, relative, durations, ends = [], [], [], []
+        for label in classes:
+            demos = [x for x, lab in zip(trajs, labels) if lab == label]
+            if len(demos) < 2:
+                raise ModelError(f"class {label!r}: {len(demos)} demonstration(s), need >= 2")
+            absolute.append(ProMP.fit(demos, n_basis))
+            relative.append(ProMP.fit([d - d[0] for d in demos], n_basis))
+            durations.append(np.array([(len(d) - 1) / rate_hz for d in demos]))
+            ends.append(np.mean([d[-1] for d in demos], axis=0))
+        template_len = round(float(np.median([len(x) for x in trajs])))
+        return cls(
+            classes=classes,
+            rate_hz=float(rate_hz),
+            absolute=tuple(absolute),
+            relative=tuple(relative),
+            durations=tuple(durations),
+            end_points=np.array(ends),
+            template_len=template_len,
+            metadata=dict(metadata or {}),
+        )
+
+    @classmethod
+    def from_movements(
+        cls,
+        movements: Sequence[Movement],
+        rate_hz: float = DEFAULT_RATE_HZ,
+        n_basis: int = DEFAULT_N_BASIS,
+        metadata: dict | None = None,
+    ) -> MovementModel:
+        """Learn from loaded dataset movements, resampled to ``rate_hz``."""
+        trajs = [resample(m.t, m.xyz, rate_hz) for m in movements]
+        return cls.fit(trajs, [m.label for m in movements], rate_hz, n_basis, metadata)
+
+    # ----- file -----
+    def to_bytes(self) -> bytes:
+        arrays = {
+            "format": np.array(FORMAT),
+            "version": np.array(VERSION),
+            "classes": np.array(self.classes, dtype=str),
+            "rate_hz": np.array(self.rate_hz),
+            "template_len": np.array(self.template_len),
+            "end_points": self.end_points,
+            "durations": np.concatenate(self.durations),
+            "duration_counts": np.array([len(d) for d in self.durations]),
+            "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
+        }
+        for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
+            arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
+            arrays[f"{name}_cov_w"] = np.stack([p.cov_w for p in promps])
+            arrays[f"{name}_noise_var"] = np.stack([p.noise_var for p in promps])
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        return buffer.getvalue()
+
+    def save(self, path: str | Path, force: bool = False) -> None:
+        """Write the model atomically; an existing file is replaced only with ``force``."""
+        path = Path(path)
+        if path.exists() and not force:
+            raise FileExistsError(f"{path}: exists; not overwriting a model without force")
+        atomic_write_bytes(path, self.to_bytes())
+
+    @classmethod
+    def load(cls, path: str | Path) -> MovementModel:
+        """Load and validate a model file. Raises ModelError naming the file and the problem."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                data = {key: npz[key] for key in npz.files}
+        except FileNotFoundError:
+            raise ModelError(f"{path}: no such model file") from None
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise ModelError(
+                f"{path}: not a readable model file (corrupt or truncated): {exc}"
+            ) from None
+        return cls._from_arrays(data, path)
+
+    @classmethod
+    def _from_arrays(cls, data: dict, path: Path) -> MovementModel:
+        def need(key: str) -> np.ndarray:
+            if key not in data:
+                raise ModelError(f"{path}: field {key!r} missing")
+            return data[key]
+
+        if str(need("format")) != FORMAT:
+            raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
+        version = int(need("version"))
+        if version != VERSION:
+            raise ModelError(f"{path}: model version {version}, this code reads version {VERSION}")
+        classes = tuple(str(c) for c in need("classes"))
+        n = len(classes)
+        counts = need("duration_counts").astype(int)
+        values = need("durations")
+        if len(counts) != n or counts.sum() != len(values):
+            raise ModelError(f"{path}: field 'durations' does not match {n} classes")
+        promps = {}
+        for name in ("absolute", "relative"):
+            mu, cov, noise = (need(f"{name}_{k}") for k in ("mu_w", "cov_w", "noise_var"))
+            d = mu.shape[-1] if mu.ndim == 2 else -1
+            if mu.shape[0] != n or cov.shape != (n, d, d) or noise.shape != (n, N_DOF) or (
+                d % N_DOF
+            ):
+                raise ModelError(f"{path}: field '{name}' has inconsistent shapes")
+            if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
+                raise ModelError(f"{path}: field '{name}' holds non-finite values")
+            promps[name] = tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
+        end_points = need("end_points")
+        if end_points.shape != (n, N_DOF):
+            raise ModelError(f"{path}: field 'end_points' has shape {end_points.shape}")
+        try:
+            metadata = json.loads(str(need("metadata")))
+        except json.JSONDecodeError as exc:
+            raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
+        return cls(
+            classes=classes,
+            rate_hz=float(need("rate_hz")),
+            absolute=promps["absolute"],
+            relative=promps["relative"],
+            durations=tuple(np.split(values, np.cumsum(counts)[:-1])),
+            end_points=end_points,
+            template_len=int(need("template_len")),
+            metadata=metadata,
+        )
