@@ -12,16 +12,38 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import Movement, atomic_write_bytes, resample
-from .promp import N_DOF, ProMP
+from .promp import N_DOF, ProMP, fit_weights
 
 FORMAT = "promp_predictor.model"
 VERSION = 1
-DEFAULT_N_BASIS = 12
+DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
+BASIS_CHOICES = (12, 16, 20, 24)
+FIT_TOLERANCE_M = 0.0015
 DEFAULT_RATE_HZ = 100.0
 
 
 class ModelError(ValueError):
     """A model file that cannot be loaded, or a model that cannot be learned."""
+
+
+def choose_n_basis(
+    trajectories: Sequence[np.ndarray], labels: Sequence[str],
+    choices: Sequence[int] = BASIS_CHOICES, tolerance: float = FIT_TOLERANCE_M,
+) -> int:
+    """The fewest basis functions that fit every class to within ``tolerance`` (RMS, metres).
+
+    A class that the basis fits worse than the others gets a broader ProMP and loses likelihood
+    for that alone; enough basis functions to fit all classes to mocap accuracy avoid that bias.
+    """
+    for n_basis in choices:
+        worst = 0.0
+        for label in set(labels):
+            residuals = [fit_weights(x - x[0], n_basis)[1].mean()
+                         for x, lab in zip(trajectories, labels) if lab == label]
+            worst = max(worst, float(np.sqrt(np.mean(residuals))))
+        if worst <= tolerance:
+            return n_basis
+    return choices[-1]
 
 
 @dataclass(frozen=True)
@@ -54,10 +76,13 @@ class MovementModel:
         trajectories: Sequence[np.ndarray],
         labels: Sequence[str],
         rate_hz: float = DEFAULT_RATE_HZ,
-        n_basis: int = DEFAULT_N_BASIS,
+        n_basis: int | None = DEFAULT_N_BASIS,
         metadata: dict | None = None,
     ) -> MovementModel:
-        """Learn from whole demonstrations, each (n_i, 3) sampled at ``rate_hz``."""
+        """Learn from whole demonstrations, each (n_i, 3) sampled at ``rate_hz``.
+
+        ``n_basis`` None chooses the number of basis functions with ``choose_n_basis``.
+        """
         if len(trajectories) != len(labels):
             raise ModelError(f"{len(trajectories)} trajectories but {len(labels)} labels")
         classes = tuple(sorted(set(labels)))
@@ -67,6 +92,8 @@ class MovementModel:
         for i, x in enumerate(trajs):
             if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < 3:
                 raise ModelError(f"trajectory {i}: shape {x.shape}, expected (n>=3, 3)")
+        if n_basis is None:
+            n_basis = choose_n_basis(trajs, labels)
         absolute, relative, durations, ends = [], [], [], []
         for label in classes:
             demos = [x for x, lab in zip(trajs, labels) if lab == label]
@@ -93,7 +120,7 @@ class MovementModel:
         cls,
         movements: Sequence[Movement],
         rate_hz: float = DEFAULT_RATE_HZ,
-        n_basis: int = DEFAULT_N_BASIS,
+        n_basis: int | None = DEFAULT_N_BASIS,
         metadata: dict | None = None,
     ) -> MovementModel:
         """Learn from loaded dataset movements, resampled to ``rate_hz``."""

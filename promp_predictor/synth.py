@@ -40,6 +40,8 @@ SIBLINGS = {"Box": ("Box", "BC"), "BC": ("Box", "BC"), "LT": ("LT", "LB"), "LB":
 TABLE_PATH_SIGMA_M = 0.012  # per-trial smooth path variation, first mode
 TREMOR_M = 0.0015  # rest tremor in the continuous stream
 OWN_TURN = 0.6  # how much a route's own next leg bends its tangent at the shared via point
+LEAN = 0.3  # how much the lift-off leans towards the final target
+LIFT_PER_HEIGHT = 2.0  # extra lift-off steepness per metre of target height
 LIFT = 0.6  # vertical part of the start (up) and end (down) tangents
 
 FIVE_LABELS = ("traj1", "traj2", "traj3", "traj4", "traj5")
@@ -112,11 +114,14 @@ def _route(points: np.ndarray, sibling_next: list[np.ndarray] | None = None) -> 
     """Tangents: lift off at the start, set down at the end, averaged directions between.
 
     ``sibling_next`` lists the second-leg end points of all routes sharing the first leg, so
-    that the tangent at the shared via point (and hence the first leg) is the same for all.
+    that the tangent at the shared via point (and hence the first leg) is mostly the same for
+    all. People anticipate their goal from the start (coarticulation): the lift-off leans by
+    ``LEAN`` towards the final target and lifts more for a raised target.
     """
     points = np.asarray(points, dtype=float)
-    up = np.array([0.0, 0.0, LIFT])
-    tangents = [_unit(_unit(points[1] - points[0]) + up)]
+    up = np.array([0.0, 0.0, LIFT + LIFT_PER_HEIGHT * max(points[-1][2] - points[0][2], 0.0)])
+    lean = LEAN * _unit(points[-1] - points[0])
+    tangents = [_unit(_unit(points[1] - points[0]) + up + lean)]
     for i in range(1, len(points) - 1):
         out = _unit(points[i + 1] - points[i])
         if i == 1 and sibling_next:  # mostly shared, partly the route's own (coarticulation)

@@ -41,7 +41,7 @@ class Method:
         X: Sequence[np.ndarray],
         y: Sequence[str],
         rate_hz: float = DEFAULT_RATE_HZ,
-        n_basis: int = DEFAULT_N_BASIS,
+        n_basis: int | None = DEFAULT_N_BASIS,
     ) -> Method:
         """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``."""
         return self.use_model(MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis))

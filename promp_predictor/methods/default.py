@@ -35,9 +35,9 @@ class DefaultMethod(Method):
         threshold: float = 0.0,
         n_durations: int = 24,
         duration_range: tuple[float, float] = (0.5, 2.0),
-        duration_spread: float = 2.0,
+        duration_spread: float = 20.0,
         noise_floor: float = 0.002,
-        temperature: float = 3.0,
+        temperature: float = 10.0,
         path_points: int = 20,
         relative: bool = True,
     ) -> None:
@@ -90,6 +90,12 @@ class DefaultMethod(Method):
         return np.minimum(i / (self.model_.rate_hz * self.durations_), 1.0)
 
 
+def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """log Σ_k exp(a[:, k]), stable; lighter than scipy's for these small arrays."""
+    top = a.max(axis=1)
+    return top + np.log(np.exp(a - top[:, None]).sum(axis=1))
+
+
 class DefaultStream(Stream):
     """Incremental state of one movement: O(C K basis²) per sample, constant in its length."""
 
@@ -122,8 +128,9 @@ class DefaultStream(Stream):
         if self.n == 0:
             raise ValueError("no samples in the stream")
         joint = self.log_joint()
-        log_post = logsumexp(joint, axis=1)
-        proba = np.exp(log_post - logsumexp(log_post))
+        log_post = _logsumexp_rows(joint)
+        proba = np.exp(log_post - log_post.max())
+        proba /= proba.sum()
         c = int(np.argmax(proba))
         k = int(np.argmax(joint[c]))
         z_now = float(m.phases(self.n - 1)[k])

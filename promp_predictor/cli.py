@@ -1,0 +1,287 @@
+"""The ``promp-predictor`` command: synth, train, evaluate, plot, extract, stream, replay, bench,
+build-demo-model and demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .dataset import DatasetError, atomic_write_text, load_dataset
+from .model import ModelError, MovementModel
+
+
+class CommandError(Exception):
+    """A failure to report as one line and exit code 1."""
+
+
+def progress(message: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def write_json(path: str | Path, data: dict, force: bool = True) -> None:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def parse_fractions(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--fractions: {text!r} is not a comma list") from None
+    if not values or any(not 0.0 < v <= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"--fractions: values must be in (0, 1], got {text!r}")
+    return values
+
+
+def parse_methods(text: str) -> list[str]:
+    from .methods import METHODS
+
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    unknown = [n for n in names if n not in METHODS]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(
+            f"--methods: unknown {', '.join(unknown) or '(none)'}; choose from "
+            f"{', '.join(METHODS)}"
+        )
+    return names
+
+
+# ----- subcommands -----
+def cmd_synth(args) -> None:
+    from . import bagfile, synth
+
+    if args.bag:
+        stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force)
+        print(f"wrote {args.bag}: {len(stream.t)} poses, {len(stream.segments)} movements, "
+              f"{stream.dropped} dropped frames")
+        return
+    if not args.out:
+        raise CommandError("synth: give OUT (a folder for the datasets) or --bag BAG")
+    progress(f"generating synthetic sets (seed {args.seed}) into {args.out}")
+    folders = synth.write_sets(args.out, args.seed, force=args.force)
+    for name, folder in folders.items():
+        count = sum(1 for _ in folder.rglob("*.csv"))
+        print(f"{name}: {count} movements in {folder}")
+
+
+def cmd_train(args) -> None:
+    movements = load_dataset(args.dataset)
+    progress(f"learning from {len(movements)} movements of {args.dataset}")
+    meta = {"dataset": str(args.dataset), "movements": len(movements)}
+    model = MovementModel.from_movements(movements, rate_hz=args.rate, n_basis=args.n_basis,
+                                         metadata=meta)
+    model.save(args.output, force=args.force)
+    print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
+          f"functions, template {model.template_len} samples")
+
+
+def cmd_evaluate(args) -> None:
+    from . import evaluate, tables
+
+    params = json.loads(args.params) if args.params else {}
+    if args.threshold is not None:
+        for name in args.methods:
+            params.setdefault(name, {})["threshold"] = args.threshold
+    movements = load_dataset(args.dataset)
+    if args.lopo:
+        progress(f"leave-one-person-out over {len(movements)} movements")
+        results = evaluate.leave_one_person_out(movements, args.methods, args.fractions, params,
+                                                jobs=args.jobs, progress=progress)
+        title = f"{args.dataset}: leave-one-person-out"
+    else:
+        if not args.model:
+            raise CommandError("evaluate: --model MODEL is required (or --lopo)")
+        model = MovementModel.load(args.model)
+        results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
+                                    jobs=args.jobs, progress=progress)
+        title = f"{args.dataset} with model {args.model}"
+    print(tables.report(results, title))
+    if args.json:
+        write_json(args.json, {"dataset": str(args.dataset),
+                               "fractions": [float(f) for f in args.fractions],
+                               "results": results})
+        progress(f"wrote {args.json}")
+    if args.plot:
+        from .plots import plot_accuracy
+
+        plot_accuracy(results, args.plot, title)
+        progress(f"wrote {args.plot}")
+
+
+def cmd_plot(args) -> None:
+    from .plots import plot_dtw_rescaling, plot_promps
+
+    model = MovementModel.load(args.model)
+    out = Path(args.out)
+    for path in (plot_promps(model, out / "promps.png"),
+                 plot_dtw_rescaling(model, out / "dtw_rescaling.png")):
+        print(f"wrote {path}")
+
+
+def cmd_extract(args) -> None:
+    from .bagfile import extract
+
+    paths = extract(args.bag, args.output, force=args.force, person=args.person)
+    print(f"wrote {len(paths)} movements to {args.output}")
+
+
+def _online_output(report: dict, args) -> None:
+    from .report import format_online_report
+
+    print(format_online_report(report))
+    if args.json:
+        write_json(args.json, report)
+        progress(f"wrote {args.json}")
+
+
+def _params(args) -> dict:
+    from .online import load_params
+
+    params = load_params(args.params) if args.params else {}
+    if getattr(args, "method", None):
+        params["method"] = args.method
+    return params
+
+
+def cmd_stream(args) -> None:
+    from .online import stream_bag
+
+    _online_output(stream_bag(args.bag, args.model, _params(args)), args)
+
+
+def cmd_replay(args) -> None:
+    from .replay import replay_bag
+
+    report = replay_bag(args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
+                        method=args.method)
+    _online_output(report, args)
+
+
+def cmd_bench(args) -> None:
+    from . import bench
+
+    results = bench.run(quick=args.quick, progress=progress)
+    print(bench.format_results(results))
+    if args.json:
+        write_json(args.json, results)
+        progress(f"wrote {args.json}")
+
+
+def cmd_build_demo_model(args) -> None:
+    from .demo import build_demo_model, demo_model_path
+
+    path = Path(args.output) if args.output else demo_model_path()
+    build_demo_model(path, force=args.force)
+    print(f"wrote {path}")
+
+
+def cmd_demo(args) -> None:
+    from .demo import run_demo
+
+    run_demo(Path(args.out), icub=args.icub, jobs=args.jobs, progress=progress,
+             force=args.force)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="promp-predictor",
+        description="Learn reaching movements as ProMPs and predict their goal from partial "
+                    "observations (offline and over ROS 2).",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("synth", help="generate synthetic datasets, or a synthetic bag")
+    s.add_argument("out", nargs="?", help="folder for the datasets (train800, test116, ...)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--bag", help="write a rosbag2 of continuous wrist motion instead")
+    s.add_argument("--movements-per-class", type=int, default=5, help="for --bag (default 5)")
+    s.add_argument("--force", action="store_true", help="overwrite existing output")
+    s.set_defaults(func=cmd_synth)
+
+    s = sub.add_parser("train", help="learn a model from a dataset")
+    s.add_argument("dataset")
+    s.add_argument("--output", "-o", required=True, help="model file to write (.npz)")
+    s.add_argument("--n-basis", type=int, default=None,
+                   help="basis functions per DOF (default: chosen from the data)")
+    s.add_argument("--rate", type=float, default=100.0, help="sample rate in Hz (default 100)")
+    s.add_argument("--force", action="store_true", help="overwrite an existing model")
+    s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("evaluate", help="offline accuracy per observed fraction (paper tables)")
+    s.add_argument("dataset")
+    s.add_argument("--model", help="model file (not needed with --lopo)")
+    s.add_argument("--methods", type=parse_methods,
+                   default=parse_methods("default,paper,euclidean"))
+    s.add_argument("--fractions", type=parse_fractions,
+                   default=parse_fractions("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
+    s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
+    s.add_argument("--threshold", type=float, help="override every method's threshold")
+    s.add_argument("--params", help='JSON of method parameters, e.g. {"default": {...}}')
+    s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    s.add_argument("--json", help="write the results as JSON")
+    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG)")
+    s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("plot", help="draw the learned ProMPs and a DTW rescaling example")
+    s.add_argument("model")
+    s.add_argument("--out", default=".", help="folder for the PNG files")
+    s.set_defaults(func=cmd_plot)
+
+    s = sub.add_parser("extract", help="cut a bag's labelled movements into a dataset")
+    s.add_argument("bag")
+    s.add_argument("--output", "-o", required=True)
+    s.add_argument("--person", help="person name for the files (default: the bag's name)")
+    s.add_argument("--force", action="store_true")
+    s.set_defaults(func=cmd_extract)
+
+    for name, func, help_text in (
+        ("stream", cmd_stream, "online pipeline on a bag without DDS, deterministic"),
+        ("replay", cmd_replay, "replay a bag through the ROS node over DDS (loopback)"),
+    ):
+        s = sub.add_parser(name, help=help_text)
+        s.add_argument("bag")
+        s.add_argument("--model", help="model file (default: the shipped demo model)")
+        s.add_argument("--params", help="parameter YAML (ros__parameters form)")
+        s.add_argument("--method", help="override the method parameter")
+        s.add_argument("--json", help="write the online report as JSON")
+        if name == "replay":
+            s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
+        s.set_defaults(func=func)
+
+    s = sub.add_parser("bench", help="per-update classification latency benchmark")
+    s.add_argument("--quick", action="store_true", help="a shorter run (under a minute)")
+    s.add_argument("--json", help="write the results as JSON")
+    s.set_defaults(func=cmd_bench)
+
+    s = sub.add_parser("build-demo-model", help="rebuild the demo model shipped with the node")
+    s.add_argument("--output", help="where to write it (default: the package's data folder)")
+    s.add_argument("--force", action="store_true")
+    s.set_defaults(func=cmd_build_demo_model)
+
+    s = sub.add_parser("demo", help="generate, train, evaluate, plot, replay: the whole system")
+    s.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    s.add_argument("--icub", help="the icub_heights dataset, for leave-one-person-out")
+    s.add_argument("--jobs", type=int, default=2)
+    s.add_argument("--force", action="store_true", help="replace an earlier demo's output")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
+            ValueError) as exc:
+        print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,89 @@
+"""PNG figures: the learned ProMPs (paper Fig. 1), a DTW rescaling (Fig. 4), accuracy vs observed
+fraction (Figs. 7 and 8)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .dataset import atomic_write_bytes
+from .dtw import fastdtw_align, jump_rescale
+from .model import MovementModel
+
+DOF_NAMES = ("x", "y", "z")
+
+
+def _save(fig, path: str | Path) -> Path:
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
+    return Path(path)
+
+
+def plot_promps(model: MovementModel, path: str | Path) -> Path:
+    """Mean ± one standard deviation of every class's ProMP, one panel per DOF (Fig. 1)."""
+    z = np.linspace(0.0, 1.0, 200)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for label, promp in zip(model.classes, model.absolute):
+        mean, std = promp.mean(z), promp.std(z)
+        for k, ax in enumerate(axes):
+            (line,) = ax.plot(z, mean[:, k], label=label)
+            ax.fill_between(z, mean[:, k] - std[:, k], mean[:, k] + std[:, k],
+                            color=line.get_color(), alpha=0.2)
+    for k, ax in enumerate(axes):
+        ax.set_xlabel("phase")
+        ax.set_ylabel(f"{DOF_NAMES[k]} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Learned ProMPs: mean ± std per DOF")
+    return _save(fig, path)
+
+
+def plot_dtw_rescaling(model: MovementModel, path: str | Path, label: str | None = None,
+                       fraction: float = 0.6) -> Path:
+    """A learned trajectory, a partial copy at half speed, and its DTW rescaling (Fig. 4)."""
+    c = model.index(label) if label else 0
+    n = model.template_len
+    template = model.absolute[c].mean(np.linspace(0.0, 1.0, n))
+    part = template[: int(fraction * n)]
+    slow_t = np.linspace(0.0, len(part) - 1, 2 * len(part))
+    slow = np.column_stack([np.interp(slow_t, np.arange(len(part)), part[:, k])
+                            for k in range(3)])
+    _, warp = fastdtw_align(template, slow)
+    rescaled = jump_rescale(slow, warp)
+    k = int(np.argmax(np.ptp(template, axis=0)))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(np.arange(n), template[:, k], "r", label="learned")
+    ax.plot(np.arange(len(slow)), slow[:, k], "b", label=f"{fraction:.0%} at half speed")
+    ax.plot(np.arange(len(rescaled)), rescaled[:, k], "g--", label="rescaled by DTW")
+    ax.set_xlabel("sample")
+    ax.set_ylabel(f"{DOF_NAMES[k]} (m)")
+    ax.set_title(f"DTW rescaling, class {model.classes[c]}")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_accuracy(curves: dict[str, dict], path: str | Path, title: str) -> Path:
+    """Total accuracy vs observed fraction, one line per curve (Figs. 7 and 8)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, per_fraction in curves.items():
+        fractions = [float(f) for f in per_fraction]
+        ax.plot([100 * f for f in fractions], [100 * v["accuracy"] for v in per_fraction.values()],
+                "o-", label=name)
+    ax.set_xlabel("observed part of the movement (%)")
+    ax.set_ylabel("accuracy (%)")
+    ax.set_ylim(0, 105)
+    ax.invert_xaxis()
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return _save(fig, path)
