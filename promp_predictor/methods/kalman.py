@@ -4,9 +4,10 @@ All filters see the same 3-D observation ``y`` through ``H = I_3 ⊗ φ_kᵀ``, 
 ``φ_k`` depends on the duration ``k`` only. Each update also accumulates the log predictive density,
 so that ``loglik`` is the exact log marginal likelihood of everything observed so far.
 
-``update`` is a compiled loop (numba) that exploits the Kronecker structure of ``H`` and allocates
-nothing; ``update_reference`` is the same update in plain batched numpy, kept as the reference the
-tests compare against.
+``update`` is a compiled loop (numba) that exploits the Kronecker structure of ``H``, does the
+covariance update as a symmetric rank-3 downdate through the Cholesky factor of the 3x3
+innovation covariance, and allocates nothing per filter. ``update_reference`` is the same update
+in plain batched numpy, kept as the reference the tests compare against.
 """
 
 from __future__ import annotations
@@ -14,79 +15,96 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..promp import N_DOF
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 MIN_VARIANCE = 1e-14  # floor on the weight variances, against round-off after many updates
+# From this many filters on, the update runs on all cores (numba prange). Call such a bank from
+# one thread at a time: numba's default threading layer is not re-entrant.
+PARALLEL_FILTERS = 256
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
+    """One filter: returns the log predictive density of ``y``; updates ``mu`` and ``p``.
+
+    With ``S = H P Hᵀ + R = L Lᵀ`` and ``U = P Hᵀ L⁻ᵀ``: the gain times the innovation is
+    ``U L⁻¹ e`` and the covariance update ``P -= U Uᵀ`` is a symmetric rank-3 update.
+    """
+    d = mu.shape[0]
+    b = d // 3
+    for i in range(d):  # P Hᵀ (d x 3), H = I_3 ⊗ φᵀ
+        for a in range(3):
+            acc = 0.0
+            for j in range(b):
+                acc += p[i, a * b + j] * ph[j]
+            pht[i, a] = acc
+    s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+    for j in range(b):
+        s00 += ph[j] * pht[j, 0]
+        s01 += ph[j] * pht[j, 1]
+        s02 += ph[j] * pht[j, 2]
+        s11 += ph[j] * pht[b + j, 1]
+        s12 += ph[j] * pht[b + j, 2]
+        s22 += ph[j] * pht[2 * b + j, 2]
+    s00 += noise[0]
+    s11 += noise[1]
+    s22 += noise[2]
+    l00 = math.sqrt(s00)  # Cholesky of the 3x3 S
+    l10 = s01 / l00
+    l20 = s02 / l00
+    l11 = math.sqrt(s11 - l10 * l10)
+    l21 = (s12 - l20 * l10) / l11
+    l22 = math.sqrt(s22 - l20 * l20 - l21 * l21)
+    e0 = e1 = e2 = 0.0
+    for j in range(b):
+        e0 += ph[j] * mu[j]
+        e1 += ph[j] * mu[b + j]
+        e2 += ph[j] * mu[2 * b + j]
+    v0 = (y[0] - e0) / l00  # whitened innovation L⁻¹ e
+    v1 = (y[1] - e1 - l10 * v0) / l11
+    v2 = (y[2] - e2 - l20 * v0 - l21 * v1) / l22
+    for i in range(d):  # U = P Hᵀ L⁻ᵀ, mean update
+        u0 = pht[i, 0] / l00
+        u1 = (pht[i, 1] - l10 * u0) / l11
+        u2 = (pht[i, 2] - l20 * u0 - l21 * u1) / l22
+        u[i, 0] = u0
+        u[i, 1] = u1
+        u[i, 2] = u2
+        mu[i] += u0 * v0 + u1 * v1 + u2 * v2
+    for i in range(d):  # P -= U Uᵀ on the upper half, then mirrored: P stays symmetric
+        u0, u1, u2 = u[i, 0], u[i, 1], u[i, 2]
+        for j in range(i, d):
+            p[i, j] -= u0 * u[j, 0] + u1 * u[j, 1] + u2 * u[j, 2]
+        if p[i, i] < MIN_VARIANCE:
+            p[i, i] = MIN_VARIANCE
+    for i in range(1, d):
+        for j in range(i):
+            p[i, j] = p[j, i]
+    logdet = 2.0 * (math.log(l00) + math.log(l11) + math.log(l22))
+    return -0.5 * (v0 * v0 + v1 * v1 + v2 * v2 + logdet + 3.0 * LOG_2PI)
 
 
 @njit(cache=True, nogil=True)
-def _update(mean, cov, loglik, noise, phi, y, pht):  # pragma: no cover - compiled
+def _update_serial(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
     n_classes, n_durations, d = mean.shape
-    b = d // 3
-    s = np.empty((3, 3))
-    inv = np.empty((3, 3))
-    innov = np.empty(3)
-    gain_all = np.empty((d, 3))
+    pht = np.empty((d, 3))
+    u = np.empty((d, 3))
     for c in range(n_classes):
         for k in range(n_durations):
-            p = cov[c, k]
-            mu = mean[c, k]
-            ph = phi[k]
-            for i in range(d):  # P Hᵀ (d x 3)
-                for a in range(3):
-                    acc = 0.0
-                    for j in range(b):
-                        acc += p[i, a * b + j] * ph[j]
-                    pht[i, a] = acc
-            for a in range(3):  # S = H P Hᵀ + R, innovation
-                pred = 0.0
-                for j in range(b):
-                    pred += ph[j] * mu[a * b + j]
-                innov[a] = y[a] - pred
-                for e in range(3):
-                    acc = 0.0
-                    for j in range(b):
-                        acc += ph[j] * pht[a * b + j, e]
-                    s[a, e] = acc
-                s[a, a] += noise[c, a]
-            det = (s[0, 0] * (s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1])
-                   - s[0, 1] * (s[1, 0] * s[2, 2] - s[1, 2] * s[2, 0])
-                   + s[0, 2] * (s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]))
-            inv[0, 0] = (s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]) / det
-            inv[0, 1] = (s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]) / det
-            inv[0, 2] = (s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]) / det
-            inv[1, 0] = (s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]) / det
-            inv[1, 1] = (s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]) / det
-            inv[1, 2] = (s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]) / det
-            inv[2, 0] = (s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]) / det
-            inv[2, 1] = (s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]) / det
-            inv[2, 2] = (s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]) / det
-            maha = 0.0
-            for a in range(3):
-                for e in range(3):
-                    maha += innov[a] * inv[a, e] * innov[e]
-            loglik[c, k] -= 0.5 * (maha + math.log(det) + 3.0 * 1.8378770664093453)
-            for i in range(d):  # gain K = P Hᵀ S⁻¹ (d x 3) and the mean update
-                for e in range(3):
-                    gain_all[i, e] = (pht[i, 0] * inv[0, e] + pht[i, 1] * inv[1, e]
-                                      + pht[i, 2] * inv[2, e])
-                mu[i] += (gain_all[i, 0] * innov[0] + gain_all[i, 1] * innov[1]
-                          + gain_all[i, 2] * innov[2])
-            for i in range(d):  # P -= K (P Hᵀ)ᵀ on the upper half, row by row
-                g0, g1, g2 = gain_all[i, 0], gain_all[i, 1], gain_all[i, 2]
-                h0, h1, h2 = pht[i, 0], pht[i, 1], pht[i, 2]
-                for j in range(i, d):
-                    p[i, j] -= 0.5 * (g0 * pht[j, 0] + g1 * pht[j, 1] + g2 * pht[j, 2]
-                                      + gain_all[j, 0] * h0 + gain_all[j, 1] * h1
-                                      + gain_all[j, 2] * h2)
-                if p[i, i] < MIN_VARIANCE:
-                    p[i, i] = MIN_VARIANCE
-            for i in range(1, d):  # mirror: P stays exactly symmetric
-                for j in range(i):
-                    p[i, j] = p[j, i]
+            loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def _update_parallel(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
+    n_classes, n_durations, d = mean.shape
+    for f in prange(n_classes * n_durations):
+        c, k = f // n_durations, f % n_durations
+        pht = np.empty((d, 3))
+        u = np.empty((d, 3))
+        loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
 
 
 class FilterBank:
@@ -99,12 +117,13 @@ class FilterBank:
         self.cov = np.ascontiguousarray(np.repeat(cov0[:, None, :, :], n_durations, axis=1))
         self.noise = np.ascontiguousarray(noise, dtype=float)  # (C, 3)
         self.loglik = np.zeros((c, n_durations))
-        self._pht = np.empty((d, N_DOF))
+        self._parallel = c * n_durations >= PARALLEL_FILTERS
 
     def update(self, phi: np.ndarray, y: np.ndarray) -> None:
         """Fold in one observation ``y`` (3,) with basis rows ``phi`` (K, B)."""
-        _update(self.mean, self.cov, self.loglik, self.noise, np.ascontiguousarray(phi),
-                np.ascontiguousarray(y, dtype=float), self._pht)
+        kernel = _update_parallel if self._parallel else _update_serial
+        kernel(self.mean, self.cov, self.loglik, self.noise, np.ascontiguousarray(phi),
+               np.ascontiguousarray(y, dtype=float))
 
     def update_reference(self, phi: np.ndarray, y: np.ndarray) -> None:
         """The same update as ``update``, in batched numpy."""
