@@ -47,7 +47,7 @@ def read_movement(path: str | Path, label: str | None = None) -> Movement:
     path = Path(path)
     label = label if label is not None else path.parent.name
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{path}: cannot read: {exc}") from exc
     rows = list(csv.reader(text.splitlines()))
@@ -65,7 +65,7 @@ def read_movement(path: str | Path, label: str | None = None) -> Movement:
     for lineno, row in enumerate(rows[1:], start=2):
         if not row or all(not cell.strip() for cell in row):
             continue
-        if len(row) < len(header):
+        if len(row) != len(header):
             raise DatasetError(f"{path}:{lineno}: {len(row)} fields, expected {len(header)}")
         parsed = []
         for col, i in zip(HEADER, index):

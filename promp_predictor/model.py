@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -160,11 +161,14 @@ class MovementModel:
         """Load and validate a model file. Raises ModelError naming the file and the problem."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as npz:
+            loaded = np.load(path, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ModelError(f"{path}: not a model file (a bare numpy array, not an npz)")
+            with loaded as npz:
                 data = {key: npz[key] for key in npz.files}
         except FileNotFoundError:
             raise ModelError(f"{path}: no such model file") from None
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
             raise ModelError(
                 f"{path}: not a readable model file (corrupt or truncated): {exc}"
             ) from None

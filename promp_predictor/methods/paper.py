@@ -11,9 +11,14 @@ Where the paper is ambiguous we read it as follows.
   the template; at each offset the per-DOF probability of eq. 10 uses the ProMP's trajectory
   distribution over that window, mean ``Φμ_k`` and covariance ``ΦΣ_kΦᵀ + σ_k²I``. We take the best
   offset (highest mean probability over the DOFs).
-- Eq. 10 read per sample: ``P = exp(-½ d²/L)``, the geometric mean of the per-sample factors of
-  ``exp(-½ d²)``; unscaled, ``exp(-½ d²)`` vanishes for any window of more than a few samples and no
-  threshold of 0.8 could ever be met.
+- Eq. 10 read per sample and against what the class itself scores:
+  ``P = exp(-½ max(0, d²/L - 1))``. ``d²/L`` is the mean squared Mahalanobis distance per sample,
+  whose expected value is 1 for a trajectory drawn from the class's own distribution. Read
+  literally, ``exp(-½ d²)`` vanishes for any window of more than a few samples, and even
+  ``exp(-½ d²/L)`` is about 0.6 for the class's own demonstrations: no threshold of 0.8 could ever
+  be met, while the paper labels every complete test movement (its Table 2, 100%).
+- The trajectory covariance includes mocap-level noise, ``σ² = fit residual + noise_floor²``
+  (5 mm), since the rescaled movement is only as exact as DTW's alignment.
 - Threshold: "the MVND had to return a probability of more than 80%" (§4.6), so the threshold
   (default 0.8) applies to the chosen class's own mean-over-DOF probability, not normalised.
 - ``predict_proba``: the per-class probabilities normalised to sum to 1 over the classes.
@@ -35,9 +40,13 @@ class PaperMethod(Method):
 
     name = "paper"
 
-    def __init__(self, threshold: float = 0.8, radius: int = 1) -> None:
+    def __init__(self, threshold: float = 0.8, radius: int = 1,
+                 noise_floor: float = 0.005) -> None:
         super().__init__(threshold)
+        if radius < 1:
+            raise ValueError(f"radius must be >= 1 (fastdtw), got {radius}")
         self.radius = radius
+        self.noise_floor = noise_floor
 
     def _prepare(self) -> None:
         model = self.model_
@@ -52,7 +61,7 @@ class PaperMethod(Method):
             for k in range(N_DOF):
                 _, cov = p.block(k)
                 chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(cov)))
-                per_dof.append((phi @ chol, p.noise_var[k]))
+                per_dof.append((phi @ chol, p.noise_var[k] + self.noise_floor**2))
             self._factors.append(per_dof)
 
     def window_score(self, c: int, rescaled: np.ndarray) -> tuple[float, int]:
@@ -61,7 +70,8 @@ class PaperMethod(Method):
         n, length = len(template), min(len(rescaled), len(template))
         r = rescaled[:length]
         offsets = np.arange(n - length + 1)
-        scores = np.zeros(len(offsets))
+        fits = np.zeros(len(offsets))  # mean squared Mahalanobis distance per sample, all DOFs
+        scores = np.zeros(len(offsets))  # eq. 10 averaged over the DOFs
         idx = offsets[:, None] + np.arange(length)[None, :]  # (O, L)
         for k, (u_full, noise) in enumerate(self._factors[c]):
             resid = r[None, :, k] - template[idx, k]  # (O, L)
@@ -70,9 +80,9 @@ class PaperMethod(Method):
             gram = np.einsum("olb,olc->obc", u, u) + noise * np.eye(u.shape[-1])
             quad = np.einsum("ob,ob->o", utr, np.linalg.solve(gram, utr[..., None])[..., 0])
             d2 = (np.einsum("ol,ol->o", resid, resid) - quad) / noise
-            scores += np.exp(-0.5 * np.maximum(d2, 0.0) / length)
-        scores /= N_DOF
-        best = int(np.argmax(scores))
+            fits += d2 / length / N_DOF
+            scores += np.exp(-0.5 * np.maximum(d2 / length - 1.0, 0.0)) / N_DOF
+        best = int(np.lexsort((fits, -scores))[0])  # highest score; ties to the closest fit
         return float(scores[best]), int(offsets[best])
 
     def _predict_one(self, x: np.ndarray) -> Prediction:

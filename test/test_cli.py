@@ -1,0 +1,255 @@
+"""The ``promp-predictor`` command, called in-process (promp_predictor.cli.main)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from promp_predictor import synth
+from promp_predictor.cli import build_parser, main
+from promp_predictor.dataset import load_dataset, write_dataset
+from promp_predictor.demo import demo_model_path
+from promp_predictor.model import MovementModel
+
+SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 1000,
+             "five_test": 200}
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SUBCOMMANDS = ("synth", "train", "evaluate", "plot", "extract", "stream", "replay", "bench",
+               "build-demo-model", "demo")
+
+
+def assert_same_model(a: MovementModel, b: MovementModel) -> None:
+    assert (a.classes, a.rate_hz, a.template_len, a.metadata) == (
+        b.classes, b.rate_hz, b.template_len, b.metadata)
+    np.testing.assert_array_equal(a.end_points, b.end_points)
+    for x, y in zip(a.durations, b.durations, strict=True):
+        np.testing.assert_array_equal(x, y)
+    for pa, pb in zip(a.absolute + a.relative, b.absolute + b.relative, strict=True):
+        for field in ("mu_w", "cov_w", "noise_var"):
+            np.testing.assert_array_equal(getattr(pa, field), getattr(pb, field))
+
+
+@pytest.fixture(scope="module")
+def synth_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
+    """``synth OUT --seed 0``, once for the module: 2316 files."""
+    out = tmp_path_factory.mktemp("cli") / "data"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(os, "fsync", lambda fd: None)  # durability is not what is tested here
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            rc = main(["synth", str(out), "--seed", "0"])
+    return out, rc, stdout.getvalue()
+
+
+@pytest.fixture(scope="module")
+def data(synth_run: tuple[Path, int, str]) -> Path:
+    assert synth_run[1] == 0
+    return synth_run[0]
+
+
+@pytest.fixture(scope="module")
+def model_path(data: Path) -> Path:
+    path = data.parent / "models" / "train200.npz"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["train", str(data / "train200"), "--output", str(path)]) == 0
+    return path
+
+
+def test_synth_writes_the_sets(synth_run: tuple[Path, int, str]) -> None:
+    out, rc, stdout = synth_run
+    assert rc == 0
+    counts = {name: sum(1 for _ in (out / name).rglob("*.csv")) for name in SET_SIZES}
+    assert counts == SET_SIZES and sum(counts.values()) == 2316
+    for name, count in SET_SIZES.items():
+        assert f"{name}: {count} movements in {out / name}" in stdout
+    assert sorted(p.name for p in (out / "test116").iterdir()) == ["BC", "Box", "LB", "LT"]
+    # Same seed, same data: the files hold synth.paper_sets(0).
+    loaded = load_dataset(out / "test116")
+    first = next(m for m in synth.paper_sets(0)["test116"] if m.label == "BC")
+    assert loaded[0].label == "BC" and loaded[0].person == first.person
+    np.testing.assert_allclose(loaded[0].xyz, first.xyz, atol=1e-6)
+
+
+def test_synth_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["synth"]) == 1
+    assert "give OUT" in capsys.readouterr().err
+
+
+def test_train_writes_a_model_and_refuses_to_overwrite(
+        data: Path, model_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    model = MovementModel.load(model_path)
+    assert model.classes == ("BC", "Box", "LB", "LT")
+    assert model.metadata == {"dataset": str(data / "train200"), "movements": 200}
+    before = model_path.read_bytes()
+    assert main(["train", str(data / "train200"), "--output", str(model_path)]) == 1
+    err = capsys.readouterr().err
+    assert f"promp-predictor train: error: {model_path}: exists" in err
+    assert model_path.read_bytes() == before
+    # --force replaces it (here with other options, to see that it did).
+    assert main(["train", str(data / "test116"), "-o", str(model_path), "--force",
+                 "--n-basis", "8"]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {model_path}: classes BC, Box, LB, LT, 8 basis functions" in out
+    assert MovementModel.load(model_path).n_basis == 8
+    model_path.write_bytes(before)  # the module's model again
+
+
+def check_schema(doc: dict, dataset: str, fractions: list[float], methods: list[str],
+                 classes: list[str]) -> None:
+    """Exactly {"dataset": str, "fractions": [float], "results": {METHOD: {FRACTION: {...}}}}."""
+    assert set(doc) == {"dataset", "fractions", "results"}
+    assert doc["dataset"] == dataset
+    assert doc["fractions"] == fractions and all(type(f) is float for f in doc["fractions"])
+    assert list(doc["results"]) == methods
+    for per_fraction in doc["results"].values():
+        assert list(per_fraction) == [str(f) for f in fractions]
+        for res in per_fraction.values():
+            assert set(res) == {"accuracy", "none", "per_class"}
+            assert type(res["accuracy"]) is float and 0.0 <= res["accuracy"] <= 1.0
+            assert type(res["none"]) is int
+            assert sorted(res["per_class"]) == classes
+            for counts in res["per_class"].values():
+                assert set(counts) == {"correct", "total"}
+                assert type(counts["correct"]) is int and type(counts["total"]) is int
+                assert 0 <= counts["correct"] <= counts["total"]
+
+
+def test_evaluate_writes_json(data: Path, model_path: Path, tmp_path: Path,
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "results.json"
+    rc = main(["evaluate", "--model", str(model_path), str(data / "test116"),
+               "--methods", "default,euclidean", "--fractions", "1.0,0.5", "--json", str(out)])
+    assert rc == 0
+    captured = capsys.readouterr()
+    assert "method default" in captured.out and "method euclidean" in captured.out
+    assert "methods side by side" in captured.out
+    doc = json.loads(out.read_text())
+    check_schema(doc, str(data / "test116"), [1.0, 0.5], ["default", "euclidean"],
+                 ["BC", "Box", "LB", "LT"])
+    results = doc["results"]
+    totals = {c: v["total"] for c, v in results["default"]["1.0"]["per_class"].items()}
+    assert totals == {"BC": 30, "Box": 27, "LB": 30, "LT": 29}
+    # Measured: default 1.0 at both fractions, euclidean 1.0 and 0.207.
+    assert results["default"]["1.0"]["accuracy"] >= 0.95
+    assert results["default"]["0.5"]["accuracy"] >= 0.9
+    assert results["euclidean"]["1.0"]["accuracy"] >= 0.9
+
+
+def test_evaluate_lopo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    dataset = tmp_path / "persons"
+    write_dataset(dataset, synth.table_set(3, dict.fromkeys(synth.TABLE_LABELS, 8)))
+    assert {m.person for m in load_dataset(dataset)} == set(synth.PERSON_NAMES)
+    out = tmp_path / "lopo.json"
+    rc = main(["evaluate", str(dataset), "--lopo", "--methods", "default,euclidean",
+               "--fractions", "1.0,0.6", "--jobs", "1", "--json", str(out)])
+    assert rc == 0
+    assert "leave-one-person-out" in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    check_schema(doc, str(dataset), [1.0, 0.6], ["default", "euclidean"],
+                 ["BC", "Box", "LB", "LT"])
+    for per_fraction in doc["results"].values():
+        for res in per_fraction.values():  # every movement tested once, over the 4 folds
+            assert all(v["total"] == 8 for v in res["per_class"].values())
+    # Measured: default 1.0 and 0.94; euclidean 1.0 and 0.47.
+    assert doc["results"]["default"]["1.0"]["accuracy"] >= 0.9
+    assert doc["results"]["default"]["0.6"]["accuracy"] >= 0.85
+
+
+def test_evaluate_lopo_needs_two_persons(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    dataset = tmp_path / "one"
+    write_dataset(dataset, [m for m in synth.table_set(4, {"Box": 4, "BC": 4})
+                            if m.person == "anna"])
+    assert main(["evaluate", str(dataset), "--lopo", "--methods", "euclidean"]) == 1
+    assert "needs >= 2 persons" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--methods", "default,svm"], "--methods: unknown svm; choose from default, paper, "
+                                   "euclidean"),
+    (["--methods", ","], "--methods: unknown (none)"),
+    (["--fractions", "1.0,1.5"], "--fractions: values must be in (0, 1]"),
+    (["--fractions", "0"], "--fractions: values must be in (0, 1]"),
+    (["--fractions", "half"], "--fractions: 'half' is not a comma list"),
+])
+def test_evaluate_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        args: list[str], message: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", str(tmp_path), "--model", "m.npz", *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: promp-predictor evaluate" in err and message in err
+
+
+def test_evaluate_reports_missing_inputs(model_path: Path, data: Path, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    missing = tmp_path / "no_dataset"
+    assert main(["evaluate", str(missing), "--model", str(model_path)]) == 1
+    assert re.search(rf"evaluate: error: {re.escape(str(missing))}: not a dataset folder",
+                     capsys.readouterr().err)
+    no_model = tmp_path / "none.npz"
+    assert main(["evaluate", str(data / "test116"), "--model", str(no_model)]) == 1
+    assert f"{no_model}: no such model file" in capsys.readouterr().err
+    assert main(["evaluate", str(data / "test116")]) == 1
+    assert "--model MODEL is required" in capsys.readouterr().err
+
+
+def test_plot_writes_two_pngs(model_path: Path, tmp_path: Path,
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "plots"
+    assert main(["plot", str(model_path), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["dtw_rescaling.png", "promps.png"]
+    for png in out.iterdir():
+        data = png.read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000
+    assert f"wrote {out / 'promps.png'}" in capsys.readouterr().out
+
+
+def test_plot_of_a_bad_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a model")
+    assert main(["plot", str(bad), "--out", str(tmp_path)]) == 1
+    assert f"plot: error: {bad}: not a readable model file" in capsys.readouterr().err
+    assert not list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_help_of_every_subcommand(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: promp-predictor {command}")
+
+
+def test_help_lists_every_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert all(command in out for command in SUBCOMMANDS)
+    parser_commands = build_parser()._subparsers._group_actions[0].choices
+    assert set(parser_commands) == set(SUBCOMMANDS)
+    with pytest.raises(SystemExit) as exc:
+        main([])
+    assert exc.value.code == 2
+
+
+def test_shipped_demo_model_is_reproducible(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "demo_model.npz"
+    assert main(["build-demo-model", "--output", str(path)]) == 0
+    assert f"wrote {path}" in capsys.readouterr().out
+    shipped = MovementModel.load(demo_model_path())
+    assert_same_model(MovementModel.load(path), shipped)
+    assert shipped.metadata == {"dataset": "synth.paper_sets(0)['train200']", "movements": 200}
+    # A second build without --force is refused.
+    assert main(["build-demo-model", "--output", str(path)]) == 1
+    assert f"{path}: exists" in capsys.readouterr().err

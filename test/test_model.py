@@ -1,0 +1,241 @@
+"""The movement model and its file (promp_predictor.model)."""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from promp_predictor import synth
+from promp_predictor.dataset import Movement, resample
+from promp_predictor.model import FORMAT, VERSION, ModelError, MovementModel
+
+FIELDS = (
+    "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",
+    "duration_counts", "metadata",
+    "absolute_mu_w", "absolute_cov_w", "absolute_noise_var",
+    "relative_mu_w", "relative_cov_w", "relative_noise_var",
+)
+
+
+def assert_same_model(a: MovementModel, b: MovementModel) -> None:
+    assert a.classes == b.classes
+    assert a.rate_hz == b.rate_hz and a.template_len == b.template_len
+    assert a.metadata == b.metadata
+    np.testing.assert_array_equal(a.end_points, b.end_points)
+    assert len(a.durations) == len(b.durations)
+    for x, y in zip(a.durations, b.durations):
+        np.testing.assert_array_equal(x, y)
+    for pa, pb in zip(a.absolute + a.relative, b.absolute + b.relative, strict=True):
+        np.testing.assert_array_equal(pa.mu_w, pb.mu_w)
+        np.testing.assert_array_equal(pa.cov_w, pb.cov_w)
+        np.testing.assert_array_equal(pa.noise_var, pb.noise_var)
+
+
+def arrays_of(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as npz:
+        return {key: npz[key] for key in npz.files}
+
+
+def rewrite(src: Path, dst: Path, **changes) -> Path:
+    """A copy of a model file with fields replaced (value) or removed (None)."""
+    arrays = arrays_of(src)
+    for key, value in changes.items():
+        if value is None:
+            del arrays[key]
+        else:
+            arrays[key] = np.asarray(value)
+    np.savez_compressed(dst, **arrays)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory: pytest.TempPathFactory, table_model: MovementModel) -> Path:
+    path = tmp_path_factory.mktemp("model") / "model.npz"
+    table_model.save(path)
+    return path
+
+
+def test_contents(table_train: list[Movement], table_model: MovementModel) -> None:
+    m = table_model
+    assert m.classes == ("BC", "Box", "LB", "LT")  # sorted
+    assert m.rate_hz == 100.0 and m.index("LB") == 2
+    assert all(len(p.mu_w) == 3 * m.n_basis for p in m.absolute + m.relative)
+    trajs = [resample(x.t, x.xyz, 100.0) for x in table_train]
+    assert m.template_len == round(float(np.median([len(x) for x in trajs])))
+    for c, label in enumerate(m.classes):
+        mine = [x for x, mv in zip(trajs, table_train) if mv.label == label]
+        np.testing.assert_allclose(m.end_points[c], np.mean([x[-1] for x in mine], axis=0))
+        np.testing.assert_allclose(sorted(m.durations[c]), sorted((len(x) - 1) / 100.0
+                                                                  for x in mine))
+        # The relative ProMP starts at the origin; the absolute one near its class's start.
+        assert np.abs(m.relative[c].mean(0.0)).max() < 2e-3
+        start = np.mean([x[0] for x in mine], axis=0)
+        np.testing.assert_allclose(m.absolute[c].mean(0.0)[0], start, atol=2e-3)
+    assert m.metadata == {"dataset": "table_set(1, 40)"}
+
+
+def test_round_trip(model_file: Path, table_model: MovementModel) -> None:
+    loaded = MovementModel.load(model_file)
+    assert_same_model(loaded, table_model)
+    assert isinstance(loaded.classes, tuple) and all(type(c) is str for c in loaded.classes)
+    assert MovementModel.load(str(model_file)).classes == table_model.classes  # str paths too
+
+
+def test_file_has_no_pickle(model_file: Path) -> None:
+    arrays = arrays_of(model_file)  # allow_pickle=False
+    assert set(arrays) == set(FIELDS)
+    assert all(a.dtype != object for a in arrays.values())
+    assert str(arrays["format"]) == FORMAT and int(arrays["version"]) == VERSION
+    with zipfile.ZipFile(model_file) as z:
+        assert all(info.filename.endswith(".npy") for info in z.infolist())
+
+
+def test_file_mode_follows_the_umask(model_file: Path) -> None:
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(model_file.stat().st_mode) == 0o666 & ~umask
+
+
+def test_save_refuses_to_overwrite(tmp_path: Path, table_model: MovementModel) -> None:
+    path = tmp_path / "m.npz"
+    table_model.save(path)
+    before = path.read_bytes()
+    other = MovementModel.fit(
+        [np.zeros((5, 3)), np.ones((6, 3)), np.full((7, 3), 2.0), np.full((5, 3), 3.0)],
+        ["a", "a", "b", "b"], metadata={"other": True})
+    with pytest.raises(FileExistsError, match=re.escape(str(path))):
+        other.save(path)
+    assert path.read_bytes() == before
+    assert_same_model(MovementModel.load(path), table_model)
+    other.save(path, force=True)
+    assert_same_model(MovementModel.load(path), other)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]  # no temporary left
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    path = tmp_path / "none.npz"
+    with pytest.raises(ModelError, match=re.escape(f"{path}: no such model file")):
+        MovementModel.load(path)
+
+
+@pytest.mark.parametrize("keep", [0.0, 0.1, 0.5, 0.9, 0.999])
+def test_truncated_file(tmp_path: Path, model_file: Path, keep: float) -> None:
+    data = model_file.read_bytes()
+    path = tmp_path / "truncated.npz"
+    path.write_bytes(data[: int(keep * len(data))])
+    with pytest.raises(ModelError, match=re.escape(str(path)) + ": not a readable model file"):
+        MovementModel.load(path)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_random_bytes(tmp_path: Path, seed: int) -> None:
+    path = tmp_path / "random.npz"
+    path.write_bytes(np.random.default_rng(seed).bytes(4096))
+    with pytest.raises(ModelError, match=re.escape(str(path))):
+        MovementModel.load(path)
+
+
+def test_a_folder_is_not_a_model(tmp_path: Path) -> None:
+    with pytest.raises(ModelError, match=re.escape(str(tmp_path))):
+        MovementModel.load(tmp_path)
+
+
+def test_wrong_version(tmp_path: Path, model_file: Path) -> None:
+    path = rewrite(model_file, tmp_path / "v99.npz", version=99)
+    with pytest.raises(ModelError, match=re.escape(
+            f"{path}: model version 99, this code reads version {VERSION}")):
+        MovementModel.load(path)
+
+
+def test_wrong_format(tmp_path: Path, model_file: Path) -> None:
+    path = rewrite(model_file, tmp_path / "other.npz", format="someone.else")
+    with pytest.raises(ModelError, match=re.escape(f"{path}: not a promp_predictor model")):
+        MovementModel.load(path)
+    # Another program's npz without our fields.
+    other = tmp_path / "plain.npz"
+    np.savez(other, a=np.arange(3))
+    with pytest.raises(ModelError, match=re.escape(f"{other}: field 'format' missing")):
+        MovementModel.load(other)
+
+
+@pytest.mark.parametrize("field", FIELDS)
+def test_missing_field(tmp_path: Path, model_file: Path, field: str) -> None:
+    path = rewrite(model_file, tmp_path / "missing.npz", **{field: None})
+    with pytest.raises(ModelError, match=re.escape(f"{path}: field {field!r} missing")):
+        MovementModel.load(path)
+
+
+def test_inconsistent_fields(tmp_path: Path, model_file: Path) -> None:
+    arrays = arrays_of(model_file)
+    cases = {
+        "durations": {"duration_counts": arrays["duration_counts"][:-1]},
+        "absolute": {"absolute_cov_w": arrays["absolute_cov_w"][:, :-1]},
+        "relative": {"relative_noise_var": arrays["relative_noise_var"][:, :2]},
+        "end_points": {"end_points": arrays["end_points"][:2]},
+        "metadata": {"metadata": "{not json"},
+    }
+    for field, change in cases.items():
+        path = rewrite(model_file, tmp_path / f"bad_{field}.npz", **change)
+        with pytest.raises(ModelError, match=re.escape(f"{path}: field '{field}'")):
+            MovementModel.load(path)
+    mu = arrays["absolute_mu_w"].copy()
+    mu[1, 3] = np.nan
+    path = rewrite(model_file, tmp_path / "nan.npz", absolute_mu_w=mu)
+    with pytest.raises(ModelError, match=re.escape(f"{path}: field 'absolute' holds non-finite")):
+        MovementModel.load(path)
+
+
+def test_a_npy_file_is_not_a_model(tmp_path: Path) -> None:
+    path = tmp_path / "array.npy"
+    np.save(path, np.zeros(3))
+    with pytest.raises(ModelError, match=re.escape(str(path))):
+        MovementModel.load(path)
+
+
+def test_corrupt_member_data(tmp_path: Path, model_file: Path) -> None:
+    data = bytearray(model_file.read_bytes())
+    with zipfile.ZipFile(model_file) as z:
+        info = z.getinfo("end_points.npy")
+    start = info.header_offset + 30 + len(info.filename) + len(info.extra)
+    # Flip bytes inside the compressed data of end_points; the zip directory stays intact.
+    for k in range(start + 8, start + 24):
+        data[k] ^= 0xFF
+    path = tmp_path / "corrupt.npz"
+    path.write_bytes(bytes(data))
+    with pytest.raises(ModelError, match=re.escape(str(path))):
+        MovementModel.load(path)
+
+
+def test_fit_errors() -> None:
+    x = [np.zeros((5, 3)), np.ones((6, 3)), np.zeros((5, 3)), np.ones((4, 3))]
+    with pytest.raises(ModelError, match="4 trajectories but 3 labels"):
+        MovementModel.fit(x, ["a", "a", "b"])
+    with pytest.raises(ModelError, match="at least 2 classes"):
+        MovementModel.fit(x, ["a"] * 4)
+    with pytest.raises(ModelError, match="class 'b': 1 demonstration"):
+        MovementModel.fit(x, ["a", "a", "a", "b"])
+    with pytest.raises(ModelError, match=re.escape("trajectory 1: shape (6, 2)")):
+        MovementModel.fit([x[0], np.ones((6, 2)), *x[2:]], ["a", "a", "b", "b"])
+    with pytest.raises(ModelError, match=re.escape("trajectory 3: shape (2, 3)")):
+        MovementModel.fit([*x[:3], np.ones((2, 3))], ["a", "a", "b", "b"])
+
+
+def test_from_movements_resamples() -> None:
+    movements = synth.table_set(9, {"Box": 3, "LT": 3})
+    # The same movements recorded at 200 Hz give the same model at 100 Hz (up to interpolation).
+    fast = [Movement(m.label, m.person, np.arange(2 * len(m) - 1) / 200.0,
+                     np.column_stack([np.interp(np.arange(2 * len(m) - 1) / 200.0, m.t,
+                                                m.xyz[:, k]) for k in range(3)]))
+            for m in movements]
+    a, b = MovementModel.from_movements(movements), MovementModel.from_movements(fast)
+    assert a.template_len == b.template_len
+    np.testing.assert_allclose(a.absolute[0].mu_w, b.absolute[0].mu_w, atol=1e-9)
+    for x, y in zip(a.durations, b.durations):
+        np.testing.assert_allclose(x, y, atol=1e-9)
