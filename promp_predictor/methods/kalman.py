@@ -26,7 +26,7 @@ MIN_VARIANCE = 1e-14  # floor on the weight variances, against round-off after m
 PARALLEL_FILTERS = 256
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always", fastmath=True)
 def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
     """One filter: returns the log predictive density of ``y``; updates ``mu`` and ``p``.
 
@@ -35,20 +35,20 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
     """
     d = mu.shape[0]
     b = d // 3
-    for i in range(d):  # P Hᵀ (d x 3), H = I_3 ⊗ φᵀ
+    for i in range(d):  # (P Hᵀ)ᵀ (3 x d), H = I_3 ⊗ φᵀ
         for a in range(3):
             acc = 0.0
             for j in range(b):
                 acc += p[i, a * b + j] * ph[j]
-            pht[i, a] = acc
+            pht[a, i] = acc
     s00 = s01 = s02 = s11 = s12 = s22 = 0.0
     for j in range(b):
-        s00 += ph[j] * pht[j, 0]
-        s01 += ph[j] * pht[j, 1]
-        s02 += ph[j] * pht[j, 2]
-        s11 += ph[j] * pht[b + j, 1]
-        s12 += ph[j] * pht[b + j, 2]
-        s22 += ph[j] * pht[2 * b + j, 2]
+        s00 += ph[j] * pht[0, j]
+        s01 += ph[j] * pht[1, j]
+        s02 += ph[j] * pht[2, j]
+        s11 += ph[j] * pht[1, b + j]
+        s12 += ph[j] * pht[2, b + j]
+        s22 += ph[j] * pht[2, 2 * b + j]
     s00 += noise[0]
     s11 += noise[1]
     s22 += noise[2]
@@ -66,18 +66,20 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
     v0 = (y[0] - e0) / l00  # whitened innovation L⁻¹ e
     v1 = (y[1] - e1 - l10 * v0) / l11
     v2 = (y[2] - e2 - l20 * v0 - l21 * v1) / l22
-    for i in range(d):  # U = P Hᵀ L⁻ᵀ, mean update
-        u0 = pht[i, 0] / l00
-        u1 = (pht[i, 1] - l10 * u0) / l11
-        u2 = (pht[i, 2] - l20 * u0 - l21 * u1) / l22
-        u[i, 0] = u0
-        u[i, 1] = u1
-        u[i, 2] = u2
+    for i in range(d):  # Uᵀ = (P Hᵀ L⁻ᵀ)ᵀ (3 x d), mean update
+        u0 = pht[0, i] / l00
+        u1 = (pht[1, i] - l10 * u0) / l11
+        u2 = (pht[2, i] - l20 * u0 - l21 * u1) / l22
+        u[0, i] = u0
+        u[1, i] = u1
+        u[2, i] = u2
         mu[i] += u0 * v0 + u1 * v1 + u2 * v2
+    ua, ub, uc = u[0], u[1], u[2]
     for i in range(d):  # P -= U Uᵀ on the upper half, then mirrored: P stays symmetric
-        u0, u1, u2 = u[i, 0], u[i, 1], u[i, 2]
+        u0, u1, u2 = ua[i], ub[i], uc[i]
+        row = p[i]
         for j in range(i, d):
-            p[i, j] -= u0 * u[j, 0] + u1 * u[j, 1] + u2 * u[j, 2]
+            row[j] -= u0 * ua[j] + u1 * ub[j] + u2 * uc[j]
         if p[i, i] < MIN_VARIANCE:
             p[i, i] = MIN_VARIANCE
     for i in range(1, d):
@@ -87,23 +89,23 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
     return -0.5 * (v0 * v0 + v1 * v1 + v2 * v2 + logdet + 3.0 * LOG_2PI)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=True)
 def _update_serial(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
     n_classes, n_durations, d = mean.shape
-    pht = np.empty((d, 3))
-    u = np.empty((d, 3))
+    pht = np.empty((3, d))
+    u = np.empty((3, d))
     for c in range(n_classes):
         for k in range(n_durations):
             loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
 
 
-@njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def _update_parallel(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
     n_classes, n_durations, d = mean.shape
     for f in prange(n_classes * n_durations):
         c, k = f // n_durations, f % n_durations
-        pht = np.empty((d, 3))
-        u = np.empty((d, 3))
+        pht = np.empty((3, d))
+        u = np.empty((3, d))
         loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
 
 

@@ -1,0 +1,58 @@
+"""The compiled Kalman filter bank against its numpy reference and against batch Gaussian
+conditioning."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from promp_predictor.methods.kalman import PARALLEL_FILTERS, FilterBank
+from promp_predictor.promp import N_DOF, basis
+
+
+def random_bank(n_classes: int, n_durations: int, n_basis: int, seed: int = 0) -> FilterBank:
+    rng = np.random.default_rng(seed)
+    d = N_DOF * n_basis
+    mu = rng.normal(scale=0.1, size=(n_classes, d))
+    a = rng.normal(scale=0.03, size=(n_classes, d, d))
+    cov = a @ np.swapaxes(a, 1, 2) + 1e-6 * np.eye(d)
+    noise = np.full((n_classes, N_DOF), 2e-6)
+    return FilterBank(mu, cov, noise, n_durations)
+
+
+@pytest.mark.parametrize("n_classes", [3, PARALLEL_FILTERS // 8 + 1])
+def test_compiled_update_equals_reference(n_classes: int) -> None:
+    bank = random_bank(n_classes, 8, 6)
+    reference = copy.deepcopy(bank)
+    rng = np.random.default_rng(1)
+    for i in range(60):
+        phi = basis(np.minimum(i / np.linspace(20, 80, 8), 1.0), 6)
+        y = rng.normal(scale=0.05, size=3)
+        bank.update(phi, y)
+        reference.update_reference(phi, y)
+    np.testing.assert_allclose(bank.loglik, reference.loglik, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(bank.mean, reference.mean, atol=1e-10)
+    np.testing.assert_allclose(bank.cov, reference.cov, atol=1e-12)
+    assert np.array_equal(bank.cov, np.swapaxes(bank.cov, -1, -2))  # exactly symmetric
+
+
+def test_loglik_is_the_batch_marginal_likelihood() -> None:
+    """Sequential updates give log N(Y; H μ, H Σ Hᵀ + R) of all observations at once."""
+    from scipy.stats import multivariate_normal
+
+    bank = random_bank(1, 1, 5, seed=3)
+    mu0, cov0, r = bank.mean[0, 0].copy(), bank.cov[0, 0].copy(), bank.noise[0]
+    rng = np.random.default_rng(4)
+    zs = np.linspace(0.0, 1.0, 12)
+    ys = rng.normal(scale=0.05, size=(len(zs), 3))
+    rows = []
+    for z, y in zip(zs, ys):
+        phi = basis(np.array([z]), 5)
+        bank.update(phi, y)
+        rows.append(np.kron(np.eye(N_DOF), phi))  # (3, 15)
+    h = np.vstack(rows)
+    cov = h @ cov0 @ h.T + np.diag(np.tile(r, len(zs)))
+    expected = multivariate_normal(h @ mu0, cov).logpdf(ys.reshape(-1))
+    assert bank.loglik[0, 0] == pytest.approx(expected, rel=1e-9)
