@@ -36,7 +36,7 @@ class SegmenterConfig:
     rate_hz: float = DEFAULT_RATE_HZ  # the model's sample rate; points are put on this grid
     reset_time: float = 0.3
     reset_distance: float = 0.05
-    onset_distance: float = 0.005  # see the reset rule in Segmenter
+    onset_distance: float = 0.002  # see the reset rule in Segmenter
     min_points: int = 3
     max_gap: float = 0.5  # a longer gap in the stream starts a new movement
     max_speed: float = 10.0  # m/s between accepted poses; faster is a marker swap ("jump")
