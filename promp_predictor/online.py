@@ -26,6 +26,9 @@ NS = 10**9
 REJECTIONS = ("nonfinite", "stamp_zero", "stamp_duplicate", "stamp_backwards", "frame_id", "jump")
 COUNTERS = (*REJECTIONS, "accepted", "resets", "gaps_filled", "gap_resets", "overlong_resets")
 _INITIAL_CAPACITY = 256
+# Once the hand has left the onset_distance ball, the onset is refined to the last pose within
+# this fraction of it: a minimum-jerk start covers the first few millimetres slowly.
+ONSET_REFINE = 0.4
 _TOLERANCE_NS = 1000  # a grid time this close after a stamp still counts as reached
 
 
@@ -36,7 +39,7 @@ class SegmenterConfig:
     rate_hz: float = DEFAULT_RATE_HZ  # the model's sample rate; points are put on this grid
     reset_time: float = 0.3
     reset_distance: float = 0.05
-    onset_distance: float = 0.002  # see the reset rule in Segmenter
+    onset_distance: float = 0.005  # see the reset rule in Segmenter
     min_points: int = 3
     max_gap: float = 0.5  # a longer gap in the stream starts a new movement
     max_speed: float = 10.0  # m/s between accepted poses; faster is a marker swap ("jump")
@@ -74,8 +77,9 @@ class Segmenter:
       the hand has covered ``reset_distance``. So when the hand is leaving a rest position (it
       moved more in the second half of the window than in the first), the movement restarts at
       the onset: the last pose of the window within ``onset_distance`` of the rest position
-      (the mean of the window's oldest third, which averages out tremor), followed by all later
-      poses. At rest that leaves one or two
+      (the mean of the window's oldest third, which averages out tremor) or, once later poses
+      lie outside that ball, the last pose before them within ``ONSET_REFINE`` of it, followed
+      by all later poses. At rest that leaves one or two
       points (too few to predict); once the hand leaves the rest position the movement starts
       where it left, not ``reset_time`` late. When the hand is coming to rest (the end of a
       movement) it restarts at the newest pose, so a hold gives no predictions either.
@@ -225,9 +229,15 @@ class Segmenter:
         j = len(window) - 1
         if self._leaving(window):
             rest = window[: max(1, len(window) // 3)].mean(axis=0)  # tremor averaged out
-            near_rest = np.sum((window - rest) ** 2, axis=1) <= self.config.onset_distance**2
-            if near_rest.any():
-                j = int(np.flatnonzero(near_rest)[-1])
+            dist2 = np.sum((window - rest) ** 2, axis=1)
+            near_rest = np.flatnonzero(dist2 <= self.config.onset_distance**2)
+            if len(near_rest):
+                j = int(near_rest[-1])
+            if j < len(window) - 1:  # the hand has left: look back to where it really started
+                inner = ONSET_REFINE * self.config.onset_distance
+                closer = np.flatnonzero(dist2[: j + 1] <= inner**2)
+                if len(closer):
+                    j = int(closer[-1])
         if self._hist_t[j] == self._origin_ns:
             return  # the movement already starts there: same content
         self._restart(self._hist_t[j], self._hist_x[j], "resets" if self._shown else None)
