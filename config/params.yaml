@@ -1,0 +1,38 @@
+# Parameters of the promp_predictor node (ros2 run promp_predictor node --ros-args
+# --params-file params.yaml). Every value here is the default. All can be changed at run time
+# with `ros2 param set /promp_predictor NAME VALUE`; out-of-range values are refused.
+# Floating-point parameters need a decimal point (1.0, not 1).
+promp_predictor:
+  ros__parameters:
+    # Model file (.npz, from `promp-predictor train`). Empty: the demo model shipped with the
+    # package. Changing it at run time loads the new model and swaps it in at the next pose; a
+    # file that fails to load is refused and the old model keeps running.
+    model_path: ""
+    # Classification method: default (joint class-and-speed posterior, ours), paper (the
+    # paper's: DTW rescaling and a rolling ProMP window) or euclidean (the last position goes to
+    # the nearest learned end point; a baseline).
+    method: "default"
+    # The one to tune: the minimum class probability for ~/label to name a class; below it the
+    # label is "None". Higher: later but fewer wrong decisions. In [0, 1]; takes effect at the
+    # next prediction.
+    threshold: 0.8
+    # --- segmentation: a change restarts the segmenter (the movement under way is dropped) ---
+    # A movement ends (and the next one starts at the rest position) once the wrist has stayed
+    # within reset_distance (m) for reset_time (s).
+    reset_time: 0.3
+    reset_distance: 0.05
+    # Poses within this distance (m) of the rest position (tremor averaged) still count as "not
+    # yet started": a movement begins at the last of them.
+    onset_distance: 0.005
+    # Samples (at the model's rate) a movement needs before the first prediction (>= 1).
+    min_points: 3
+    # A gap (s) between poses longer than this starts a new movement; shorter gaps (dropped
+    # frames) are interpolated.
+    max_gap: 0.5
+    # Speed (m/s) between consecutive poses above which a pose is rejected as a jump (marker
+    # swap or glitch).
+    max_speed: 10.0
+    # Header frame_id the poses must carry. Empty: the first frame seen, then only that one.
+    frame_id: ""
+    # A movement longer than this many samples (30 s at 100 Hz) is reset.
+    max_points: 3000

@@ -1,0 +1,583 @@
+"""The ROS 2 node ``promp_predictor``: goal and path of a reaching movement from wrist poses.
+
+Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that reliable publishers
+and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
+``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
+validates and appends the pose (``online.Segmenter``) and, while a movement is under way, hands
+the newest buffer to a worker thread through a latest-wins slot: it never waits for a
+classification, and nothing queues without bound. The worker runs ``online.Predictor`` and
+publishes, from the same snapshot and in this order:
+
+- ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
+- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
+- ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
+  ``layout.dim[0].label`` is the comma-joined class list;
+- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``.
+
+Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
+goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
+(transient local) and republished when the model changes. ``/diagnostics`` reports rates,
+latency and every counter once a second.
+
+Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` takes effect at the
+next prediction; a new ``model_path`` or ``method`` is loaded and swapped in atomically, for the
+next pose (setting ``model_path`` to its current value reloads the file; a model that fails to
+load is refused with the reason and the old one keeps running); a change of a segmentation
+parameter rebuilds the segmenter at once: the movement under way is dropped and the next onset
+starts a movement under the new settings (the counters carry on).
+
+Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
+install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
+(exit code 0); a missing or bad model at start-up is one error line and exit code 1.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped, Quaternion
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Header as HeaderMsg
+
+from . import online
+from .methods import METHODS, Method, make_method
+from .model import ModelError, MovementModel
+
+NODE_NAME = "promp_predictor"
+NS = 10**9
+LOG_THROTTLE_S = 2.0
+# Sensor-data QoS (best effort, volatile: reliable publishers and bag players connect too) but
+# with a queue of 1 s at 100 Hz instead of 5 samples: the segmenter wants every pose, and a short
+# stall of the executor thread (the GIL held by the worker) must not drop them.
+POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability)
+SEGMENTER_PARAMS = online.SEGMENTER_PARAMS
+
+
+@dataclass(frozen=True)
+class _Param:
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+
+
+_D = online.DEFAULT_PARAMS  # one set of defaults for the node, stream_bag and params.yaml
+PARAMS: dict[str, _Param] = {
+    "model_path": _Param(_D["model_path"],
+                         "model file (.npz); empty: the demo model shipped with the package"),
+    "method": _Param(_D["method"], "classification method: " + ", ".join(METHODS)),
+    "threshold": _Param(_D["threshold"],
+                        "minimum class probability to publish a label, else 'None'", 0.0, 1.0),
+    "reset_time": _Param(_D["reset_time"],
+                         "s of stillness (within reset_distance) that end a movement", 0.0, 60.0),
+    "reset_distance": _Param(_D["reset_distance"], "m: radius of stillness for reset_time",
+                             0.0, 10.0),
+    "onset_distance": _Param(_D["onset_distance"],
+                             "m around the rest position where a movement starts", 0.0, 10.0),
+    "min_points": _Param(_D["min_points"], "samples of a movement before the first prediction",
+                         1, 100000),
+    "max_gap": _Param(_D["max_gap"], "s: a longer gap between poses starts a new movement",
+                      0.0, 60.0),
+    "max_speed": _Param(_D["max_speed"], "m/s: a faster jump between poses is rejected",
+                        0.0, 1000.0),
+    "frame_id": _Param(_D["frame_id"], "accepted header frame_id; empty: the first frame seen"),
+    "max_points": _Param(_D["max_points"], "samples in one movement before it is reset",
+                         3, 10_000_000),
+}
+assert set(PARAMS) == set(_D), "node parameters out of step with online.DEFAULT_PARAMS"
+
+
+class StartupError(Exception):
+    """A problem at start-up, reported as one line and a non-zero exit."""
+
+
+@dataclass(frozen=True)
+class Active:
+    """The model in use: swapped as a whole, so a snapshot sees one consistent set."""
+
+    path: str
+    method_name: str
+    model: MovementModel
+    method: Method
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        return tuple(self.model.classes)
+
+
+def demo_model_ref():
+    """The demo model shipped in the package (an importlib.resources Traversable)."""
+    return resources.files("promp_predictor").joinpath("data", "demo_model.npz")
+
+
+def load_active(model_path: str, method_name: str) -> Active:
+    """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
+    if method_name not in METHODS:
+        raise ModelError(f"unknown method {method_name!r}; choose from {', '.join(METHODS)}")
+    if model_path:
+        path = str(Path(model_path).expanduser())
+        model = MovementModel.load(path)
+    else:
+        ref = demo_model_ref()
+        with resources.as_file(ref) as real:
+            path = str(real)
+            model = MovementModel.load(real)
+    return Active(path, method_name, model, warm_up(make_method(method_name, model)))
+
+
+def warm_up(method: Method) -> Method:
+    """One throw-away prediction, so that lazy work (the compiled filter loop's cache, imports)
+    is done before the first pose rather than stalling the first prediction. Raises ModelError."""
+    try:
+        stream = method.new_stream()
+        stream.extend(np.zeros((5, 3)))
+        stream.predict()
+    except Exception as exc:
+        raise ModelError(f"the {method.name} method cannot predict with this model: "
+                         f"{type(exc).__name__}: {exc}") from None
+    return method
+
+
+def _descriptor(name: str, spec: _Param) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=name, description=spec.description)
+    if spec.low is not None and isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                     to_value=float(spec.high), step=0.0)]
+    elif spec.low is not None and isinstance(spec.default, int):
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                        step=1)]
+    if name == "method":
+        d.additional_constraints = "one of: " + ", ".join(METHODS)
+    return d
+
+
+def check_values(values: dict) -> str | None:
+    """Why these parameter values are unusable, or None when they are fine."""
+    for name, spec in PARAMS.items():
+        value = values[name]
+        if isinstance(spec.default, float):
+            if not isinstance(value, float) or not math.isfinite(value):
+                return f"{name} must be a finite number, got {value!r}"
+        if spec.low is not None and not spec.low <= value <= spec.high:
+            return f"{name} must be in [{spec.low}, {spec.high}], got {value!r}"
+    for name in ("reset_time", "reset_distance", "max_gap", "max_speed"):
+        if values[name] <= 0.0:
+            return f"{name} must be > 0, got {values[name]!r}"
+    if values["max_points"] < values["min_points"]:
+        return (f"max_points ({values['max_points']}) must be >= min_points "
+                f"({values['min_points']})")
+    if values["method"] not in METHODS:
+        return f"method must be one of {', '.join(METHODS)}, got {values['method']!r}"
+    return None
+
+
+def _header(stamp_ns: int, frame_id: str) -> HeaderMsg:
+    header = HeaderMsg(frame_id=frame_id)
+    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), NS)
+    return header
+
+
+class PredictorNode(Node):
+    """Subscription, worker thread, publishers, parameters and diagnostics."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._lock = threading.Lock()  # worker-side statistics and the receipt table
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._slot: online.LatestSlot | None = None
+
+    # ----- start-up -----
+    def start(self) -> None:
+        """Declare parameters, load the model, create the interfaces, start the worker.
+
+        Raises StartupError with one clear line.
+        """
+        values = {}
+        for name, spec in PARAMS.items():
+            try:
+                values[name] = self.declare_parameter(name, spec.default,
+                                                      _descriptor(name, spec)).value
+            except ParameterException as exc:  # out of range or wrong type in an override
+                raise StartupError(f"parameter {name}: {exc}") from None
+        reason = check_values(values)
+        if reason:
+            raise StartupError(f"invalid parameters: {reason}")
+        unknown = sorted(set(getattr(self, "_parameter_overrides", {})) - set(PARAMS)
+                         - {"use_sim_time", "start_type_description_service"})
+        if unknown:  # a typo in a parameter file would otherwise go unnoticed
+            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}; "
+                                      f"known: {', '.join(PARAMS)}")
+        try:
+            active = load_active(values["model_path"], values["method"])
+            config = online.segmenter_config(values, active.model.rate_hz)
+        except (ModelError, ValueError, OSError) as exc:
+            raise StartupError(f"cannot load the model: {exc}") from None
+        self._values = values
+        self._active = active
+        self._threshold = float(values["threshold"])
+        self._segmenter = online.Segmenter(config)
+        self._id_base = 0  # movement ids stay unique across segmenter rebuilds
+        self._counts_base: dict[str, int] = {}
+        self._predictor = online.Predictor()
+        self._slot = online.LatestSlot()
+        self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
+        self._received = 0
+        self._callback_errors = 0
+        self._predictions = 0
+        self._prediction_errors = 0
+        self._publish_errors = 0
+        self._window_received = 0
+        self._window_predictions = 0
+        self._window_latency: deque[float] = deque(maxlen=10_000)
+        self._last_frame = ""
+        self._diag_time = time.monotonic()
+        self._diag_errors = 0
+        self._diag_rejected = 0
+
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._pub_goal = self.create_publisher(PointStamped, "~/goal", reliable)
+        self._pub_path = self.create_publisher(PathMsg, "~/predicted_path", reliable)
+        self._pub_proba = self.create_publisher(Float64MultiArray, "~/probabilities", reliable)
+        self._pub_label = self.create_publisher(String, "~/label", reliable)
+        self._pub_classes = self.create_publisher(String, "~/classes", latched)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self._log_model("using")
+        self._publish_classes()
+
+        self._prepared: Active | None = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._sub = self.create_subscription(PoseStamped, "~/pose", self._on_pose, POSE_QOS)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._work, name="promp_predictor_worker",
+                                        daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"listening on {self._sub.topic_name}; threshold {self._threshold}")
+
+    def _log_model(self, verb: str) -> None:
+        a = self._active
+        demo = " (the demo model shipped with the package)" if not self._values[
+            "model_path"] else ""
+        self.get_logger().info(
+            f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
+            f"{', '.join(a.classes)}")
+
+    def _publish_classes(self) -> None:
+        self._pub_classes.publish(String(data=json.dumps(list(self._active.classes))))
+
+    # ----- input (executor thread) -----
+    def _on_pose(self, msg: PoseStamped) -> None:
+        now = time.monotonic()
+        self._received += 1
+        self._window_received += 1
+        try:
+            stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+            frame_id = msg.header.frame_id
+            p = msg.pose.position
+            seg = self._segmenter
+            reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
+            if reason is not None:
+                self.get_logger().warning(
+                    f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, "
+                    f"position ({p.x}, {p.y}, {p.z}); rejections so far: "
+                    f"{self._rejection_summary()}", throttle_duration_sec=LOG_THROTTLE_S)
+                return
+            self._last_frame = frame_id
+            if not seg.ready:
+                return
+            active = self._active
+            snap = online.Snapshot(movement_id=self._id_base + seg.movement_id,
+                                   points=seg.points(), stamp_ns=seg.last_stamp_ns,
+                                   method=active.method, threshold=self._threshold)
+            with self._lock:
+                self._receipts[seg.last_stamp_ns] = (now, frame_id)
+                while len(self._receipts) > 1024:
+                    del self._receipts[next(iter(self._receipts))]
+            self._slot.put(snap)
+        except Exception as exc:  # bad input must never stop the node
+            self._callback_errors += 1
+            self.get_logger().error(f"pose callback failed ({self._callback_errors} so far): "
+                                    f"{type(exc).__name__}: {exc}",
+                                    throttle_duration_sec=LOG_THROTTLE_S)
+
+    def counts(self) -> dict[str, int]:
+        """Segmenter counters since start, across segmenter rebuilds."""
+        now = dict(self._segmenter.counts)
+        return {k: self._counts_base.get(k, 0) + now.get(k, 0)
+                for k in dict.fromkeys([*self._counts_base, *now])}
+
+    def _rejection_summary(self) -> str:
+        counts = self.counts()
+        return ", ".join(f"{k}={counts.get(k, 0)}" for k in online.REJECTIONS
+                         if counts.get(k, 0)) or "none"
+
+    # ----- worker thread -----
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            snap = self._slot.take(timeout=0.5)
+            if snap is None:
+                continue
+            try:
+                prediction = self._predictor.predict(snap)
+            except Exception as exc:
+                with self._lock:
+                    self._prediction_errors += 1
+                self.get_logger().error(f"prediction failed: {type(exc).__name__}: {exc}",
+                                        throttle_duration_sec=LOG_THROTTLE_S)
+                continue
+            with self._lock:
+                received, frame_id = self._receipts.pop(snap.stamp_ns, (None, self._last_frame))
+            try:
+                self._publish_prediction(snap, prediction, frame_id)
+            except Exception as exc:  # e.g. the context shut down under us
+                if self._stop.is_set() or not self.context.ok():
+                    return
+                with self._lock:
+                    self._publish_errors += 1
+                self.get_logger().error(f"publishing failed: {type(exc).__name__}: {exc}",
+                                        throttle_duration_sec=LOG_THROTTLE_S)
+                continue
+            done = time.monotonic()
+            with self._lock:
+                self._predictions += 1
+                self._window_predictions += 1
+                if received is not None:
+                    self._window_latency.append((done - received) * 1e3)
+
+    def _publish_prediction(self, snap: online.Snapshot, prediction, frame_id: str) -> None:
+        header = _header(snap.stamp_ns, frame_id)
+        goal = [float(v) for v in prediction.goal]
+        self._pub_goal.publish(PointStamped(header=header,
+                                            point=Point(x=goal[0], y=goal[1], z=goal[2])))
+        path = PathMsg(header=header)
+        identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        path.poses = [
+            PoseStamped(header=header, pose=Pose(
+                position=Point(x=float(x), y=float(y), z=float(z)), orientation=identity))
+            for x, y, z in prediction.path
+        ]
+        self._pub_path.publish(path)
+        classes = snap.method.model_.classes
+        proba = Float64MultiArray(data=[float(v) for v in prediction.proba])
+        proba.layout.dim = [MultiArrayDimension(label=",".join(classes), size=len(classes),
+                                                stride=len(classes))]
+        self._pub_proba.publish(proba)
+        label = prediction.label
+        self._pub_label.publish(String(data="None" if label is None else str(label)))
+
+    # ----- parameters (executor thread) -----
+    def _proposed(self, params: list[Parameter]) -> dict:
+        values = dict(self._values)
+        for p in params:
+            values[p.name] = p.value
+        return values
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate; load a new model here so that a bad one is refused. Nothing is applied."""
+        self._prepared = None
+        params = [p for p in params if p.name in PARAMS]  # e.g. use_sim_time: not ours
+        if not params:
+            return SetParametersResult(successful=True)
+        values = self._proposed(params)
+        reason = check_values(values)
+        if reason:
+            self.get_logger().warning(f"parameter change refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
+        names = {p.name for p in params}
+        # setting model_path, even to the same value, (re)loads the file (e.g. after retraining)
+        if "model_path" in names or values["method"] != self._values["method"]:
+            try:
+                if "model_path" not in names:
+                    model = self._active.model  # only the method changes
+                    active = Active(self._active.path, values["method"], model,
+                                    warm_up(make_method(values["method"], model)))
+                else:
+                    active = load_active(values["model_path"], values["method"])
+            except (ModelError, ValueError, OSError) as exc:
+                reason = f"model not changed: {exc}"
+                self.get_logger().error(f"parameter change refused: {reason}")
+                return SetParametersResult(successful=False, reason=reason)
+            self._prepared = active
+        else:
+            active = self._active
+        try:
+            online.segmenter_config(values, active.model.rate_hz)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=f"segmenter: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted values: threshold, model swap, segmenter rebuild."""
+        params = [p for p in params if p.name in PARAMS]
+        if not params:
+            return
+        old = self._values
+        self._values = values = self._proposed(params)
+        self._threshold = float(values["threshold"])
+        if self._prepared is not None:
+            rate_changed = self._prepared.model.rate_hz != self._active.model.rate_hz
+            self._active, self._prepared = self._prepared, None  # next snapshot uses it
+            self._log_model("switched to")
+            self._publish_classes()
+        else:
+            rate_changed = False
+        if rate_changed or any(values[n] != old[n] for n in SEGMENTER_PARAMS):
+            self._rebuild_segmenter()
+        if values["threshold"] != old["threshold"]:
+            self.get_logger().info(f"threshold {self._threshold}")
+
+    def _rebuild_segmenter(self) -> None:
+        old = self._segmenter
+        self._counts_base = self.counts()
+        self._id_base += old.movement_id + 1
+        self._segmenter = online.Segmenter(online.segmenter_config(self._values,
+                                                            self._active.model.rate_hz))
+        settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
+        self.get_logger().info(f"segmentation parameters changed, segmenter restarted: {settings}")
+
+    # ----- diagnostics (executor thread) -----
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            n_pred, self._window_predictions = self._window_predictions, 0
+            lat = list(self._window_latency)
+            self._window_latency.clear()
+            totals = {"predictions": self._predictions,
+                      "prediction_errors": self._prediction_errors,
+                      "publish_errors": self._publish_errors}
+        n_in, self._window_received = self._window_received, 0
+        now = time.monotonic()
+        elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
+        counts = self.counts()
+        status = DiagnosticStatus(name=f"{NODE_NAME}: prediction", hardware_id=NODE_NAME)
+        errors = sum(totals[k] for k in ("prediction_errors", "publish_errors"))
+        errors += self._callback_errors
+        new_errors, self._diag_errors = errors - self._diag_errors, errors
+        rejected = sum(counts.get(k, 0) for k in online.REJECTIONS)
+        new_rejected, self._diag_rejected = rejected - self._diag_rejected, rejected
+        if new_errors:
+            status.level = DiagnosticStatus.WARN
+            status.message = f"{new_errors} error(s) in the last {elapsed:.1f} s (see counts)"
+        elif new_rejected:
+            status.level = DiagnosticStatus.WARN
+            status.message = f"{new_rejected} pose(s) rejected in the last {elapsed:.1f} s"
+        elif n_in == 0:
+            status.level, status.message = DiagnosticStatus.OK, "waiting for poses"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, "receiving poses"
+        a = self._active
+        values = {
+            "input_rate_hz": n_in / elapsed,
+            "prediction_rate_hz": n_pred / elapsed,
+            "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
+            "latency_max_ms": max(lat) if lat else 0.0,
+            "received": self._received,
+            **{k: counts.get(k, 0) for k in online.REJECTIONS},
+            **{k: v for k, v in counts.items() if k not in online.REJECTIONS},
+            "slot_overwrites": self._slot.overwritten,
+            "callback_errors": self._callback_errors,
+            **totals,
+            "movement_id": self._id_base + self._segmenter.movement_id,
+            "model_path": a.path,
+            "method": a.method_name,
+            "classes": ",".join(a.classes),
+            "threshold": self._threshold,
+        }
+        status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
+                         for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._pub_diag.publish(array)
+
+    # ----- shutdown -----
+    def stop(self) -> None:
+        """Close the slot and join the worker (idempotent)."""
+        self._stop.set()
+        if self._slot is not None:
+            self._slot.close()
+        if self._worker is not None:
+            try:
+                self._worker.join(timeout=10.0)
+            except RuntimeError:
+                # SIGINT hit Thread.start(): if the thread runs at all, it finds the slot closed
+                # and returns at once (and it is a daemon)
+                pass
+            self._worker = None
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
+    code = 0
+    node: PredictorNode | None = None
+    try:
+        rclpy.init(args=args)
+        try:
+            node = PredictorNode()
+            node.start()
+            rclpy.spin(node)
+        except StartupError as exc:
+            (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
+            code = 1
+        except Exception:
+            if rclpy.ok():
+                raise
+            # SIGINT/SIGTERM during start-up: rclpy shut the context down under us
+        finally:
+            _finish(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        _finish(node)
+    return code
+
+
+def _finish(node: PredictorNode | None) -> None:
+    """Close the slot, join the worker, destroy the node, shut down. rclpy turns SIGINT into a
+    context shutdown and Python into a KeyboardInterrupt, in either order: one that arrives late
+    must not cut this short (each step is idempotent, so it is simply repeated)."""
+    steps = [node.stop, node.destroy_node] if node is not None else []
+    for step in [*steps, rclpy.try_shutdown]:
+        for _ in range(3):
+            try:
+                step()
+                break
+            except KeyboardInterrupt:
+                continue
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""The package as colcon builds it (the ``node`` executable in lib/promp_predictor) and as pip
+builds it (a wheel without ``node``, which would shadow Node.js on PATH).
+
+DDS stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a domain of its own).
+"""
+
+from __future__ import annotations
+
+import configparser
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+
+from promp_predictor import synth
+from promp_predictor.model import MovementModel
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+COLCON = BIN / "colcon"
+PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
+COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__",
+                                     "*.egg-info", ".pytest_cache", ".hypothesis", ".ruff_cache",
+                                     "out")
+
+
+def domain_id() -> int:
+    """40-99, away from the ids test_node.py takes first in the same run."""
+    return 40 + (os.getpid() + 50) % 60
+
+
+def run(cmd: list, timeout: float, **kwargs) -> subprocess.CompletedProcess:
+    result = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
+                            timeout=timeout, **kwargs)
+    assert result.returncode == 0, (f"{cmd} failed ({result.returncode}):\n{result.stdout[-3000:]}"
+                                    f"\n{result.stderr[-3000:]}")
+    return result
+
+
+def ros_env(domain: int, **extra: str) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
+               ROS_STATIC_PEERS="", PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", **extra)
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+def wait_for_classes(domain: int, proc: subprocess.Popen, log: Path,
+                     timeout: float = 60.0) -> list[str]:
+    """The node's latched ~/classes, received in a context of this test's own."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node(f"colcon_test_{os.getpid()}", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        got: list[list[str]] = []
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(String, "/promp_predictor/classes",
+                                 lambda m: got.append(json.loads(m.data)), latched)
+        deadline = time.monotonic() + timeout
+        while not got:
+            assert proc.poll() is None, f"node exited ({proc.returncode}):\n{log.read_text()}"
+            assert time.monotonic() < deadline, f"no ~/classes:\n{log.read_text()}"
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        return got[-1]
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def start_and_stop(cmd: list, env: dict, cwd: Path, log: Path, domain: int) -> tuple[list, str]:
+    with log.open("wb") as out:
+        proc = subprocess.Popen([str(c) for c in cmd], env=env, cwd=cwd,
+                                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        classes = wait_for_classes(domain, proc, log)
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    text = log.read_text()
+    assert code == 0, f"exit code {code} after SIGINT:\n{text}"
+    assert "Traceback" not in text
+    return classes, text
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
+def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
+    build, install = tmp_path / "B", tmp_path / "I"
+    env = ros_env(domain_id())
+    env.pop("PYTHONPATH", None)
+    run([COLCON, "--log-base", tmp_path / "log", "build", "--base-paths", REPO,
+         "--build-base", build, "--install-base", install], timeout=600, cwd=tmp_path, env=env)
+    prefix = install / "promp_predictor"
+    node = prefix / "lib" / "promp_predictor" / "node"
+    assert node.is_file() and os.access(node, os.X_OK)
+    params = prefix / "share" / "promp_predictor" / "config" / "params.yaml"
+    assert params.is_file()
+    assert not (prefix / "bin" / "node").exists()  # never on PATH
+
+    model = tmp_path / "model.npz"
+    MovementModel.from_movements(
+        synth.table_set(0, dict.fromkeys(synth.TABLE_LABELS, 30))).save(model)
+    site = prefix / "lib" / PY / "site-packages"
+    run_env = {**env, "PYTHONPATH": str(site), "AMENT_PREFIX_PATH": str(prefix)}
+    classes, log = start_and_stop(
+        [node, "--ros-args", "--params-file", params, "-p", f"model_path:={model}"],
+        run_env, tmp_path, tmp_path / "node.log", domain_id())
+    assert classes == ["BC", "Box", "LB", "LT"]
+    assert f"using model {model}" in log
+
+    installed_demo = site / "promp_predictor" / "data" / "demo_model.npz"
+    if installed_demo.exists():  # the default model is found inside the install
+        _, log = start_and_stop([node], run_env, tmp_path, tmp_path / "demo.log", domain_id())
+        assert str(installed_demo) in log
+
+
+def test_wheel_has_no_node_script(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, ignore=COPY_IGNORE)  # pip builds in the tree: keep it clean
+    wheels = tmp_path / "wheels"
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+         "--disable-pip-version-check", "-w", wheels, src], timeout=600,
+        cwd=tempfile.gettempdir())
+    (wheel,) = wheels.glob("promp_predictor-*.whl")
+    with zipfile.ZipFile(wheel) as zf:
+        names = zf.namelist()
+        (entry,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
+        parser = configparser.ConfigParser()
+        parser.read_string(zf.read(entry).decode())
+    scripts = dict(parser["console_scripts"])
+    assert "node" not in scripts, scripts
+    assert scripts.get("promp-predictor") == "promp_predictor.cli:main"
+    assert not [n for n in names if "/scripts/" in n and n.endswith("/node")]
+    assert "promp_predictor/node.py" in names  # the module is there, only the script is not

@@ -1,0 +1,487 @@
+"""Tests of the ROS 2 node (``promp_predictor.node``) and the replay tool over DDS.
+
+Each test runs the node as a subprocess (``python -m promp_predictor.node``, as its console
+script would) and talks to it from an rclpy context of its own. DDS stays on this machine: every
+process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own (40-99,
+derived from the pid and a per-run counter, so parallel runs do not collide). Timeouts are
+generous and nothing asserts on timing, for a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray, String
+
+from promp_predictor import bagfile, synth
+from promp_predictor.model import MovementModel
+from promp_predictor.online import REJECTIONS
+from promp_predictor.replay import ReplayError, replay_bag
+
+REPO = Path(__file__).resolve().parents[1]
+NS = 10**9
+STAMP0_NS = 1_700_000_000 * NS
+STEP_NS = 10_000_000  # 100 Hz
+NODE = "/promp_predictor"
+TABLE = ["BC", "Box", "LB", "LT"]
+FIVE = ["traj1", "traj2", "traj3", "traj4", "traj5"]
+_domains = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A DDS domain in 40-99 for one test: distinct within a run, offset by the pid across runs."""
+    return 40 + (os.getpid() + next(_domains)) % 60
+
+
+@pytest.fixture
+def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
+    d = next_domain_id()
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_STATIC_PEERS", "")
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    return d
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("models")
+    paths = {"table": root / "table.npz", "five": root / "five.npz",
+             "broken": root / "broken.npz"}
+    MovementModel.from_movements(
+        synth.table_set(0, dict.fromkeys(synth.TABLE_LABELS, 30))).save(paths["table"])
+    MovementModel.from_movements(synth.five_set(0, 10)).save(paths["five"])
+    paths["broken"].write_bytes(paths["table"].read_bytes()[:500])  # truncated
+    return paths
+
+
+def node_env(domain: int) -> dict:
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
+               ROS_STATIC_PEERS="", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
+    return env
+
+
+class NodeProcess:
+    """The node as a subprocess, its stderr in a temporary file."""
+
+    def __init__(self, domain: int, *ros_args: str, cmd: list[str] | None = None,
+                 env: dict | None = None) -> None:
+        self.err = tempfile.TemporaryFile()
+        base = cmd or [sys.executable, "-m", "promp_predictor.node"]
+        self.cmd = [*base, "--ros-args", *ros_args] if ros_args else base
+        self.proc = subprocess.Popen(self.cmd, env=env or node_env(domain),
+                                     cwd=tempfile.gettempdir(), stdin=subprocess.DEVNULL,
+                                     stdout=self.err, stderr=subprocess.STDOUT)
+
+    def stderr(self) -> str:
+        self.err.flush()
+        self.err.seek(0)
+        return self.err.read().decode(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+                raise AssertionError(f"node did not stop on {sig!r}:\n{self.stderr()}") from None
+        return self.proc.returncode
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+        self.err.close()
+
+
+@pytest.fixture
+def start_node(domain_id: int):
+    started: list[NodeProcess] = []
+
+    def start(*ros_args: str, **kwargs) -> NodeProcess:
+        node = NodeProcess(domain_id, *ros_args, **kwargs)
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        node.close()
+
+
+class Client:
+    """The test side: a node in its own context listening to every output of the node."""
+
+    def __init__(self, domain: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"test_client_{os.getpid()}", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.goals: list[int] = []
+        self.probas: list[tuple[list[float], str]] = []
+        self.labels: list[str] = []
+        self.paths: list[int] = []
+        self.classes: list[list[str]] = []
+        self.diagnostics: list[dict[str, str]] = []
+        n = self.node
+        n.create_subscription(PointStamped, f"{NODE}/goal", lambda m: self.goals.append(
+            m.header.stamp.sec * NS + m.header.stamp.nanosec), reliable)
+        n.create_subscription(Float64MultiArray, f"{NODE}/probabilities", lambda m: self.probas
+                              .append((list(m.data), m.layout.dim[0].label)), reliable)
+        self.label_sub = n.create_subscription(String, f"{NODE}/label",
+                                               lambda m: self.labels.append(m.data), reliable)
+        from nav_msgs.msg import Path as PathMsg
+
+        n.create_subscription(PathMsg, f"{NODE}/predicted_path",
+                              lambda m: self.paths.append(len(m.poses)), reliable)
+        self.classes_sub = self.subscribe_classes(self.classes)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
+        self.pose_pub = n.create_publisher(
+            PoseStamped, f"{NODE}/pose", QoSProfile(depth=1000,
+                                                    reliability=ReliabilityPolicy.RELIABLE))
+        self.params = AsyncParameterClient(n, "promp_predictor")
+        self.stamp_ns = STAMP0_NS
+        self.sent = 0
+
+    def subscribe_classes(self, into: list):
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        return self.node.create_subscription(String, f"{NODE}/classes",
+                                             lambda m: into.append(json.loads(m.data)), latched)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith("promp_predictor:"):
+                self.diagnostics.append({kv.key: kv.value for kv in status.values})
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str,
+                   node: NodeProcess | None = None) -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if node is not None and not node.alive():
+                raise AssertionError(f"node exited ({node.proc.returncode}) while waiting for "
+                                     f"{what}:\n{node.stderr()}")
+            if time.monotonic() > deadline:
+                log = node.stderr() if node is not None else ""
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}\n{log}")
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_ready(self, node: NodeProcess, timeout: float = 60.0) -> None:
+        self.spin_until(lambda: bool(self.classes) and self.pose_pub.get_subscription_count() > 0
+                        and self.label_sub.get_publisher_count() > 0, timeout,
+                        "the node's classes and topics", node)
+        assert self.params.wait_for_services(timeout_sec=timeout), "no parameter services"
+
+    # ----- input -----
+    def pose(self, stamp_ns: int, xyz, frame_id: str = "world") -> PoseStamped:
+        msg = PoseStamped()
+        msg.header.frame_id = frame_id
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in xyz)
+        msg.pose.orientation.w = 1.0
+        return msg
+
+    def send(self, msgs: list[PoseStamped], period_s: float = 0.005) -> None:
+        """Publish at a steady pace from a thread while this one spins."""
+        def run() -> None:
+            start = time.monotonic()
+            for i, msg in enumerate(msgs):
+                delay = start + i * period_s - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                self.pose_pub.publish(msg)
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        while thread.is_alive():
+            self.executor.spin_once(timeout_sec=0.02)
+        self.sent += len(msgs)
+
+    def feed(self, xyz: np.ndarray, frame_id: str = "world") -> None:
+        """Good poses every 10 ms of stamp, continuing the stamps sent so far."""
+        msgs = []
+        for p in xyz:
+            self.stamp_ns += STEP_NS
+            msgs.append(self.pose(self.stamp_ns, p, frame_id))
+        self.send(msgs)
+
+    def set_params(self, **values):
+        future = self.params.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        self.spin_until(future.done, 60.0, f"set_parameters {values}")
+        return future.result().results
+
+    def get_param(self, name: str):
+        future = self.params.get_parameters([name])
+        self.spin_until(future.done, 60.0, f"get_parameters {name}")
+        return Parameter.from_parameter_msg(
+            _named(name, future.result().values[0])).value
+
+    def settle(self, node: NodeProcess, timeout: float = 30.0) -> dict[str, str]:
+        """Wait until the node's diagnostics account for every pose sent; its last counts."""
+        def done() -> bool:
+            return bool(self.diagnostics) and int(self.diagnostics[-1]["received"]) >= self.sent
+
+        self.spin_until(done, timeout, f"diagnostics counting {self.sent} poses", node)
+        n = len(self.diagnostics)
+        self.spin_until(lambda: len(self.diagnostics) > n, 10.0, "one more diagnostics", node)
+        return self.diagnostics[-1]
+
+
+def _named(name: str, value_msg):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+
+    return ParameterMsg(name=name, value=value_msg)
+
+
+@pytest.fixture
+def client(domain_id: int):
+    c = Client(domain_id)
+    yield c
+    c.close()
+
+
+def movement(seed: int, label: str) -> np.ndarray:
+    """Rest, a table movement to ``label``, hold, the way back, rest: (n, 3) at 100 Hz. The
+    pieces meet within millimetres, far below a jump (max_speed 10 m/s: 0.1 m per sample)."""
+    rng = np.random.default_rng(seed)
+    out = synth.table_movement(rng, label, "anna").xyz
+    back = synth.table_movement(rng, label, "anna").xyz[::-1]
+    return np.concatenate([np.repeat(out[:1], 60, axis=0), out, np.repeat(out[-1:], 60, axis=0),
+                           back, np.repeat(back[-1:], 60, axis=0)])
+
+
+# ----- bag replay -----
+def test_bag_replay_through_the_node(tmp_path: Path, models: dict[str, Path],
+                                     domain_id: int) -> None:
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=3, movements_per_class=2)
+    report = replay_bag(bag, model_path=models["table"], rate=2.0, domain_id=domain_id)
+    r = report["replay"]
+    assert r["node_returncode"] == 0, r["node_stderr_tail"]
+    assert report["movements"] == 8
+    assert r["movements_without_predictions"] == 0
+    assert report["predictions"] > 0 and r["labels_received"] >= report["predictions"]
+    assert report["last_correct"]["all"] >= 0.75, report
+    assert report["latency_ms"]["p50"] is not None and report["latency_ms"]["p50"] > 0
+    assert report["classes"][:4] == TABLE
+    counts = report["counts"]
+    assert counts["method"] == "default" and int(counts["accepted"]) > 0
+    assert all(int(counts[k]) == 0 for k in REJECTIONS)
+    assert r["unanswered_poses"] + r["answered_poses"] == r["poses_published"]
+
+
+def test_replay_reports_a_node_that_does_not_start(tmp_path: Path, models: dict[str, Path],
+                                                   domain_id: int) -> None:
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=4, movements_per_class=1)
+    with pytest.raises(ReplayError, match="cannot load the model") as info:
+        replay_bag(bag, model_path=models["broken"], domain_id=domain_id)
+    assert "broken.npz" in str(info.value)
+
+
+# ----- bad input -----
+def test_bad_input_is_rejected_counted_and_survived(client: Client, start_node,
+                                                    models: dict[str, Path]) -> None:
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
+    client.wait_ready(node)
+    start = movement(1, "Box")[:1]
+    client.feed(np.repeat(start, 50, axis=0))  # rest: frame "world" and a last stamp
+    last = client.stamp_ns
+    nxt = last + STEP_NS
+    p = start[0]
+    bad = [
+        ("nonfinite", client.pose(nxt, (math.nan, p[1], p[2]))),
+        ("nonfinite", client.pose(nxt, (p[0], math.inf, p[2]))),
+        ("stamp_zero", client.pose(0, p)),
+        ("stamp_duplicate", client.pose(last, p)),
+        ("stamp_backwards", client.pose(last - 5_000_000, p)),
+        ("frame_id", client.pose(nxt, p, "other_frame")),
+        ("jump", client.pose(nxt, p + np.array([0.5, 0.0, 0.0]))),
+    ]
+    client.send([msg for _, msg in bad], period_s=0.02)
+    labels_before = len(client.labels)
+    client.feed(movement(2, "Box"))
+    counts = client.settle(node)
+    assert node.alive()
+    assert len(client.labels) > labels_before, "no predictions after the bad input"
+    expected = {k: sum(1 for kind, _ in bad if kind == k) for k in REJECTIONS}
+    got = {k: int(counts[k]) for k in REJECTIONS}
+    if int(counts["received"]) == client.sent:  # nothing lost in DDS: exact counts
+        assert got == expected, counts
+        assert int(counts["accepted"]) == client.sent - len(bad)
+    else:  # pragma: no cover - a best-effort sample lost under load
+        assert all(got[k] >= 1 for k in REJECTIONS), counts
+    for key in ("input_rate_hz", "prediction_rate_hz", "latency_mean_ms", "latency_max_ms",
+                "slot_overwrites", "resets", "gaps_filled", "gap_resets", "overlong_resets",
+                "model_path", "method"):
+        assert key in counts
+    assert counts["model_path"] == str(models["table"]) and counts["method"] == "default"
+    log = node.stderr()
+    assert "rejected pose" in log and "Traceback" not in log
+    assert node.stop() == 0, node.stderr()
+
+
+# ----- parameters -----
+def _pairs(client: Client, since: int) -> list[tuple[list[float], str]]:
+    assert len(client.probas) == len(client.labels), "probabilities and labels out of step"
+    return [(p, lab) for (p, _), lab in zip(client.probas[since:], client.labels[since:])]
+
+
+def test_threshold_and_range_checks(client: Client, start_node,
+                                    models: dict[str, Path]) -> None:
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
+    client.wait_ready(node)
+    client.feed(movement(3, "LT"))
+    client.settle(node)
+    first = _pairs(client, 0)
+    assert first and all(lab in TABLE for _, lab in first)  # threshold 0: always a class
+
+    (result,) = client.set_params(threshold=1.0)
+    assert result.successful, result.reason
+    assert client.get_param("threshold") == 1.0
+    n = len(client.labels)
+    client.feed(movement(4, "LT"))
+    client.settle(node)
+    second = _pairs(client, n)
+    assert second and any(lab == "None" for _, lab in second)
+    for proba, lab in second:  # the default method: a label iff the class reaches threshold
+        assert (lab == "None") == (max(proba) < 1.0)
+
+    for name, value, words in (("threshold", 1.5, "threshold"), ("reset_time", -1.0, "reset_time"),
+                               ("max_gap", 0.0, "max_gap"), ("min_points", 0, "min_points"),
+                               ("method", "bogus", "method"), ("threshold", math.nan, "threshold"),
+                               ("max_points", 2, "max_points"), ("threshold", 1, "type")):
+        (result,) = client.set_params(**{name: value})
+        assert not result.successful, (name, value)
+        assert words in result.reason.lower(), result.reason
+    assert client.get_param("threshold") == 1.0
+    assert client.get_param("reset_time") == 0.3
+
+    results = client.set_params(reset_time=0.4, min_points=5)  # rebuilds the segmenter
+    assert all(r.successful for r in results), [r.reason for r in results]
+    n = len(client.labels)
+    client.feed(movement(5, "LB"))
+    counts = client.settle(node)
+    assert len(client.labels) > n
+    assert int(counts["accepted"]) == client.sent
+    assert node.alive()
+    assert node.stop() == 0, node.stderr()
+
+
+def test_model_swap_and_refused_model(client: Client, start_node,
+                                      models: dict[str, Path]) -> None:
+    node = start_node("-p", f"model_path:={models['table']}")
+    client.wait_ready(node)
+    assert client.classes[-1] == TABLE
+
+    for bad in (models["broken"], models["broken"].with_name("missing.npz")):
+        (result,) = client.set_params(model_path=str(bad))
+        assert not result.successful
+        assert str(bad) in result.reason and "model" in result.reason
+    assert client.get_param("model_path") == str(models["table"])
+    client.feed(movement(6, "BC"))
+    client.settle(node)
+    assert client.probas and all(len(p) == 4 and lab == ",".join(TABLE)
+                                 for p, lab in client.probas)
+    assert client.classes[-1] == TABLE
+
+    (result,) = client.set_params(model_path=str(models["five"]))
+    assert result.successful, result.reason
+    client.spin_until(lambda: client.classes[-1] == FIVE, 30.0, "the new classes", node)
+    late: list[list[str]] = []  # a late subscriber gets the latched, new class list
+    client.subscribe_classes(late)
+    client.spin_until(lambda: bool(late), 30.0, "latched classes for a late subscriber", node)
+    assert late[-1] == FIVE
+    n = len(client.probas)
+    five = synth.five_set(1, 1)[0].xyz
+    client.feed(np.concatenate([np.repeat(five[:1], 60, axis=0), five]))
+    client.settle(node)
+    new = client.probas[n:]
+    assert new and all(len(p) == 5 and lab == ",".join(FIVE) for p, lab in new)
+    assert all(lab in [*FIVE, "None"] for lab in client.labels[n:])
+
+    (result,) = client.set_params(method="euclidean")
+    assert result.successful, result.reason
+    assert client.get_param("method") == "euclidean"
+    assert node.stop(signal.SIGTERM) == 0, node.stderr()  # SIGTERM is a clean stop too
+
+
+# ----- start-up -----
+@pytest.mark.parametrize("case", ["missing", "broken", "out_of_range"])
+def test_bad_startup_exits_nonzero_with_one_line(case: str, start_node,
+                                                 models: dict[str, Path]) -> None:
+    args = {
+        "missing": ("-p", f"model_path:={models['table'].with_name('nope.npz')}"),
+        "broken": ("-p", f"model_path:={models['broken']}"),
+        "out_of_range": ("-p", f"model_path:={models['table']}", "-p", "threshold:=1.5"),
+    }[case]
+    node = start_node(*args)
+    code = node.proc.wait(60)
+    log = node.stderr()
+    assert code != 0
+    assert "Traceback" not in log
+    errors = [line for line in log.splitlines() if "FATAL" in line or "ERROR" in line]
+    assert len(errors) == 1, log
+    word = {"missing": "nope.npz", "broken": "broken.npz", "out_of_range": "threshold"}[case]
+    assert word in errors[0]
+
+
+@pytest.mark.skipif(not (REPO / "promp_predictor" / "data" / "demo_model.npz").exists(),
+                    reason="no demo model built")
+def test_default_is_the_demo_model(client: Client, start_node) -> None:
+    node = start_node()
+    client.wait_ready(node)
+    assert client.classes[-1] == TABLE
+    assert node.stop() == 0, node.stderr()
+    assert "demo model" in node.stderr()
+
+
+def test_defaults_agree_everywhere() -> None:
+    """The node's parameter defaults, config/params.yaml and the stream path's defaults."""
+    from promp_predictor import node
+    from promp_predictor.online import DEFAULT_PARAMS, load_params
+
+    assert {name: spec.default for name, spec in node.PARAMS.items()} == DEFAULT_PARAMS
+    assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
