@@ -17,6 +17,14 @@ class CommandError(Exception):
     """A failure to report as one line and exit code 1."""
 
 
+def _replay_error() -> type[Exception]:
+    """replay.ReplayError, without importing rclpy for the other commands."""
+    import sys as _sys
+
+    module = _sys.modules.get("promp_predictor.replay")
+    return module.ReplayError if module else CommandError
+
+
 def progress(message: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
 
@@ -162,8 +170,15 @@ def cmd_replay(args) -> None:
 def cmd_bench(args) -> None:
     from . import bench
 
-    results = bench.run(quick=args.quick, progress=progress)
-    print(bench.format_results(results))
+    if args.e2e:
+        from .bench_e2e import format_e2e, run_e2e
+
+        duration = 15.0 if args.quick else 60.0
+        results = run_e2e(duration, method=args.method or "default", progress=progress)
+        print(format_e2e(results))
+    else:
+        results = bench.run(quick=args.quick, progress=progress)
+        print(bench.format_results(results))
     if args.json:
         write_json(args.json, results)
         progress(f"wrote {args.json}")
@@ -252,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("bench", help="per-update classification latency benchmark")
     s.add_argument("--quick", action="store_true", help="a shorter run (under a minute)")
+    s.add_argument("--e2e", action="store_true",
+                   help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz")
+    s.add_argument("--method", help="method for --e2e (default: default)")
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 
@@ -274,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
-            ValueError) as exc:
+            ValueError, _replay_error()) as exc:
         print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

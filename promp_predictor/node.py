@@ -33,6 +33,7 @@ install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import sys
@@ -386,6 +387,14 @@ class PredictorNode(Node):
         goal = [float(v) for v in prediction.goal]
         self._pub_goal.publish(PointStamped(header=header,
                                             point=Point(x=goal[0], y=goal[1], z=goal[2])))
+        classes = snap.method.model_.classes
+        proba = Float64MultiArray(data=[float(v) for v in prediction.proba])
+        proba.layout.dim = [MultiArrayDimension(label=",".join(classes), size=len(classes),
+                                                stride=len(classes))]
+        self._pub_proba.publish(proba)
+        label = prediction.label
+        self._pub_label.publish(String(data="None" if label is None else str(label)))
+        # The path last: it is the largest message, and the label should not wait for it.
         path = PathMsg(header=header)
         identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
         path.poses = [
@@ -394,13 +403,6 @@ class PredictorNode(Node):
             for x, y, z in prediction.path
         ]
         self._pub_path.publish(path)
-        classes = snap.method.model_.classes
-        proba = Float64MultiArray(data=[float(v) for v in prediction.proba])
-        proba.layout.dim = [MultiArrayDimension(label=",".join(classes), size=len(classes),
-                                                stride=len(classes))]
-        self._pub_proba.publish(proba)
-        label = prediction.label
-        self._pub_label.publish(String(data="None" if label is None else str(label)))
 
     # ----- parameters (executor thread) -----
     def _proposed(self, params: list[Parameter]) -> dict:
@@ -550,6 +552,10 @@ def main(args: list[str] | None = None) -> int:
         try:
             node = PredictorNode()
             node.start()
+            # Everything allocated so far (modules, model, compiled code) lives as long as the
+            # node: keep it out of the garbage collector's full passes, which otherwise stall
+            # both threads for tens of milliseconds now and then.
+            gc.freeze()
             rclpy.spin(node)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import bisect
+import gc
 import json
 import math
 import os
@@ -110,6 +111,17 @@ def _value(text: str) -> int | float | str:
         except ValueError:
             pass
     return text
+
+
+def process_usage(pid: int) -> tuple[float, float]:
+    """CPU time (s, user + system) and resident memory (MB) of a process, from /proc."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        rss = int(fields[21]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, IndexError, ValueError):
+        return math.nan, math.nan
+    return cpu, rss
 
 
 def _pair(goals: list[tuple[int, float]], labels: list[tuple[str, float]]
@@ -234,6 +246,7 @@ def replay_bag(
                                   f"\n{_tail(err_file)}")
             executor.spin_once(timeout_sec=0.1)
 
+        gc.freeze()  # no full collection pauses in the measurement (see node.main)
         published: dict[int, float] = {}
         failure: list[BaseException] = []
         stamp0 = bag.poses[0].stamp_ns
@@ -252,6 +265,7 @@ def replay_bag(
                 failure.append(exc)
 
         publisher = threading.Thread(target=publish_all, name="replay_publisher", daemon=True)
+        usage_start, wall_start = process_usage(proc.pid), time.monotonic()
         publisher.start()
         while publisher.is_alive():
             executor.spin_once(timeout_sec=0.05)
@@ -260,6 +274,7 @@ def replay_bag(
                                   f"replay\n{_tail(err_file)}")
         if failure:
             raise ReplayError(f"publishing failed: {failure[0]!r}")
+        usage_end, wall_end = process_usage(proc.pid), time.monotonic()
         last_pose = time.monotonic()
         end = last_pose + settle_s
         while time.monotonic() < end:  # stragglers
@@ -318,6 +333,11 @@ def replay_bag(
             "movements_without_predictions": len(silent),
             "node_cmd": cmd,
             "node_returncode": returncode,
+            "node_cpu_percent": 100.0 * (usage_end[0] - usage_start[0])
+            / max(wall_end - wall_start, 1e-9),
+            "node_rss_mb_start": usage_start[1],
+            "node_rss_mb_end": usage_end[1],
+            "duration_s": wall_end - wall_start,
             "node_stderr_tail": stderr_tail[-2000:],
         },
     }

@@ -1,0 +1,77 @@
+"""End-to-end benchmark: the node fed over DDS on loopback for a minute, at 100 Hz and at 1000 Hz.
+
+A synthetic continuous wrist stream (rest, reach, hold, return) is written as a bag and replayed
+in real time through the node (``replay.replay_bag``). Reported: pose-published to
+label-received latency, predictions per second, poses whose snapshot the latest-wins slot
+replaced before the worker took it (never classified on their own), the node's CPU use and its
+resident memory at the start and the end of the stream.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from . import synth
+from .bagfile import write_bag
+from .demo import demo_model_path
+from .replay import replay_bag
+
+SEED = 11
+
+
+def stream_for(duration_s: float, rate_hz: float) -> synth.Stream:
+    """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops)."""
+    per_class = max(1, int(np.ceil(duration_s / 4.0 / len(synth.TABLE_LABELS))) + 1)
+    base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
+    t = np.arange(0.0, min(duration_s, base.t[-1]), 1.0 / rate_hz)
+    xyz = np.column_stack([np.interp(t, base.t, base.xyz[:, k]) for k in range(3)])
+    segments = [s for s in base.segments if s[1] <= t[-1]]
+    return synth.Stream(t=t, xyz=xyz, segments=segments, person=base.person)
+
+
+def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
+            method: str = "default",
+            progress: Callable[[str], None] | None = None) -> dict:
+    """One replay per input rate; the numbers of each."""
+    say = progress or (lambda _m: None)
+    out = {"duration_s": duration_s, "method": method, "runs": {}}
+    with tempfile.TemporaryDirectory(prefix="promp_e2e_") as tmp:
+        for rate_hz in rates_hz:
+            bag = Path(tmp) / f"stream_{int(rate_hz)}hz"
+            write_bag(bag, stream_for(duration_s, rate_hz))
+            say(f"end to end: {duration_s:g} s at {rate_hz:g} Hz through the node ({method})")
+            report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method)
+            replay, counts = report["replay"], report["counts"]
+            out["runs"][str(int(rate_hz))] = {
+                "poses": replay["poses_published"],
+                "latency_ms": report["latency_ms"],
+                "predictions_per_s": replay["labels_received"] / replay["duration_s"],
+                "never_classified": int(counts.get("slot_overwrites", -1)),
+                "node_cpu_percent": replay["node_cpu_percent"],
+                "node_rss_mb_start": replay["node_rss_mb_start"],
+                "node_rss_mb_end": replay["node_rss_mb_end"],
+                "last_correct": report["last_correct"]["all"],
+                "rejected": {k: counts.get(k, 0) for k in ("nonfinite", "stamp_duplicate",
+                                                           "stamp_backwards", "jump")},
+            }
+    return out
+
+
+def format_e2e(results: dict) -> str:
+    rows = [["input Hz", "poses", "p50 ms", "p99 ms", "max ms", "pred/s", "never classified",
+             "CPU %", "RSS start MB", "RSS end MB"]]
+    for rate, r in results["runs"].items():
+        lat = r["latency_ms"]
+        rows.append([rate, str(r["poses"]), f"{lat['p50']:.2f}", f"{lat['p99']:.2f}",
+                     f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
+                     str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
+                     f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return f"end to end over DDS, {results['method']}, {results['duration_s']:g} s\n" + \
+        "\n".join(lines)
