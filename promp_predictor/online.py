@@ -227,19 +227,23 @@ class Segmenter:
         if np.max(np.sum((window - p) ** 2, axis=1)) > self.config.reset_distance**2:
             return
         j = len(window) - 1
+        left = False
         if self._leaving(window):
             rest = window[: max(1, len(window) // 3)].mean(axis=0)  # tremor averaged out
             dist2 = np.sum((window - rest) ** 2, axis=1)
             near_rest = np.flatnonzero(dist2 <= self.config.onset_distance**2)
             if len(near_rest):
                 j = int(near_rest[-1])
-            if j < len(window) - 1:  # the hand has left: look back to where it really started
+            left = j < len(window) - 1
+            if left:  # the hand has left: look back to where it really started
                 inner = ONSET_REFINE * self.config.onset_distance
                 closer = np.flatnonzero(dist2[: j + 1] <= inner**2)
                 if len(closer):
                     j = int(closer[-1])
-        if self._hist_t[j] == self._origin_ns:
-            return  # the movement already starts there: same content
+        if self._hist_t[j] == self._origin_ns or (left and self._hist_t[j] > self._origin_ns):
+            # The movement already starts there, or earlier: an onset estimate that jitters
+            # later by a sample or two must not restart (and re-feed) a movement under way.
+            return
         self._restart(self._hist_t[j], self._hist_x[j], "resets" if self._shown else None)
         for i in range(j + 1, len(self._hist_t)):
             self._extend(self._hist_t[i - 1], self._hist_x[i - 1], self._hist_t[i],
