@@ -140,7 +140,9 @@ def _online_output(report: dict, args) -> None:
 
     print(format_online_report(report))
     if args.json:
-        write_json(args.json, report)
+        keys = ("classes", "movements", "predictions", "confusion", "first_correct",
+                "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms")
+        write_json(args.json, {k: report[k] for k in keys})
         progress(f"wrote {args.json}")
 
 

@@ -253,3 +253,15 @@ def test_shipped_demo_model_is_reproducible(tmp_path: Path,
     # A second build without --force is refused.
     assert main(["build-demo-model", "--output", str(path)]) == 1
     assert f"{path}: exists" in capsys.readouterr().err
+
+
+def test_stream_of_the_shipped_bag_writes_the_online_report(tmp_path: Path, capsys) -> None:
+    bag = Path(__file__).resolve().parents[1] / "bags" / "demo"
+    out = tmp_path / "online.json"
+    assert main(["stream", str(bag), "--json", str(out)]) == 0
+    assert "Table 5" in capsys.readouterr().out
+    report = json.loads(out.read_text())
+    assert list(report) == ["classes", "movements", "predictions", "confusion", "first_correct",
+                            "last_correct", "accuracy", "precision", "decision_fraction",
+                            "latency_ms"]
+    assert report["movements"] == 12 and report["last_correct"]["all"] >= 0.9
