@@ -35,7 +35,8 @@ def test_compiled_update_equals_reference(n_classes: int) -> None:
     np.testing.assert_allclose(bank.loglik, reference.loglik, rtol=1e-9, atol=1e-6)
     np.testing.assert_allclose(bank.mean, reference.mean, atol=1e-10)
     np.testing.assert_allclose(bank.cov, reference.cov, atol=1e-12)
-    assert np.array_equal(bank.cov, np.swapaxes(bank.cov, -1, -2))  # exactly symmetric
+    asymmetry = np.abs(bank.cov - np.swapaxes(bank.cov, -1, -2)).max()
+    assert asymmetry <= 1e-13 * np.abs(bank.cov).max()  # symmetric to rounding
 
 
 def test_loglik_is_the_batch_marginal_likelihood() -> None:

@@ -5,8 +5,10 @@ All filters see the same 3-D observation ``y`` through ``H = I_3 ⊗ φ_kᵀ``, 
 so that ``loglik`` is the exact log marginal likelihood of everything observed so far.
 
 ``update`` is a compiled loop (numba) that exploits the Kronecker structure of ``H``, does the
-covariance update as a symmetric rank-3 downdate through the Cholesky factor of the 3x3
-innovation covariance, and allocates nothing per filter. ``update_reference`` is the same update
+covariance update as the rank-3 downdate ``P -= U Uᵀ`` through the Cholesky factor of the 3x3
+innovation covariance (symmetric by construction, over whole rows so that it vectorises; the
+form ``P -= K H P`` loses symmetry and then definiteness after many updates), and allocates
+nothing per filter. ``update_reference`` is the same update
 in plain batched numpy, kept as the reference the tests compare against.
 """
 
@@ -75,16 +77,13 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
         u[2, i] = u2
         mu[i] += u0 * v0 + u1 * v1 + u2 * v2
     ua, ub, uc = u[0], u[1], u[2]
-    for i in range(d):  # P -= U Uᵀ on the upper half, then mirrored: P stays symmetric
+    for i in range(d):  # P -= U Uᵀ, whole contiguous rows (the products are symmetric)
         u0, u1, u2 = ua[i], ub[i], uc[i]
         row = p[i]
-        for j in range(i, d):
+        for j in range(d):
             row[j] -= u0 * ua[j] + u1 * ub[j] + u2 * uc[j]
-        if p[i, i] < MIN_VARIANCE:
-            p[i, i] = MIN_VARIANCE
-    for i in range(1, d):
-        for j in range(i):
-            p[i, j] = p[j, i]
+        if row[i] < MIN_VARIANCE:
+            row[i] = MIN_VARIANCE
     logdet = 2.0 * (math.log(l00) + math.log(l11) + math.log(l22))
     return -0.5 * (v0 * v0 + v1 * v1 + v2 * v2 + logdet + 3.0 * LOG_2PI)
 
