@@ -85,8 +85,8 @@ class DefaultMethod(Method):
         order = np.argsort(np.argsort(lengths))
         return [out[i] for i in order]
 
-    def phases(self, i: int) -> np.ndarray:
-        """Phase of sample ``i`` under every candidate duration: (K,)."""
+    def phases(self, i: int | np.ndarray) -> np.ndarray:
+        """Phase of sample ``i`` under every candidate duration: (K,) (or broadcast with i)."""
         return np.minimum(i / (self.model_.rate_hz * self.durations_), 1.0)
 
 
@@ -110,13 +110,17 @@ class DefaultStream(Stream):
         return self.n
 
     def extend(self, points: np.ndarray) -> None:
+        """Fold in samples (k, 3): one compiled call for all of them."""
         m = self.method
-        for p in np.asarray(points, dtype=float).reshape(-1, N_DOF):
-            if self.n == 0 and m.relative:
-                self.origin = p.copy()
-            phi = basis(m.phases(self.n), m.model_.n_basis)  # (K, B)
-            self.bank.update(phi, p - self.origin)
-            self.n += 1
+        points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
+        if len(points) == 0:
+            return
+        if self.n == 0 and m.relative:
+            self.origin = points[0].copy()
+        z = m.phases(np.arange(self.n, self.n + len(points))[:, None])  # (k, K)
+        phis = basis(z.reshape(-1), m.model_.n_basis).reshape(*z.shape, -1)  # (k, K, B)
+        self.bank.update_many(phis, points - self.origin)
+        self.n += len(points)
 
     def log_joint(self) -> np.ndarray:
         """log p(c, T_k, y) up to a constant: (C, K)."""

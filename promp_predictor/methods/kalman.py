@@ -89,23 +89,26 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def _update_serial(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
+def _update_serial(mean, cov, loglik, noise, phis, ys):  # pragma: no cover - compiled
     n_classes, n_durations, d = mean.shape
     pht = np.empty((3, d))
     u = np.empty((3, d))
     for c in range(n_classes):
-        for k in range(n_durations):
-            loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
+        for k in range(n_durations):  # filter by filter: its covariance stays in cache
+            for s in range(ys.shape[0]):
+                loglik[c, k] += _step(cov[c, k], mean[c, k], phis[s, k], ys[s], noise[c],
+                                      pht, u)
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def _update_parallel(mean, cov, loglik, noise, phi, y):  # pragma: no cover - compiled
+def _update_parallel(mean, cov, loglik, noise, phis, ys):  # pragma: no cover - compiled
     n_classes, n_durations, d = mean.shape
     for f in prange(n_classes * n_durations):
         c, k = f // n_durations, f % n_durations
         pht = np.empty((3, d))
         u = np.empty((3, d))
-        loglik[c, k] += _step(cov[c, k], mean[c, k], phi[k], y, noise[c], pht, u)
+        for s in range(ys.shape[0]):
+            loglik[c, k] += _step(cov[c, k], mean[c, k], phis[s, k], ys[s], noise[c], pht, u)
 
 
 class FilterBank:
@@ -122,9 +125,14 @@ class FilterBank:
 
     def update(self, phi: np.ndarray, y: np.ndarray) -> None:
         """Fold in one observation ``y`` (3,) with basis rows ``phi`` (K, B)."""
+        self.update_many(phi[None], np.asarray(y, dtype=float)[None])
+
+    def update_many(self, phis: np.ndarray, ys: np.ndarray) -> None:
+        """Fold in observations ``ys`` (S, 3) in order, with basis rows ``phis`` (S, K, B): the
+        same result as S calls of ``update``, in one compiled call."""
         kernel = _update_parallel if self._parallel else _update_serial
-        kernel(self.mean, self.cov, self.loglik, self.noise, np.ascontiguousarray(phi),
-               np.ascontiguousarray(y, dtype=float))
+        kernel(self.mean, self.cov, self.loglik, self.noise,
+               np.ascontiguousarray(phis, dtype=float), np.ascontiguousarray(ys, dtype=float))
 
     def update_reference(self, phi: np.ndarray, y: np.ndarray) -> None:
         """The same update as ``update``, in batched numpy."""
