@@ -16,6 +16,7 @@ import numpy as np
 from . import synth
 from .methods import make_method
 from .model import MovementModel
+from .tables import format_rows
 
 LENGTHS = (10, 50, 100, 200, 300)
 LONG_LENGTH = 1000
@@ -129,9 +130,7 @@ def format_results(results: dict) -> str:
             for n, s in per_length.items():
                 rows.append([name, n_classes, n, f"{s['p50']:.3f}", f"{s['p99']:.3f}",
                              f"{s['max']:.3f}"])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines = [format_rows(rows)]
     ratios = ", ".join(f"n={n}: {v:.0f}x" for n, v in results["paper_over_default"].items())
     lines += [
         "",

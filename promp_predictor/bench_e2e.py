@@ -19,6 +19,7 @@ from . import synth
 from .bagfile import write_bag
 from .demo import demo_model_path
 from .replay import replay_bag
+from .tables import format_rows
 
 SEED = 11
 
@@ -70,8 +71,5 @@ def format_e2e(results: dict) -> str:
                      f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
                      str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
                      f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
     return f"end to end over DDS, {results['method']}, {results['duration_s']:g} s\n" + \
-        "\n".join(lines)
+        format_rows(rows)

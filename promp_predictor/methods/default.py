@@ -22,8 +22,6 @@ from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .kalman import FilterBank
 
-LOG_2PI = float(np.log(2.0 * np.pi))
-
 
 class DefaultMethod(Method):
     """Joint class-and-speed posterior with incremental Kalman filters in ProMP weight space."""
