@@ -18,10 +18,9 @@ class CommandError(Exception):
 
 
 def _replay_error() -> type[Exception]:
-    """replay.ReplayError, without importing rclpy for the other commands."""
-    import sys as _sys
-
-    module = _sys.modules.get("promp_predictor.replay")
+    """replay.ReplayError (replay, bench --e2e and demo raise it) if that module was imported;
+    the other commands never import it."""
+    module = sys.modules.get("promp_predictor.replay")
     return module.ReplayError if module else CommandError
 
 
@@ -29,7 +28,7 @@ def progress(message: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
 
 
-def write_json(path: str | Path, data: dict, force: bool = True) -> None:
+def write_json(path: str | Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
 
 
