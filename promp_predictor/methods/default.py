@@ -20,6 +20,7 @@ from scipy.special import logsumexp
 
 from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
+from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
 
 
@@ -38,6 +39,7 @@ class DefaultMethod(Method):
         temperature: float = 10.0,
         path_points: int = 20,
         relative: bool = True,
+        max_table_mb: float = 128.0,
     ) -> None:
         super().__init__(threshold)
         self.n_durations = n_durations
@@ -47,6 +49,7 @@ class DefaultMethod(Method):
         self.temperature = temperature
         self.path_points = path_points
         self.relative = relative
+        self.max_table_mb = max_table_mb
 
     def _prepare(self) -> None:
         model = self.model_
@@ -65,6 +68,15 @@ class DefaultMethod(Method):
         self._mu0 = np.array([p.mu_w for p in promps])  # (C, D*B)
         self._cov0 = np.array([p.cov_w for p in promps])  # (C, D*B, D*B)
         self._noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
+        # The covariance half of every update depends on the sample index only: precompute it
+        # once (gain_table.py) unless that table would be larger than max_table_mb.
+        n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
+        phases = self.phases(np.arange(n)[:, None])
+        size = GainTable.nbytes_for(len(promps), self._mu0.shape[1], phases)
+        self.gain_table_ = None
+        if size <= self.max_table_mb * 2**20:
+            self.gain_table_ = GainTable(self._cov0, self._noise, phases,
+                                         lambda z: basis(z, model.n_basis))
 
     def new_stream(self) -> DefaultStream:
         return DefaultStream(self)
@@ -101,8 +113,13 @@ class DefaultStream(Stream):
         self.method = method
         self.n = 0
         self.origin = np.zeros(N_DOF)
-        n_k = len(method.durations_)
-        self.bank = FilterBank(method._mu0, method._cov0, method._noise, n_k)
+        table = method.gain_table_
+        self.bank: TabledBank | FilterBank
+        if table is not None:
+            self.bank = TabledBank(table, method._mu0)
+        else:
+            self.bank = FilterBank(method._mu0, method._cov0, method._noise,
+                                   len(method.durations_))
 
     def __len__(self) -> int:
         return self.n
@@ -115,9 +132,12 @@ class DefaultStream(Stream):
             return
         if self.n == 0 and m.relative:
             self.origin = points[0].copy()
-        z = m.phases(np.arange(self.n, self.n + len(points))[:, None])  # (k, K)
-        phis = basis(z.reshape(-1), m.model_.n_basis).reshape(*z.shape, -1)  # (k, K, B)
-        self.bank.update_many(phis, points - self.origin)
+        if isinstance(self.bank, TabledBank):
+            self.bank.update_many(points - self.origin)
+        else:
+            z = m.phases(np.arange(self.n, self.n + len(points))[:, None])  # (k, K)
+            phis = basis(z.reshape(-1), m.model_.n_basis).reshape(*z.shape, -1)  # (k, K, B)
+            self.bank.update_many(phis, points - self.origin)
         self.n += len(points)
 
     def log_joint(self) -> np.ndarray:

@@ -29,13 +29,11 @@ PARALLEL_FILTERS = 256
 
 
 @njit(cache=True, nogil=True, inline="always", fastmath=True)
-def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
-    """One filter: returns the log predictive density of ``y``; updates ``mu`` and ``p``.
-
-    With ``S = H P Hᵀ + R = L Lᵀ`` and ``U = P Hᵀ L⁻ᵀ``: the gain times the innovation is
-    ``U L⁻¹ e`` and the covariance update ``P -= U Uᵀ`` is a symmetric rank-3 update.
-    """
-    d = mu.shape[0]
+def gain(p, ph, noise, pht, u, lv):  # pragma: no cover - compiled
+    """The data-independent half of one update: ``U = P Hᵀ L⁻ᵀ`` into ``u`` (3 x d) and, into
+    ``lv`` (7,), the Cholesky factor ``L`` of ``S = H P Hᵀ + R`` (l00 l10 l20 l11 l21 l22) and
+    the log density's constant ``-(log det S + 3 log 2π) / 2``. ``pht`` is scratch (3 x d)."""
+    d = p.shape[0]
     b = d // 3
     for i in range(d):  # (P Hᵀ)ᵀ (3 x d), H = I_3 ⊗ φᵀ
         for a in range(3):
@@ -60,32 +58,62 @@ def _step(p, mu, ph, y, noise, pht, u):  # pragma: no cover - compiled
     l11 = math.sqrt(s11 - l10 * l10)
     l21 = (s12 - l20 * l10) / l11
     l22 = math.sqrt(s22 - l20 * l20 - l21 * l21)
-    e0 = e1 = e2 = 0.0
-    for j in range(b):
-        e0 += ph[j] * mu[j]
-        e1 += ph[j] * mu[b + j]
-        e2 += ph[j] * mu[2 * b + j]
-    v0 = (y[0] - e0) / l00  # whitened innovation L⁻¹ e
-    v1 = (y[1] - e1 - l10 * v0) / l11
-    v2 = (y[2] - e2 - l20 * v0 - l21 * v1) / l22
-    for i in range(d):  # Uᵀ = (P Hᵀ L⁻ᵀ)ᵀ (3 x d), mean update
+    for i in range(d):  # Uᵀ = (P Hᵀ L⁻ᵀ)ᵀ (3 x d)
         u0 = pht[0, i] / l00
         u1 = (pht[1, i] - l10 * u0) / l11
         u2 = (pht[2, i] - l20 * u0 - l21 * u1) / l22
         u[0, i] = u0
         u[1, i] = u1
         u[2, i] = u2
-        mu[i] += u0 * v0 + u1 * v1 + u2 * v2
+    lv[0] = l00
+    lv[1] = l10
+    lv[2] = l20
+    lv[3] = l11
+    lv[4] = l21
+    lv[5] = l22
+    lv[6] = -0.5 * (2.0 * (math.log(l00) + math.log(l11) + math.log(l22)) + 3.0 * LOG_2PI)
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=True)
+def observe(mu, ph, y, u, lv):  # pragma: no cover - compiled
+    """The data half: fold ``y`` into the mean ``mu`` with ``U`` and ``L`` from ``gain``; returns
+    the log predictive density of ``y``. The gain times the innovation is ``U L⁻¹ e``."""
+    b = mu.shape[0] // 3
+    e0 = e1 = e2 = 0.0
+    for j in range(b):
+        e0 += ph[j] * mu[j]
+        e1 += ph[j] * mu[b + j]
+        e2 += ph[j] * mu[2 * b + j]
+    v0 = (y[0] - e0) / lv[0]  # whitened innovation L⁻¹ e
+    v1 = (y[1] - e1 - lv[1] * v0) / lv[3]
+    v2 = (y[2] - e2 - lv[2] * v0 - lv[4] * v1) / lv[5]
     ua, ub, uc = u[0], u[1], u[2]
-    for i in range(d):  # P -= U Uᵀ, whole contiguous rows (the products are symmetric)
+    for i in range(mu.shape[0]):
+        mu[i] += ua[i] * v0 + ub[i] * v1 + uc[i] * v2
+    return lv[6] - 0.5 * (v0 * v0 + v1 * v1 + v2 * v2)
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=True)
+def downdate(p, u):  # pragma: no cover - compiled
+    """``P -= U Uᵀ``, a symmetric rank-3 update over whole contiguous rows (the products are
+    symmetric), with the variances floored at ``MIN_VARIANCE``."""
+    ua, ub, uc = u[0], u[1], u[2]
+    for i in range(p.shape[0]):
         u0, u1, u2 = ua[i], ub[i], uc[i]
         row = p[i]
-        for j in range(d):
+        for j in range(p.shape[0]):
             row[j] -= u0 * ua[j] + u1 * ub[j] + u2 * uc[j]
         if row[i] < MIN_VARIANCE:
             row[i] = MIN_VARIANCE
-    logdet = 2.0 * (math.log(l00) + math.log(l11) + math.log(l22))
-    return -0.5 * (v0 * v0 + v1 * v1 + v2 * v2 + logdet + 3.0 * LOG_2PI)
+
+
+@njit(cache=True, nogil=True, inline="always", fastmath=True)
+def _step(p, mu, ph, y, noise, pht, u, lv):  # pragma: no cover - compiled
+    """One filter: returns the log predictive density of ``y``; updates ``mu`` and ``p``."""
+    gain(p, ph, noise, pht, u, lv)
+    out = observe(mu, ph, y, u, lv)
+    downdate(p, u)
+    return out
 
 
 @njit(cache=True, nogil=True, fastmath=True)
@@ -93,11 +121,12 @@ def _update_serial(mean, cov, loglik, noise, phis, ys):  # pragma: no cover - co
     n_classes, n_durations, d = mean.shape
     pht = np.empty((3, d))
     u = np.empty((3, d))
+    lv = np.empty(7)
     for c in range(n_classes):
         for k in range(n_durations):  # filter by filter: its covariance stays in cache
             for s in range(ys.shape[0]):
                 loglik[c, k] += _step(cov[c, k], mean[c, k], phis[s, k], ys[s], noise[c],
-                                      pht, u)
+                                      pht, u, lv)
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=True)
@@ -107,8 +136,10 @@ def _update_parallel(mean, cov, loglik, noise, phis, ys):  # pragma: no cover - 
         c, k = f // n_durations, f % n_durations
         pht = np.empty((3, d))
         u = np.empty((3, d))
+        lv = np.empty(7)
         for s in range(ys.shape[0]):
-            loglik[c, k] += _step(cov[c, k], mean[c, k], phis[s, k], ys[s], noise[c], pht, u)
+            loglik[c, k] += _step(cov[c, k], mean[c, k], phis[s, k], ys[s], noise[c], pht, u,
+                                  lv)
 
 
 class FilterBank:
