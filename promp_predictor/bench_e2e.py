@@ -1,10 +1,11 @@
 """End-to-end benchmark: the node fed over DDS on loopback for a minute, at 100 Hz and at 1000 Hz.
 
 A synthetic continuous wrist stream (rest, reach, hold, return) is written as a bag and replayed
-in real time through the node (``replay.replay_bag``). Reported: pose-published to
-label-received latency, predictions per second, poses whose snapshot the latest-wins slot
-replaced before the worker took it (never classified on their own), the node's CPU use and its
-resident memory at the start and the end of the stream.
+in real time through the node (``replay.replay_bag``). Reported: the poses the node received (its
+subscription is best effort and keeps the newest 100), pose-published to label-received latency,
+predictions per second, poses whose snapshot the latest-wins slot replaced before the worker took
+it (never classified on their own), the node's CPU use and its resident memory at the start and
+the end of the stream.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
             replay, counts = report["replay"], report["counts"]
             out["runs"][str(int(rate_hz))] = {
                 "poses": replay["poses_published"],
+                "received": int(counts.get("received", -1)),  # by the node (best effort)
                 "latency_ms": report["latency_ms"],
                 "predictions_per_s": replay["labels_received"] / replay["duration_s"],
                 "never_classified": int(counts.get("slot_overwrites", -1)),
@@ -63,11 +65,12 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
 
 
 def format_e2e(results: dict) -> str:
-    rows = [["input Hz", "poses", "p50 ms", "p99 ms", "max ms", "pred/s", "never classified",
-             "CPU %", "RSS start MB", "RSS end MB"]]
+    rows = [["input Hz", "poses", "received", "p50 ms", "p99 ms", "max ms", "pred/s",
+             "never classified", "CPU %", "RSS start MB", "RSS end MB"]]
     for rate, r in results["runs"].items():
         lat = r["latency_ms"]
-        rows.append([rate, str(r["poses"]), f"{lat['p50']:.2f}", f"{lat['p99']:.2f}",
+        rows.append([rate, str(r["poses"]), str(r["received"]), f"{lat['p50']:.2f}",
+                     f"{lat['p99']:.2f}",
                      f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
                      str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
                      f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])

@@ -33,6 +33,7 @@ install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM
 
 from __future__ import annotations
 
+import array
 import gc
 import json
 import math
@@ -40,6 +41,7 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -47,7 +49,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -71,7 +73,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_msgs.msg import Header as HeaderMsg
 
 from . import online
-from .methods import METHODS, Method, make_method
+from .methods import METHODS, Method, Prediction, make_method
 from .model import ModelError, MovementModel
 
 NODE_NAME = "promp_predictor"
@@ -204,10 +206,43 @@ def check_values(values: dict) -> str | None:
     return None
 
 
-def _header(stamp_ns: int, frame_id: str) -> HeaderMsg:
-    header = HeaderMsg(frame_id=frame_id)
-    header.stamp.sec, header.stamp.nanosec = divmod(int(stamp_ns), NS)
-    return header
+class Outputs:
+    """The worker's output messages, built once and refilled for every prediction: no message
+    objects are made in the hot path (rclpy copies a message when it is published)."""
+
+    def __init__(self) -> None:
+        self.header = HeaderMsg()  # shared by every output of one prediction
+        self.goal = PointStamped(header=self.header)
+        self.proba = Float64MultiArray()
+        self.label = String()
+        self.path = PathMsg(header=self.header)
+        self._poses: list[PoseStamped] = []
+        self._classes: tuple[str, ...] = ()
+
+    def fill(self, stamp_ns: int, frame_id: str, classes: Sequence[str],
+             prediction: Prediction) -> None:
+        """Set every message from one prediction, stamped with ``stamp_ns``."""
+        self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
+        self.header.frame_id = frame_id
+        self.goal.point.x, self.goal.point.y, self.goal.point.z = (
+            float(v) for v in prediction.goal)
+        if tuple(classes) != self._classes:
+            self._classes = tuple(classes)
+            self.proba.layout.dim = [MultiArrayDimension(label=",".join(classes),
+                                                         size=len(classes),
+                                                         stride=len(classes))]
+        self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
+        label = prediction.label
+        self.label.data = "None" if label is None else str(label)
+        path = np.asarray(prediction.path, dtype=float).tolist()
+        while len(self._poses) < len(path):
+            pose = PoseStamped(header=self.header)
+            pose.pose.orientation.w = 1.0
+            self._poses.append(pose)
+        for pose, (x, y, z) in zip(self._poses, path):
+            position = pose.pose.position
+            position.x, position.y, position.z = x, y, z
+        self.path.poses = self._poses[: len(path)]
 
 
 class PredictorNode(Node):
@@ -253,6 +288,7 @@ class PredictorNode(Node):
         self._id_base = 0  # movement ids stay unique across segmenter rebuilds
         self._counts_base: dict[str, int] = {}
         self._predictor = online.Predictor()
+        self._outputs = Outputs()
         self._slot = online.LatestSlot()
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
         self._received = 0
@@ -383,26 +419,13 @@ class PredictorNode(Node):
                     self._window_latency.append((done - received) * 1e3)
 
     def _publish_prediction(self, snap: online.Snapshot, prediction, frame_id: str) -> None:
-        header = _header(snap.stamp_ns, frame_id)
-        goal = [float(v) for v in prediction.goal]
-        self._pub_goal.publish(PointStamped(header=header,
-                                            point=Point(x=goal[0], y=goal[1], z=goal[2])))
-        classes = snap.method.model_.classes
-        proba = Float64MultiArray(data=[float(v) for v in prediction.proba])
-        proba.layout.dim = [MultiArrayDimension(label=",".join(classes), size=len(classes),
-                                                stride=len(classes))]
-        self._pub_proba.publish(proba)
-        label = prediction.label
-        self._pub_label.publish(String(data="None" if label is None else str(label)))
+        out = self._outputs
+        out.fill(snap.stamp_ns, frame_id, snap.method.model_.classes, prediction)
+        self._pub_goal.publish(out.goal)
+        self._pub_proba.publish(out.proba)
+        self._pub_label.publish(out.label)
         # The path last: it is the largest message, and the label should not wait for it.
-        path = PathMsg(header=header)
-        identity = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-        path.poses = [
-            PoseStamped(header=header, pose=Pose(
-                position=Point(x=float(x), y=float(y), z=float(z)), orientation=identity))
-            for x, y, z in prediction.path
-        ]
-        self._pub_path.publish(path)
+        self._pub_path.publish(out.path)
 
     # ----- parameters (executor thread) -----
     def _proposed(self, params: list[Parameter]) -> dict:

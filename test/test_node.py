@@ -485,3 +485,29 @@ def test_defaults_agree_everywhere() -> None:
 
     assert {name: spec.default for name, spec in node.PARAMS.items()} == DEFAULT_PARAMS
     assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
+
+
+def test_output_messages_are_refilled_not_rebuilt() -> None:
+    """The worker's reused messages carry each prediction whole, whatever the path length."""
+    from promp_predictor.methods import Prediction
+    from promp_predictor.node import Outputs
+
+    out = Outputs()
+    rng = np.random.default_rng(0)
+    goal_msg, path_msg = out.goal, out.path
+    for n_path, label in [(20, "Box"), (5, None), (12, "LT")]:
+        path = rng.normal(size=(n_path, 3))
+        proba = rng.dirichlet(np.ones(4))
+        stamp = STAMP0_NS + n_path * STEP_NS + 123
+        out.fill(stamp, "world", TABLE, Prediction(proba, label, path[-1], path))
+        assert out.goal is goal_msg and out.path is path_msg
+        for header in (out.goal.header, out.path.header, *(p.header for p in out.path.poses)):
+            assert (header.stamp.sec, header.stamp.nanosec) == divmod(stamp, NS)
+            assert header.frame_id == "world"
+        assert [out.goal.point.x, out.goal.point.y, out.goal.point.z] == path[-1].tolist()
+        assert list(out.proba.data) == proba.tolist()
+        assert out.proba.layout.dim[0].label == ",".join(TABLE)
+        assert out.label.data == str(label)
+        got = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in out.path.poses]
+        assert got == path.tolist()
+        assert all(p.pose.orientation.w == 1.0 for p in out.path.poses)
