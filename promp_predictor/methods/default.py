@@ -4,9 +4,11 @@ For every class ``c`` and every candidate movement duration ``T_k`` (a log-space
 ``i`` of the movement lies at phase ``z = min(i / (rate T_k), 1)``. The start-relative position
 ``y_i = x_i - x_0`` is then a linear-Gaussian observation of the class's ProMP weights,
 ``y_i = (I ⊗ φ(z)ᵀ) w + ε``. A Kalman filter per (class, duration) in weight space gives the
-exact marginal likelihood ``p(y_0..y_n | c, T_k)`` under the full-covariance ProMP, one
-O(basis²) update per sample with no T×T matrix (Maeda et al. 2017, phase estimation by
-candidate time scalings).
+exact marginal likelihood ``p(y_0..y_n | c, T_k)`` under the full-covariance ProMP, with no T×T
+matrix (Maeda et al. 2017, phase estimation by candidate time scalings). The covariance half of
+those filters does not depend on the data, so it is computed once per model (``gain_table.py``)
+and a stream carries only the means: O(basis) per filter and sample. A model too large for
+``max_table_mb`` falls back to full filters (``kalman.py``), O(basis²) per filter and sample.
 
 The class posterior is ``p(c | y) ∝ Σ_k p(T_k | c) p(y | c, T_k)^(1/τ)``: a log-normal duration
 prior per class from the demonstrations (widened by ``duration_spread``), and a temperature ``τ``
@@ -39,7 +41,7 @@ class DefaultMethod(Method):
         temperature: float = 10.0,
         path_points: int = 20,
         relative: bool = True,
-        max_table_mb: float = 128.0,
+        max_table_mb: float = 512.0,
     ) -> None:
         super().__init__(threshold)
         self.n_durations = n_durations
@@ -107,7 +109,8 @@ def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
 
 
 class DefaultStream(Stream):
-    """Incremental state of one movement: O(C K basis²) per sample, constant in its length."""
+    """Incremental state of one movement: O(C K basis) per sample with the gain table (else
+    O(C K basis²)), constant in the movement's length."""
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method

@@ -8,8 +8,10 @@ so that ``loglik`` is the exact log marginal likelihood of everything observed s
 covariance update as the rank-3 downdate ``P -= U Uᵀ`` through the Cholesky factor of the 3x3
 innovation covariance (symmetric by construction, over whole rows so that it vectorises; the
 form ``P -= K H P`` loses symmetry and then definiteness after many updates), and allocates
-nothing per filter. ``update_reference`` is the same update
-in plain batched numpy, kept as the reference the tests compare against.
+nothing per filter. One update is three compiled pieces: ``gain`` (depends on ``P`` and ``φ``
+only), ``observe`` (folds ``y`` into the mean) and ``downdate``; ``gain_table.py`` runs the first
+and last once per model. ``update_reference`` is the same update in plain batched numpy, kept as
+the reference the tests compare against.
 """
 
 from __future__ import annotations
