@@ -4,9 +4,9 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``online.Segmenter``) and, while a movement is under way, hands
-the newest buffer to a worker thread through a latest-wins slot: it never waits for a
-classification, and nothing queues without bound. The worker runs ``online.Predictor`` and
-publishes, from the same snapshot and in this order:
+the buffer to a worker thread through a latest-wins slot that keeps the newest two: it never
+waits for a classification, and nothing queues without bound. The worker runs
+``online.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
@@ -86,6 +86,10 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
 SEGMENTER_PARAMS = online.SEGMENTER_PARAMS
+# Snapshots the worker may be behind: two, so that a burst of two poses (one delayed on the way,
+# then the next) still gets a prediction each, while the worker is never more than one
+# prediction late when the input outruns it.
+PENDING_SNAPSHOTS = 2
 
 
 @dataclass(frozen=True)
@@ -289,7 +293,7 @@ class PredictorNode(Node):
         self._counts_base: dict[str, int] = {}
         self._predictor = online.Predictor()
         self._outputs = Outputs()
-        self._slot = online.LatestSlot()
+        self._slot = online.LatestSlot(depth=PENDING_SNAPSHOTS)
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
         self._received = 0
         self._callback_errors = 0

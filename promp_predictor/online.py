@@ -310,36 +310,47 @@ class Predictor:
 
 
 class LatestSlot:
-    """Latest-wins, thread-safe hand-off of one snapshot from the pose callback to the worker."""
+    """Latest-wins, thread-safe hand-off of snapshots from the pose callback to the worker.
 
-    def __init__(self) -> None:
+    It holds the newest ``depth`` untaken snapshots and drops the oldest beyond them, so the
+    worker is never more than ``depth`` snapshots behind and nothing queues without bound. With
+    ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
+    each; with 1 the worker always takes the very newest.
+    """
+
+    def __init__(self, depth: int = 1) -> None:
+        if depth < 1:
+            raise ValueError(f"depth must be >= 1, got {depth}")
         self._cond = threading.Condition()
-        self._snap: Snapshot | None = None
+        self._pending: deque[Snapshot] = deque()
+        self._depth = depth
         self._closed = False
         self.overwritten = 0
 
     def put(self, snap: Snapshot) -> None:
-        """Offer ``snap``; an untaken older one is dropped (counted in ``overwritten``)."""
+        """Offer ``snap``; beyond ``depth`` untaken ones the oldest is dropped (counted in
+        ``overwritten``)."""
         with self._cond:
-            if self._snap is not None:
+            self._pending.append(snap)
+            if len(self._pending) > self._depth:
+                self._pending.popleft()
                 self.overwritten += 1
-            self._snap = snap
             self._cond.notify()
 
     def take(self, timeout: float | None = None) -> Snapshot | None:
-        """The newest snapshot, waiting up to ``timeout`` s; None on timeout or once closed."""
+        """The oldest untaken snapshot, waiting up to ``timeout`` s; None on timeout or once
+        closed."""
         with self._cond:
-            self._cond.wait_for(lambda: self._snap is not None or self._closed, timeout)
-            if self._closed:
+            self._cond.wait_for(lambda: self._pending or self._closed, timeout)
+            if self._closed or not self._pending:
                 return None
-            snap, self._snap = self._snap, None
-            return snap
+            return self._pending.popleft()
 
     def close(self) -> None:
         """Wake every waiting ``take``; from now on it returns None."""
         with self._cond:
             self._closed = True
-            self._snap = None
+            self._pending.clear()
             self._cond.notify_all()
 
 

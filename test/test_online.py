@@ -247,6 +247,20 @@ def test_latest_slot_keeps_the_newest() -> None:
     assert slot.overwritten == 2
 
 
+def test_latest_slot_of_depth_two_keeps_the_two_newest_in_order() -> None:
+    slot = LatestSlot(depth=2)
+    slot.put(snap(0))
+    slot.put(snap(1))
+    assert [slot.take(timeout=0).movement_id, slot.take(timeout=0).movement_id] == [0, 1]
+    assert slot.overwritten == 0 and slot.take(timeout=0.01) is None
+    for i in range(5):
+        slot.put(snap(i))
+    assert [slot.take(timeout=0).movement_id, slot.take(timeout=0).movement_id] == [3, 4]
+    assert slot.overwritten == 3
+    with pytest.raises(ValueError, match="depth"):
+        LatestSlot(depth=0)
+
+
 def test_latest_slot_close_unblocks_take() -> None:
     slot = LatestSlot()
     got = []
