@@ -140,8 +140,9 @@ def _online_output(report: dict, args) -> None:
     print(format_online_report(report))
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
-                "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms")
-        write_json(args.json, {k: report[k] for k in keys})
+                "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
+                "method", "threshold", "counts", "replay")  # the last four: replay only
+        write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")
 
 
@@ -166,6 +167,10 @@ def cmd_replay(args) -> None:
     report = replay_bag(args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
                         method=args.method)
     _online_output(report, args)
+    r, counts = report["replay"], report["counts"]
+    print(f"\n{r['poses_published']} poses published, {counts.get('received', '?')} received by "
+          f"the node, {r['labels_received']} labels; snapshots dropped by the worker's slot: "
+          f"{counts.get('slot_overwrites', '?')}")
 
 
 def cmd_bench(args) -> None:

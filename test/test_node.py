@@ -312,6 +312,23 @@ def test_bag_replay_through_the_node(tmp_path: Path, models: dict[str, Path],
     assert r["unanswered_poses"] + r["answered_poses"] == r["poses_published"]
 
 
+def test_replay_command_reports_the_node_counters(tmp_path: Path, models: dict[str, Path],
+                                                domain_id: int,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from promp_predictor.cli import main
+
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=4, movements_per_class=1)
+    out = tmp_path / "replay.json"
+    assert main(["replay", str(bag), "--model", str(models["table"]), "--rate", "4",
+                 "--json", str(out)]) == 0
+    assert "received by the node" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["movements"] == 4 and data["method"] == "default"
+    assert 0 < int(data["counts"]["received"]) <= data["replay"]["poses_published"]
+    assert "slot_overwrites" in data["counts"] and data["replay"]["node_returncode"] == 0
+
+
 def test_replay_reports_a_node_that_does_not_start(tmp_path: Path, models: dict[str, Path],
                                                    domain_id: int) -> None:
     bag = tmp_path / "bag"
