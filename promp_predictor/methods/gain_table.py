@@ -21,6 +21,7 @@ With the eigendecomposition ``R^-½ A R^-½ = Q diag(λ) Qᵀ`` both are diagona
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -96,7 +97,8 @@ class GainTable:
     within those n samples; ``basis_fn(z)`` gives the basis rows (len(z), B).
     """
 
-    def __init__(self, cov0: np.ndarray, noise: np.ndarray, phases: np.ndarray, basis_fn):
+    def __init__(self, cov0: np.ndarray, noise: np.ndarray, phases: np.ndarray,
+                 basis_fn: Callable[[np.ndarray], np.ndarray]) -> None:
         n_classes, d, _ = cov0.shape
         self.n_classes, self.d = n_classes, d
         self.n_durations = phases.shape[1]
@@ -130,7 +132,7 @@ class GainTable:
         """The closed form at phase 1 from each filter's covariance there (``cov``)."""
         c, k, d = self.n_classes, self.n_durations, self.d
         b = d // N_DOF
-        pht = (cov.reshape(c, k, d, N_DOF, b) @ self.phi_end)  # P Hᵀ: (C, K, d, 3)
+        pht = cov.reshape(c, k, d, N_DOF, b) @ self.phi_end  # P Hᵀ: (C, K, d, 3)
         a = np.einsum("ckaje,j->ckae", pht.reshape(c, k, N_DOF, b, N_DOF), self.phi_end)
         a = 0.5 * (a + np.swapaxes(a, -1, -2))  # H P Hᵀ (C, K, 3, 3)
         r_half = np.sqrt(self.noise)[:, None, :]  # (C, 1, 3)
