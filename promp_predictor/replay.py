@@ -194,6 +194,7 @@ def replay_bag(
     context = Context()
     node = executor = None
     returncode = None
+    gc_was_enabled = gc.isenabled()
     try:
         rclpy.init(context=context, domain_id=domain,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -246,7 +247,11 @@ def replay_bag(
                                   f"\n{_tail(err_file)}")
             executor.spin_once(timeout_sec=0.1)
 
-        gc.freeze()  # no full collection pauses in the measurement (see node.main)
+        # No collection pauses in the measurement: what is allocated so far is frozen (see
+        # node.main), and the collector stays off while the poses go out, or its passes over
+        # the growing lists of answers would stall the publisher and send poses in bursts.
+        gc.freeze()
+        gc.disable()
         published: dict[int, float] = {}
         failure: list[BaseException] = []
         stamp0 = bag.poses[0].stamp_ns
@@ -284,6 +289,8 @@ def replay_bag(
             executor.spin_once(timeout_sec=0.05)
         returncode = stop_process(proc)
     finally:
+        if gc_was_enabled:
+            gc.enable()
         if returncode is None and proc.poll() is None:
             returncode = stop_process(proc)
         if executor is not None:
