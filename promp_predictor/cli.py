@@ -141,7 +141,7 @@ def _online_output(report: dict, args) -> None:
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
-                "method", "threshold", "counts", "replay")  # the last four: replay only
+                "method", "threshold", "counts", "replay")  # replay: all four; stream: three
         write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")
 
