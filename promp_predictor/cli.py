@@ -162,15 +162,12 @@ def cmd_stream(args) -> None:
 
 
 def cmd_replay(args) -> None:
-    from .replay import replay_bag
+    from .replay import format_replay_summary, replay_bag
 
     report = replay_bag(args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
                         method=args.method)
     _online_output(report, args)
-    r, counts = report["replay"], report["counts"]
-    print(f"\n{r['poses_published']} poses published, {counts.get('received', '?')} received by "
-          f"the node, {r['labels_received']} labels; snapshots dropped by the worker's slot: "
-          f"{counts.get('slot_overwrites', '?')}")
+    print("\n" + format_replay_summary(report))
 
 
 def cmd_bench(args) -> None:

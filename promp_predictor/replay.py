@@ -350,6 +350,15 @@ def replay_bag(
     }
 
 
+def format_replay_summary(report: dict) -> str:
+    """One line of what went over DDS: poses out and in, labels, what the node left unanswered."""
+    r, counts = report["replay"], report["counts"]
+    return (f"{r['poses_published']} poses published, {counts.get('received', '?')} received by "
+            f"the node, {r['labels_received']} labels, {r['unanswered_poses']} poses never "
+            f"answered ({r['unanswered_in_movements']} during labelled movements); snapshots "
+            f"dropped by the worker's slot: {counts.get('slot_overwrites', '?')}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m promp_predictor.replay BAG [--model M] [--params P] [--rate R] ...``"""
     p = argparse.ArgumentParser(prog="python -m promp_predictor.replay",
@@ -370,10 +379,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 1
     print(format_online_report(report))
-    r = report["replay"]
-    print(f"\n{r['poses_published']} poses published, {r['labels_received']} labels, "
-          f"{r['unanswered_poses']} poses never answered "
-          f"({r['unanswered_in_movements']} during labelled movements)")
+    print("\n" + format_replay_summary(report))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     return 0
