@@ -51,6 +51,7 @@ def _advance(mean, loglik, ys, n0, offsets, n_rising, phis, u_tab, lv_tab, phi_e
     filter's mean and log likelihood."""
     n_classes, n_durations, d = mean.shape
     b = d // 3
+    g = np.empty(3)  # the gain's factor in the W basis
     for c in range(n_classes):
         for k in range(n_durations):
             mu = mean[c, k]
@@ -71,22 +72,15 @@ def _advance(mean, loglik, ys, n0, offsets, n_rising, phis, u_tab, lv_tab, phi_e
                     e2 -= phi_end[j] * mu[2 * b + j]
                 wk = w[c, k]
                 quad = 0.0
-                g0 = g1 = g2 = 0.0
                 for j in range(3):
                     et = wk[j, 0] * e0 + wk[j, 1] * e1 + wk[j, 2] * e2
                     lj = lam[c, k, j]
                     dj = 1.0 + lj / (1.0 + m * lj)  # S in the W basis
                     quad += et * et / dj + math.log(dj)
-                    gj = et / (1.0 + (m + 1) * lj)
-                    if j == 0:
-                        g0 = gj
-                    elif j == 1:
-                        g1 = gj
-                    else:
-                        g2 = gj
+                    g[j] = et / (1.0 + (m + 1) * lj)
                 vk = v[c, k]
                 for i in range(d):
-                    mu[i] += vk[0, i] * g0 + vk[1, i] * g1 + vk[2, i] * g2
+                    mu[i] += vk[0, i] * g[0] + vk[1, i] * g[1] + vk[2, i] * g[2]
                 loglik[c, k] += end_const[c] - 0.5 * quad
 
 
