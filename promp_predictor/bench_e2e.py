@@ -70,8 +70,7 @@ def format_e2e(results: dict) -> str:
     for rate, r in results["runs"].items():
         lat = r["latency_ms"]
         rows.append([rate, str(r["poses"]), str(r["received"]), f"{lat['p50']:.2f}",
-                     f"{lat['p99']:.2f}",
-                     f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
+                     f"{lat['p99']:.2f}", f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
                      str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
                      f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
     return f"end to end over DDS, {results['method']}, {results['duration_s']:g} s\n" + \
