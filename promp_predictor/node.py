@@ -43,8 +43,6 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -144,23 +142,11 @@ class Active:
         return tuple(self.model.classes)
 
 
-def demo_model_ref():
-    """The demo model shipped in the package (an importlib.resources Traversable)."""
-    return resources.files("promp_predictor").joinpath("data", "demo_model.npz")
-
-
 def load_active(model_path: str, method_name: str) -> Active:
     """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
     if method_name not in METHODS:
         raise ModelError(f"unknown method {method_name!r}; choose from {', '.join(METHODS)}")
-    if model_path:
-        path = str(Path(model_path).expanduser())
-        model = MovementModel.load(path)
-    else:
-        ref = demo_model_ref()
-        with resources.as_file(ref) as real:
-            path = str(real)
-            model = MovementModel.load(real)
+    path, model = online.load_model(model_path)
     return Active(path, method_name, model, warm_up(make_method(method_name, model)))
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .methods import Method, Prediction, Stream, make_method
-from .model import DEFAULT_RATE_HZ
+from .model import DEFAULT_RATE_HZ, MovementModel
 
 NS = 10**9
 REJECTIONS = ("nonfinite", "stamp_zero", "stamp_duplicate", "stamp_backwards", "frame_id", "jump")
@@ -427,6 +427,16 @@ def _check_params(params: dict, where: str, extra_keys: Iterable[str] = ()) -> d
     return out
 
 
+def load_model(model_path: str | Path | None) -> tuple[str, MovementModel]:
+    """The model file ``model_path`` (None or "": the demo model shipped in the package) and
+    the path it was read from. Raises ModelError."""
+    if model_path:
+        path = str(Path(model_path).expanduser())
+        return path, MovementModel.load(path)
+    with resources.as_file(resources.files(__package__) / "data" / "demo_model.npz") as real:
+        return str(real), MovementModel.load(real)
+
+
 def segmenter_config(params: dict, rate_hz: float) -> SegmenterConfig:
     """The SegmenterConfig of checked parameters, on the model's ``rate_hz`` grid."""
     return SegmenterConfig(rate_hz=rate_hz, **{k: params[k] for k in SEGMENTER_PARAMS})
@@ -477,17 +487,10 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
     shipped in the package. Latencies are the compute time per prediction on this machine.
     """
     from .bagfile import labelled_segments, read_bag
-    from .model import MovementModel
     from .report import online_report
 
     checked = _check_params(dict(params or {}), "stream_bag parameters")
-    path = model_path or checked["model_path"]
-    if path:
-        model = MovementModel.load(Path(path).expanduser())
-    else:
-        with resources.as_file(resources.files(__package__) / "data" / "demo_model.npz") as ref:
-            path = ref
-            model = MovementModel.load(ref)
+    path, model = load_model(model_path or checked["model_path"])
     bag = read_bag(bag_path)
     segments = labelled_segments(bag)
     method = make_method(checked["method"], model)
@@ -497,5 +500,5 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
         segmenter_config(checked, model.rate_hz), checked["threshold"], latencies)
     report = online_report(model.classes, segments,
                            [(o.stamp_ns, o.prediction.label) for o in predictions], latencies)
-    return {**report, "bag": str(bag_path), "model": str(path), "method": checked["method"],
+    return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
             "threshold": checked["threshold"], "counts": dict(segmenter.counts)}
