@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from .dataset import DatasetError, atomic_write_text, load_dataset
+from .dataset import DatasetError, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel
 
 
@@ -26,10 +26,6 @@ def _replay_error() -> type[Exception]:
 
 def progress(message: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
-
-
-def write_json(path: str | Path, data: dict) -> None:
-    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
 
 
 def parse_fractions(text: str) -> list[float]:
@@ -106,9 +102,9 @@ def cmd_evaluate(args) -> None:
         title = f"{args.dataset} with model {args.model}"
     print(tables.report(results, title))
     if args.json:
-        write_json(args.json, {"dataset": str(args.dataset),
-                               "fractions": [float(f) for f in args.fractions],
-                               "results": results})
+        atomic_write_json(args.json, {"dataset": str(args.dataset),
+                                      "fractions": [float(f) for f in args.fractions],
+                                      "results": results})
         progress(f"wrote {args.json}")
     if args.plot:
         from .plots import plot_accuracy
@@ -142,7 +138,7 @@ def _online_output(report: dict, args) -> None:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
                 "method", "threshold", "counts", "replay")  # replay: all four; stream: three
-        write_json(args.json, {k: report[k] for k in keys if k in report})
+        atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")
 
 
@@ -183,7 +179,7 @@ def cmd_bench(args) -> None:
         results = bench.run(quick=args.quick, progress=progress)
         print(bench.format_results(results))
     if args.json:
-        write_json(args.json, results)
+        atomic_write_json(args.json, results)
         progress(f"wrote {args.json}")
 
 

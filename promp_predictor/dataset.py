@@ -7,6 +7,7 @@ person. Loading validates every file and reports the first problem by path and l
 from __future__ import annotations
 
 import csv
+import json
 import math
 import os
 import tempfile
@@ -151,6 +152,11 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write a UTF-8 text file atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path: str | Path, data: dict) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def resample(t: np.ndarray, xyz: np.ndarray, rate_hz: float) -> np.ndarray:

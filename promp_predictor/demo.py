@@ -3,12 +3,11 @@ dataset leave-one-person-out, and the shipped bag through the online pipeline an
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
 from . import evaluate, synth, tables
-from .dataset import atomic_write_text, load_dataset
+from .dataset import atomic_write_json, load_dataset
 from .model import MovementModel
 
 DEMO_SEED = 0
@@ -46,8 +45,8 @@ def build_demo_model(path: str | Path, force: bool = False) -> MovementModel:
 def _table(title: str, results: dict, out: Path, name: str, fractions) -> None:
     print(tables.report(results, title), flush=True)
     print(flush=True)
-    atomic_write_text(out / f"{name}.json", json.dumps(
-        {"dataset": title, "fractions": list(fractions), "results": results}, indent=2) + "\n")
+    atomic_write_json(out / f"{name}.json",
+                      {"dataset": title, "fractions": list(fractions), "results": results})
 
 
 def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
@@ -120,4 +119,4 @@ def run_online(out: Path, progress: Callable[[str], None]) -> None:
     replayed = replay_bag(bag, model_path=model, rate=1.0, method="default")
     print(f"Online, replay through the node, {bag.name}:\n{format_online_report(replayed)}\n")
     for name, report in (("online_stream", streamed), ("online_replay", replayed)):
-        atomic_write_text(out / "results" / f"{name}.json", json.dumps(report, indent=2) + "\n")
+        atomic_write_json(out / "results" / f"{name}.json", report)

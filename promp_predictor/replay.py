@@ -33,6 +33,7 @@ from pathlib import Path
 import promp_predictor
 
 from .bagfile import labelled_segments, read_bag
+from .dataset import atomic_write_json
 from .online import load_params
 from .report import format_online_report, online_report
 
@@ -381,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     print(format_online_report(report))
     print("\n" + format_replay_summary(report))
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        atomic_write_json(args.json, report)
     return 0
 
 
