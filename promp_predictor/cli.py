@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from .calibration import train_model
 from .dataset import DatasetError, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel
 
@@ -73,8 +74,7 @@ def cmd_train(args) -> None:
     movements = load_dataset(args.dataset)
     progress(f"learning from {len(movements)} movements of {args.dataset}")
     meta = {"dataset": str(args.dataset), "movements": len(movements)}
-    model = MovementModel.from_movements(movements, rate_hz=args.rate, n_basis=args.n_basis,
-                                         metadata=meta)
+    model = train_model(movements, rate_hz=args.rate, n_basis=args.n_basis, metadata=meta)
     model.save(args.output, force=args.force)
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
@@ -100,17 +100,20 @@ def cmd_evaluate(args) -> None:
         results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
                                     jobs=args.jobs, progress=progress)
         title = f"{args.dataset} with model {args.model}"
+    calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
+    print("\n" + tables.calibration_table(results, calibration))
     if args.json:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
-                                      "results": results})
+                                      "calibration": calibration, "results": results})
         progress(f"wrote {args.json}")
     if args.plot:
-        from .plots import plot_accuracy
+        from .plots import plot_accuracy, plot_reliability, reliability_path
 
         plot_accuracy(results, args.plot, title)
-        progress(f"wrote {args.plot}")
+        plot_reliability(results, reliability_path(args.plot), title)
+        progress(f"wrote {args.plot} and {reliability_path(args.plot)}")
 
 
 def cmd_plot(args) -> None:

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from . import evaluate, synth, tables
+from .calibration import train_model
 from .dataset import atomic_write_json, load_dataset
 from .model import MovementModel
 
@@ -35,7 +36,7 @@ def demo_bag_path() -> Path:
 def build_demo_model(path: str | Path, force: bool = False) -> MovementModel:
     """The demo model: the synthetic 200-movement training set of seed 0 (paper §4.5 size)."""
     movements = synth.paper_sets(DEMO_SEED)["train200"]
-    model = MovementModel.from_movements(
+    model = train_model(
         movements, metadata={"dataset": f"synth.paper_sets({DEMO_SEED})['train200']",
                              "movements": len(movements)})
     model.save(path, force=force)
@@ -64,7 +65,7 @@ def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
     for name, train in (("table800", "train800"), ("table200", "train200"),
                         ("five", "five_train")):
         progress(f"training {name} on {len(sets[train])} movements")
-        models[name] = MovementModel.from_movements(sets[train], metadata={"dataset": train})
+        models[name] = train_model(sets[train], metadata={"dataset": train})
         models[name].save(out / "models" / f"{name}.npz", force=True)
 
     def run(model: str, test: str, methods: list[str]) -> dict:

@@ -8,6 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from .calibration import train_model
 from .dataset import Movement, resample
 from .methods import Method, make_method
 from .model import MovementModel
@@ -20,15 +21,28 @@ def cut_length(n: int, fraction: float) -> int:
     return max(2, min(n, math.ceil(fraction * n - 1e-9)))
 
 
-def _labels_for(method: Method, x: np.ndarray, fractions: Sequence[float]) -> list[str | None]:
+CALIBRATION_FRACTIONS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # pooled ECE and Brier over these
+ECE_BINS = 10
+
+Answer = tuple[str | None, np.ndarray]  # label (None below threshold), probabilities
+
+
+def _answers_for(method: Method, x: np.ndarray, fractions: Sequence[float],
+                 classes: Sequence[str]) -> list[Answer]:
+    """(label, probabilities in the order of ``classes``) at each fraction."""
     lengths = [cut_length(len(x), f) for f in fractions]
-    return [p.label for p in method.predict_prefixes(x, lengths)]
+    order = [list(method.classes_).index(c) if c in method.classes_ else -1 for c in classes]
+    out = []
+    for p in method.predict_prefixes(x, lengths):
+        proba = np.array([p.proba[i] if i >= 0 else 0.0 for i in order])
+        out.append((p.label, proba))
+    return out
 
 
-def _worker(args) -> list[list[str | None]]:
-    model, name, params, trajs, fractions = args
+def _worker(args) -> list[list[Answer]]:
+    model, name, params, trajs, fractions, classes = args
     method = make_method(name, model, **params)
-    return [_labels_for(method, x, fractions) for x in trajs]
+    return [_answers_for(method, x, fractions, classes) for x in trajs]
 
 
 def predict_fractions(
@@ -38,40 +52,85 @@ def predict_fractions(
     fractions: Sequence[float],
     params: dict | None = None,
     jobs: int = 1,
-) -> list[list[str | None]]:
-    """Labels [movement][fraction] of method ``name``, over ``jobs`` processes."""
+    classes: Sequence[str] | None = None,
+) -> list[list[Answer]]:
+    """(label, probabilities) [movement][fraction] of method ``name``, over ``jobs`` processes.
+    Probabilities are in the order of ``classes`` (the model's by default)."""
     params = params or {}
+    classes = list(model.classes if classes is None else classes)
     if jobs <= 1 or len(trajs) < 2 * jobs:
-        return _worker((model, name, params, list(trajs), fractions))
+        return _worker((model, name, params, list(trajs), fractions, classes))
     chunks = [list(trajs[i::jobs]) for i in range(jobs)]
     with ProcessPoolExecutor(jobs) as pool:
-        parts = list(pool.map(_worker, [(model, name, params, c, fractions) for c in chunks]))
+        parts = list(pool.map(_worker, [(model, name, params, c, fractions, classes)
+                                        for c in chunks]))
     out: list = [None] * len(trajs)
     for i, part in enumerate(parts):
         out[i::jobs] = part
     return out
 
 
+def expected_calibration_error(top: np.ndarray, correct: np.ndarray, bins: int = ECE_BINS) -> float:
+    """ECE over ``bins`` equal-width bins of the top probability."""
+    top, correct = np.asarray(top, dtype=float), np.asarray(correct, dtype=float)
+    if len(top) == 0:
+        return 0.0
+    idx = np.minimum((top * bins).astype(int), bins - 1)
+    total = 0.0
+    for b in range(bins):
+        inside = idx == b
+        if inside.any():
+            total += inside.sum() * abs(top[inside].mean() - correct[inside].mean())
+    return float(total / len(top))
+
+
 def score(
-    truth: Sequence[str], labels: list[list[str | None]], fractions: Sequence[float],
+    truth: Sequence[str], answers: list[list[Answer]], fractions: Sequence[float],
     classes: Sequence[str],
 ) -> dict:
-    """Per fraction: accuracy, Nones, and per-class correct/total (the paper's tables)."""
+    """Per fraction: accuracy, Nones, per-class correct/total (the paper's tables), and the
+    calibration of the probabilities: ECE, Brier score, each movement's top probability and
+    whether its most probable class was right (for pooling and reliability diagrams)."""
     out = {}
+    truth_idx = np.array([list(classes).index(t) for t in truth], dtype=int)
     for j, f in enumerate(fractions):
         per_class = {c: {"correct": 0, "total": 0} for c in classes}
         none = 0
-        for label, row in zip(truth, labels):
+        for label, row in zip(truth, answers):
             per_class[label]["total"] += 1
-            per_class[label]["correct"] += int(row[j] == label)
-            none += int(row[j] is None)
+            per_class[label]["correct"] += int(row[j][0] == label)
+            none += int(row[j][0] is None)
         correct = sum(v["correct"] for v in per_class.values())
+        proba = np.array([row[j][1] for row in answers]).reshape(len(truth), len(classes))
+        top = proba.max(axis=1)
+        top_correct = (proba.argmax(axis=1) == truth_idx).astype(int)
+        brier = ((proba - np.eye(len(classes))[truth_idx]) ** 2).sum(axis=1)
         out[str(float(f))] = {
             "accuracy": correct / max(1, len(truth)),
             "none": none,
             "per_class": per_class,
+            "ece": expected_calibration_error(top, top_correct),
+            "brier": float(brier.mean()) if len(truth) else 0.0,
+            "top_proba": [float(v) for v in top],
+            "top_correct": [int(v) for v in top_correct],
+            "brier_each": [float(v) for v in brier],
         }
     return out
+
+
+def pooled_calibration(per_fraction: dict,
+                       fractions: Sequence[float] = CALIBRATION_FRACTIONS) -> dict:
+    """ECE and Brier of one method pooled over ``fractions`` (those present)."""
+    keys = [str(float(f)) for f in fractions if str(float(f)) in per_fraction]
+    top = np.concatenate([per_fraction[k]["top_proba"] for k in keys]) if keys else np.zeros(0)
+    correct = (np.concatenate([per_fraction[k]["top_correct"] for k in keys]) if keys
+               else np.zeros(0))
+    brier = np.concatenate([per_fraction[k]["brier_each"] for k in keys]) if keys else np.zeros(0)
+    return {"ece": expected_calibration_error(top, correct),
+            "brier": float(brier.mean()) if len(brier) else 0.0,
+            "mean_top_proba": float(top.mean()) if len(top) else 0.0,
+            "accuracy_of_top": float(correct.mean()) if len(correct) else 0.0,
+            "predictions": int(len(top)), "fractions": [float(k) for k in keys]}
 
 
 def evaluate(
@@ -91,8 +150,9 @@ def evaluate(
     for name in methods:
         if progress:
             progress(f"{name}: {len(trajs)} movements x {len(fractions)} fractions")
-        labels = predict_fractions(model, name, trajs, fractions, (params or {}).get(name), jobs)
-        results[name] = score(truth, labels, fractions, classes)
+        answers = predict_fractions(model, name, trajs, fractions, (params or {}).get(name),
+                                    jobs, classes)
+        results[name] = score(truth, answers, fractions, classes)
     return results
 
 
@@ -115,14 +175,17 @@ def leave_one_person_out(
         test = [m for m in movements if m.person == person]
         if progress:
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
-        kwargs = {"n_basis": n_basis} if n_basis else {}
-        model = MovementModel.from_movements(train, **kwargs)
+        # Everything learned, the calibration included, sees the training persons only.
+        model = train_model(train, n_basis=n_basis, params=(params or {}).get("default"))
         fold = evaluate(model, test, methods, fractions, params, jobs)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})
             for f, res in per_fraction.items():
-                slot = acc.setdefault(f, {"none": 0, "per_class": {}})
+                slot = acc.setdefault(f, {"none": 0, "per_class": {}, "top_proba": [],
+                                          "top_correct": [], "brier_each": []})
                 slot["none"] += res["none"]
+                for key in ("top_proba", "top_correct", "brier_each"):
+                    slot[key] += res[key]
                 for c, v in res["per_class"].items():
                     pc = slot["per_class"].setdefault(c, {"correct": 0, "total": 0})
                     pc["correct"] += v["correct"]
@@ -132,6 +195,9 @@ def leave_one_person_out(
             correct = sum(v["correct"] for v in slot["per_class"].values())
             count = sum(v["total"] for v in slot["per_class"].values())
             slot["accuracy"] = correct / max(1, count)
-    return {name: {f: {"accuracy": s["accuracy"], "none": s["none"],
-                       "per_class": s["per_class"]} for f, s in r.items()}
+            slot["ece"] = expected_calibration_error(slot["top_proba"], slot["top_correct"])
+            slot["brier"] = float(np.mean(slot["brier_each"])) if slot["brier_each"] else 0.0
+    keys = ("accuracy", "none", "per_class", "ece", "brier", "top_proba", "top_correct",
+            "brier_each")
+    return {name: {f: {k: s[k] for k in keys} for f, s in r.items()}
             for name, r in total.items()}

@@ -16,7 +16,8 @@ from .dataset import Movement, atomic_write_bytes, resample
 from .promp import N_DOF, ProMP, fit_weights
 
 FORMAT = "promp_predictor.model"
-VERSION = 1
+VERSION = 2  # 2: the calibration learned at training time (version 1 files load without)
+READABLE_VERSIONS = (1, 2)
 DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
 BASIS_CHOICES = (12, 16, 20, 24)
 FIT_TOLERANCE_M = 0.0015
@@ -63,6 +64,7 @@ class MovementModel:
     end_points: np.ndarray  # (C, 3)
     template_len: int
     metadata: dict = field(default_factory=dict)
+    calibration: dict = field(default_factory=dict)  # e.g. {"temperature": ...}, calibration.py
 
     @property
     def n_basis(self) -> int:
@@ -140,6 +142,7 @@ class MovementModel:
             "durations": np.concatenate(self.durations),
             "duration_counts": np.array([len(d) for d in self.durations]),
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
+            "calibration": np.array(json.dumps(self.calibration, sort_keys=True)),
         }
         for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
             arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
@@ -184,8 +187,9 @@ class MovementModel:
         if str(need("format")) != FORMAT:
             raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
         version = int(need("version"))
-        if version != VERSION:
-            raise ModelError(f"{path}: model version {version}, this code reads version {VERSION}")
+        if version not in READABLE_VERSIONS:
+            raise ModelError(f"{path}: model version {version}, this code reads versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}")
         classes = tuple(str(c) for c in need("classes"))
         n = len(classes)
         counts = need("duration_counts").astype(int)
@@ -210,6 +214,7 @@ class MovementModel:
             metadata = json.loads(str(need("metadata")))
         except json.JSONDecodeError as exc:
             raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
+        calibration = _calibration(data, path) if version >= 2 else {}
         return cls(
             classes=classes,
             rate_hz=float(need("rate_hz")),
@@ -219,4 +224,22 @@ class MovementModel:
             end_points=end_points,
             template_len=int(need("template_len")),
             metadata=metadata,
+            calibration=calibration,
         )
+
+
+def _calibration(data: dict, path: Path) -> dict:
+    """The ``calibration`` field of a version-2 file: a JSON object of finite positive numbers."""
+    if "calibration" not in data:
+        raise ModelError(f"{path}: field 'calibration' missing")
+    try:
+        calibration = json.loads(str(data["calibration"]))
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: field 'calibration' is not JSON: {exc}") from None
+    if not isinstance(calibration, dict):
+        raise ModelError(f"{path}: field 'calibration' is not a JSON object")
+    tau = calibration.get("temperature")
+    if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
+        raise ModelError(f"{path}: field 'calibration': temperature {tau!r} is not a positive "
+                         "number")
+    return calibration

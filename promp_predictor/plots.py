@@ -87,3 +87,41 @@ def plot_accuracy(curves: dict[str, dict], path: str | Path, title: str) -> Path
     ax.grid(alpha=0.3)
     ax.legend()
     return _save(fig, path)
+
+
+def reliability_path(accuracy_png: str | Path) -> Path:
+    """Where ``--plot acc.png`` puts its reliability diagram: ``acc_reliability.png``."""
+    path = Path(accuracy_png)
+    return path.with_name(f"{path.stem}_reliability{path.suffix or '.png'}")
+
+
+def plot_reliability(results: dict[str, dict], path: str | Path, title: str = "",
+                     bins: int = 10) -> Path:
+    """Reliability diagram: accuracy of the top class against its probability, in ``bins`` bins,
+    pooled over the observed fractions 30% to 90%, one line per method (ECE in the legend)."""
+    from .evaluate import CALIBRATION_FRACTIONS, pooled_calibration
+
+    fig, ax = plt.subplots(figsize=(5.2, 5.0))
+    ax.plot([0, 1], [0, 1], color="0.6", linestyle=":", label="perfect calibration")
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    for name, per_fraction in results.items():
+        keys = [str(float(f)) for f in CALIBRATION_FRACTIONS if str(float(f)) in per_fraction]
+        if not keys:
+            continue
+        top = np.concatenate([per_fraction[k]["top_proba"] for k in keys])
+        correct = np.concatenate([per_fraction[k]["top_correct"] for k in keys])
+        idx = np.minimum((top * bins).astype(int), bins - 1)
+        used = [b for b in range(bins) if np.any(idx == b)]
+        conf = [top[idx == b].mean() for b in used]
+        acc = [correct[idx == b].mean() for b in used]
+        ece = pooled_calibration(per_fraction)["ece"]
+        ax.plot(conf, acc, marker="o", label=f"{name} (ECE {ece:.3f}, n={len(top)})")
+    ax.set_xticks(edges[::2])
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("top probability (bin mean)")
+    ax.set_ylabel("accuracy of the top class")
+    ax.set_title(f"{title}\nreliability, observed 30% to 90%" if title else "reliability")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

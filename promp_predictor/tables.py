@@ -47,3 +47,18 @@ def report(results: dict[str, dict], title: str = "") -> str:
     parts += [method_table(n, r, classes) for n, r in results.items()]
     parts.append("total accuracy, methods side by side\n" + side_by_side(results))
     return "\n\n".join(parts)
+
+
+def calibration_table(results: dict[str, dict], pooled: dict[str, dict]) -> str:
+    """ECE and Brier score per fraction and pooled, one column pair per method."""
+    names = list(results)
+    fractions = list(next(iter(results.values())))
+    rows = [["observed", *[f"{n} {k}" for n in names for k in ("ECE", "Brier")]]]
+    for f in fractions:
+        rows.append([percent(float(f))] + [f"{results[n][f][k]:.3f}" for n in names
+                                           for k in ("ece", "brier")])
+    rows.append(["pooled"] + [f"{pooled[n][k]:.3f}" for n in names for k in ("ece", "brier")])
+    span = ", ".join(percent(f) for f in (min(pooled[names[0]]["fractions"], default=0),
+                                         max(pooled[names[0]]["fractions"], default=0)))
+    return (f"calibration (ECE: {10} bins of the top probability; pooled over {span})\n"
+            + format_rows(rows))

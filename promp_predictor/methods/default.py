@@ -1,33 +1,47 @@
-"""Our method: a joint posterior over class and speed, updated sample by sample.
+"""Our method: a joint posterior over class, frame and speed, updated sample by sample.
 
 For every class ``c`` and every candidate movement duration ``T_k`` (a log-spaced grid), sample
-``i`` of the movement lies at phase ``z = min(i / (rate T_k), 1)``. The start-relative position
-``y_i = x_i - x_0`` is then a linear-Gaussian observation of the class's ProMP weights,
-``y_i = (I ⊗ φ(z)ᵀ) w + ε``. A Kalman filter per (class, duration) in weight space gives the
-exact marginal likelihood ``p(y_0..y_n | c, T_k)`` under the full-covariance ProMP, with no T×T
-matrix (Maeda et al. 2017, phase estimation by candidate time scalings). The covariance half of
-those filters does not depend on the data, so it is computed once per model (``gain_table.py``)
-and a stream carries only the means: O(basis) per filter and sample. A model too large for
-``max_table_mb`` falls back to full filters (``kalman.py``), O(basis²) per filter and sample.
+``i`` of the movement lies at phase ``z = min(i / (rate T_k), 1)``. Each sample is a
+linear-Gaussian observation of a class's ProMP weights, ``y_i = (I ⊗ φ(z)ᵀ) w + ε``, in two
+frames:
 
-The class posterior is ``p(c | y) ∝ Σ_k p(T_k | c) p(y | c, T_k)^(1/τ)``: a log-normal duration
-prior per class from the demonstrations (widened by ``duration_spread``), and a temperature ``τ``
-that accounts for the correlation of real residuals, which the i.i.d. noise model ignores.
+- the *relative* frame: the ProMP of the start-relative positions ``x_i - x_0`` (the shape of the
+  movement, which carries over between persons and set-ups early on);
+- the *absolute* frame: the ProMP of the absolute positions conditioned on the observed start
+  ``x_0`` (where the hand is going in the room, which decides near the goal).
+
+A Kalman filter per (frame, class, duration) in weight space gives the exact marginal likelihood
+``p(x_1..x_n | x_0, c, T_k)`` under the full-covariance ProMP, with no T×T matrix (Maeda et al.
+2017). Both frames observe ``y_i = x_i - x_0``: an absolute ProMP is the same filter started from
+its mean shifted by ``-x_0`` (the basis rows sum to 1), so both share one gain table. The
+covariance half of the filters does not depend on the data, so it is computed once per model
+(``gain_table.py``) and a stream carries only the means: O(basis) per filter and sample. A model
+too large for ``max_table_mb`` falls back to full filters (``kalman.py``), O(basis²).
+
+The class posterior mixes the frames and durations,
+``p(c | x) ∝ Σ_f Σ_k p(f) p(T_k | c) p(x | x_0, c, f, T_k)^(1/τ)``: fixed frame weights, a broad
+log-normal duration prior per class, and a fixed likelihood temperature ``τ``. The probabilities
+are then calibrated, ``p ∝ p(c | x)^(1/T)``, with a temperature ``T`` learned at training time from
+the training data alone (``calibration.py``) and stored in the model; the most probable class
+does not change.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import logsumexp
 
+from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
 
+FRAMES = ("relative", "absolute")
+
 
 class DefaultMethod(Method):
-    """Joint class-and-speed posterior with incremental Kalman filters in ProMP weight space."""
+    """Joint class, frame and speed posterior with incremental Kalman filters in ProMP weight
+    space."""
 
     name = "default"
 
@@ -40,18 +54,31 @@ class DefaultMethod(Method):
         noise_floor: float = 0.002,
         temperature: float = 10.0,
         path_points: int = 20,
-        relative: bool = True,
+        frames: tuple[str, ...] = ("relative",),
         max_table_mb: float = 512.0,
+        calibrated: bool = True,
     ) -> None:
         super().__init__(threshold)
+        if not frames or any(f not in FRAMES for f in frames):
+            raise ValueError(f"frames must be a non-empty subset of {FRAMES}, got {frames!r}")
+        if not temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {temperature}")
         self.n_durations = n_durations
         self.duration_range = duration_range
         self.duration_spread = duration_spread
         self.noise_floor = noise_floor
         self.temperature = temperature
         self.path_points = path_points
-        self.relative = relative
+        self.frames = tuple(frames)
         self.max_table_mb = max_table_mb
+        self.calibrated = calibrated
+
+    @property
+    def calibration_temperature_(self) -> float:
+        """The learned calibration temperature ``T`` in use (1: none)."""
+        if not self.calibrated:
+            return 1.0
+        return float(self.model_.calibration.get("temperature", 1.0))
 
     def _prepare(self) -> None:
         model = self.model_
@@ -64,12 +91,13 @@ class DefaultMethod(Method):
         for d in model.durations:
             mean, std = np.log(d).mean(), max(np.log(d).std(), 0.1) * self.duration_spread
             lp = -0.5 * ((log_t - mean) / std) ** 2
-            priors.append(lp - logsumexp(lp))
+            priors.append(lp - np.logaddexp.reduce(lp))
         self.log_prior_ = np.array(priors)  # (C, K)
-        promps = model.relative if self.relative else model.absolute
-        self._mu0 = np.array([p.mu_w for p in promps])  # (C, D*B)
-        self._cov0 = np.array([p.cov_w for p in promps])  # (C, D*B, D*B)
+        promps = [p for f in self.frames for p in getattr(model, f)]  # frame-major, (F*C)
+        self._mu0 = np.array([p.mu_w for p in promps])  # (F*C, D*B)
+        self._cov0 = np.array([p.cov_w for p in promps])  # (F*C, D*B, D*B)
         self._noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
+        self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         # The covariance half of every update depends on the sample index only: precompute it
         # once (gain_table.py) unless that table would be larger than max_table_mb.
         n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
@@ -79,6 +107,21 @@ class DefaultMethod(Method):
         if size <= self.max_table_mb * 2**20:
             self.gain_table_ = GainTable(self._cov0, self._noise, phases,
                                          lambda z: basis(z, model.n_basis))
+
+    def fit(self, X, y, rate_hz: float = DEFAULT_RATE_HZ, n_basis: int | None = None,
+            groups=None) -> DefaultMethod:
+        """Learn the model and its calibration from ``X``, ``y``; ``groups`` names the person of
+        each movement (leave-one-person-out calibration), else it is k-fold."""
+        from ..calibration import calibrate
+
+        model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
+        return self.use_model(calibrate(model, X, y, groups, self.get_params()))
+
+    def get_params(self) -> dict:
+        """The constructor's parameters (scikit-learn style)."""
+        names = ("threshold", "n_durations", "duration_range", "duration_spread", "noise_floor",
+                 "temperature", "path_points", "frames", "max_table_mb", "calibrated")
+        return {name: getattr(self, name) for name in names}
 
     def new_stream(self) -> DefaultStream:
         return DefaultStream(self)
@@ -90,10 +133,18 @@ class DefaultMethod(Method):
 
     def predict_prefixes(self, x: np.ndarray, lengths) -> list[Prediction]:
         """One pass over ``x``, read out after each prefix length (same result as predict_one)."""
+        return self._prefixes(x, lengths, raw=False)
+
+    def prefix_loglik(self, x: np.ndarray, lengths) -> list[np.ndarray]:
+        """The filters' log likelihoods (F, C, K) after each prefix length: all that calibration
+        needs, since the temperature acts on them alone."""
+        return self._prefixes(x, lengths, raw=True)
+
+    def _prefixes(self, x: np.ndarray, lengths, raw: bool) -> list:
         stream, out = self.new_stream(), []
         for n in sorted(lengths):
             stream.extend(x[len(stream):n])
-            out.append(stream.predict())
+            out.append(stream.frame_loglik() if raw else stream.predict())
         order = np.argsort(np.argsort(lengths))
         return [out[i] for i in order]
 
@@ -101,21 +152,27 @@ class DefaultMethod(Method):
         """Phase of sample ``i`` under every candidate duration: (K,) (or broadcast with i)."""
         return np.minimum(i / (self.model_.rate_hz * self.durations_), 1.0)
 
+    def log_joint(self, loglik: np.ndarray) -> np.ndarray:
+        """log p(c, f, T_k, x | x_0) up to a constant, (F, C, K), from the filters' (F, C, K)."""
+        return self.log_prior_[None] + loglik / self.temperature - np.log(len(self.frames))
 
-def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
-    """log Σ_k exp(a[:, k]), stable; lighter than scipy's for these small arrays."""
-    top = a.max(axis=1)
-    return top + np.log(np.exp(a - top[:, None]).sum(axis=1))
+    def posterior(self, joint: np.ndarray) -> np.ndarray:
+        """The calibrated p(c | x) (C,) from ``log_joint`` (F, C, K)."""
+        log_post = np.log(np.exp(joint - joint.max()).sum(axis=(0, 2)))
+        log_post = log_post / self.calibration_temperature_
+        proba = np.exp(log_post - log_post.max())
+        return proba / proba.sum()
 
 
 class DefaultStream(Stream):
-    """Incremental state of one movement: O(C K basis) per sample with the gain table (else
-    O(C K basis²)), constant in the movement's length."""
+    """Incremental state of one movement: O(F C K basis) per sample with the gain table (else
+    O(F C K basis²)), constant in the movement's length."""
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
         self.n = 0
         self.origin = np.zeros(N_DOF)
+        self._start_loglik = np.zeros(0)
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
         if table is not None:
@@ -128,39 +185,58 @@ class DefaultStream(Stream):
         return self.n
 
     def extend(self, points: np.ndarray) -> None:
-        """Fold in samples (k, 3): one compiled call for all of them."""
-        m = self.method
+        """Fold in samples (k, 3): one compiled call for all of them (two for the first)."""
         points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
         if len(points) == 0:
             return
-        if self.n == 0 and m.relative:
-            self.origin = points[0].copy()
-        if isinstance(self.bank, TabledBank):
-            self.bank.update_many(points - self.origin)
-        else:
-            z = m.phases(np.arange(self.n, self.n + len(points))[:, None])  # (k, K)
-            phis = basis(z.reshape(-1), m.model_.n_basis).reshape(*z.shape, -1)  # (k, K, B)
-            self.bank.update_many(phis, points - self.origin)
-        self.n += len(points)
+        if self.n == 0:
+            self._start(points[0])
+            points = points[1:]
+            if len(points) == 0:
+                return
+        self._update(points - self.origin)
 
-    def log_joint(self) -> np.ndarray:
-        """log p(c, T_k, y) up to a constant: (C, K)."""
+    def _start(self, x0: np.ndarray) -> None:
+        """The first sample: the origin of both frames. The absolute filters start from their
+        means shifted by ``-x_0``; the log likelihoods from here on are conditioned on ``x_0``."""
         m = self.method
-        return m.log_prior_ + self.bank.loglik / m.temperature
+        self.origin = x0.copy()
+        b = m.model_.n_basis
+        self.bank.mean[m._absolute] -= np.repeat(self.origin, b)
+        self._update(np.zeros((1, N_DOF)))
+        # Only the absolute frame is conditioned on x_0; x_0 - x_0 = 0 under the relative ProMP
+        # is evidence of the start's spread, which differs between classes.
+        self._start_loglik = self.bank.loglik * m._absolute[:, None]
+
+    def _update(self, ys: np.ndarray) -> None:
+        m = self.method
+        if isinstance(self.bank, TabledBank):
+            self.bank.update_many(ys)
+        else:
+            z = m.phases(np.arange(self.n, self.n + len(ys))[:, None])  # (k, K)
+            phis = basis(z.reshape(-1), m.model_.n_basis).reshape(*z.shape, -1)  # (k, K, B)
+            self.bank.update_many(phis, ys)
+        self.n += len(ys)
+
+    def frame_loglik(self) -> np.ndarray:
+        """log p(x_1..x_n | x_0, c, f, T_k) of every filter: (F, C, K)."""
+        m = self.method
+        loglik = self.bank.loglik - self._start_loglik
+        return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
     def predict(self) -> Prediction:
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
-        joint = self.log_joint()
-        log_post = _logsumexp_rows(joint)
-        proba = np.exp(log_post - log_post.max())
-        proba /= proba.sum()
+        loglik = self.frame_loglik()
+        joint = m.log_joint(loglik)
+        proba = m.posterior(joint)
         c = int(np.argmax(proba))
-        k = int(np.argmax(joint[c]))
+        f, k = np.unravel_index(int(np.argmax(joint[:, c])), joint[:, c].shape)
         z_now = float(m.phases(self.n - 1)[k])
         z = np.linspace(z_now, 1.0, m.path_points)
         b = m.model_.n_basis
-        weights = self.bank.mean[c, k].reshape(N_DOF, b)
+        n_classes = len(m.model_.classes)
+        weights = self.bank.mean[f * n_classes + c, k].reshape(N_DOF, b)
         path = self.origin + basis(z, b) @ weights.T
         return Prediction(proba, m._decide(proba, c), path[-1], path)
