@@ -1,13 +1,16 @@
-"""The calibration of ``default``'s probabilities, learned at training time from the training data.
+"""What ``default`` learns at training time on held-out folds of the training data.
 
 ``default``'s class posterior comes from likelihoods that treat the residuals of successive samples
 as independent; real residuals are correlated, so its probabilities are too flat or too sharp by a
-factor that depends on the data. We learn one temperature ``T`` (``p ∝ p_raw^(1/T)``, which keeps
-the most probable class) on held-out folds *inside the training data*: leave-one-person-out when
-the training set has several persons, else ``ONE_PERSON_FOLDS``-fold over its movements. Each fold
-trains a model on the rest, predicts its held-out movements cut to ``FRACTIONS``, and ``T``
-minimises the negative log likelihood of the true classes over all of them. The test person is
-never seen: ``leave_one_person_out`` hands this only its training persons.
+factor that depends on the data, and how much the absolute position near the goal should count
+(the goal term, ``methods/posterior.py``) depends on how alike the persons are. Both are learned
+on held-out folds *inside the training data*: leave-one-person-out when the training set has
+several persons, else ``ONE_PERSON_FOLDS``-fold over its movements. Each fold trains a model on
+the rest and reads out its held-out movements cut to ``FRACTIONS``. For every goal term of
+``GOAL_CHOICES`` (the first is "off") the temperature ``T`` (``p ∝ exp(log p / T)``, which keeps
+the most probable class) minimises the negative log likelihood (NLL) of the true classes; the
+pair with the lowest NLL is kept. The test person is never seen: ``leave_one_person_out`` hands
+this only its training persons.
 """
 
 from __future__ import annotations
@@ -24,7 +27,10 @@ from .model import MovementModel
 FRACTIONS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 ONE_PERSON_FOLDS = 3
 TEMPERATURE_BOUNDS = (0.05, 20.0)
-MIN_PROBABILITY = 1e-12
+# Goal terms tried: (weight, phase power, scale as a multiple of the end points' spread).
+GOAL_CHOICES = ((0.0, 4.0, 1.0), *((w, p, s) for w in (0.3, 1.0, 3.0) for p in (2.0, 4.0, 8.0)
+                                   for s in (1.0, 3.0)))
+MIN_SPREAD_M = 0.01  # floor on the end points' spread (m)
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
@@ -41,10 +47,10 @@ def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[
     return [np.flatnonzero(rank % ONE_PERSON_FOLDS == f) for f in range(ONE_PERSON_FOLDS)]
 
 
-def _fold_log_proba(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
-                    test: np.ndarray, params: dict) -> tuple[list[np.ndarray], list[int]]:
-    """Uncalibrated log probabilities (in ``model``'s class order) of one fold's held-out
-    movements at every fraction, and the index of their true class."""
+def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
+                   test: np.ndarray, params: dict) -> tuple[list[tuple], list[int]]:
+    """The readouts (``DefaultMethod.prefix_readouts``) of one fold's held-out movements at every
+    fraction, from a model of the rest, and the index of their true class."""
     from .evaluate import cut_length
     from .methods.default import DefaultMethod
 
@@ -58,14 +64,37 @@ def _fold_log_proba(model: MovementModel, trajs: list[np.ndarray], labels: np.nd
     out, truth = [], []
     for i in test:
         lengths = [cut_length(len(trajs[i]), f) for f in FRACTIONS]
-        for prediction in method.predict_prefixes(trajs[i], lengths):
-            out.append(np.log(np.maximum(prediction.proba, MIN_PROBABILITY)))
-            truth.append(model.classes.index(labels[i]))
+        out += method.prefix_readouts(trajs[i], lengths)
+        truth += [model.classes.index(labels[i])] * len(lengths)
     return out, truth
 
 
-def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> float:
-    """The ``T`` minimising the NLL of ``softmax(log_proba / T)`` at the true classes."""
+def end_spread(trajs: Sequence[np.ndarray], labels: np.ndarray) -> float:
+    """RMS distance of the demonstrations' end points to their class's mean end point (m)."""
+    sq = []
+    for label in set(labels):
+        ends = np.array([x[-1] for x, lab in zip(trajs, labels) if lab == label])
+        sq += list(((ends - ends.mean(axis=0)) ** 2).sum(axis=1))
+    return max(float(np.sqrt(np.mean(sq))), MIN_SPREAD_M)
+
+
+def choose(readouts: list[tuple], truth: np.ndarray, spread: float) -> dict:
+    """The goal term and temperature with the lowest held-out NLL (see the module docstring)."""
+    from .methods.posterior import GoalTerm, class_log_posterior
+
+    best: dict = {}
+    for weight, power, scale in GOAL_CHOICES:
+        goal = GoalTerm(weight, power, scale * spread)
+        log_post = np.array([class_log_posterior(j, z, d, goal) for j, z, d in readouts])
+        temperature, nll = fit_temperature(log_post, truth)
+        if not best or nll < best["nll"]:
+            best = {"temperature": temperature, **goal.to_dict(), "nll": nll}
+    return best
+
+
+def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    """The ``T`` minimising the mean NLL of ``softmax(log_proba / T)`` at the true classes, and
+    that NLL."""
     def nll(log_t: float) -> float:
         z = log_proba / math.exp(log_t)
         z = z - z.max(axis=1, keepdims=True)
@@ -73,7 +102,8 @@ def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> float:
         return float(np.mean(log_norm - z[np.arange(len(truth)), truth]))
 
     lo, hi = (math.log(b) for b in TEMPERATURE_BOUNDS)
-    return float(math.exp(minimize_scalar(nll, bounds=(lo, hi), method="bounded").x))
+    result = minimize_scalar(nll, bounds=(lo, hi), method="bounded")
+    return float(math.exp(result.x)), float(result.fun)
 
 
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],
@@ -81,25 +111,26 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     """``model`` (learned from exactly these movements) with its calibration learned from them.
 
     ``params`` are the ``default`` method's parameters the calibration is for (its defaults when
-    None). With no usable fold the model is returned without calibration.
+    None); ``calibrated`` is forced off inside the folds. With no usable fold the model is
+    returned without calibration.
     """
-    params = {k: v for k, v in (params or {}).items() if k != "threshold"}
+    params = {k: v for k, v in (params or {}).items() if k != "threshold"} | {"calibrated": False}
     trajs = [np.asarray(x, dtype=float) for x in trajectories]
     labels = np.asarray(labels)
     folds = held_out_folds(labels, groups)
-    log_proba: list[np.ndarray] = []
+    readouts: list[tuple] = []
     truth: list[int] = []
     for test in folds:
-        fold_out, fold_truth = _fold_log_proba(model, trajs, labels, test, params)
-        log_proba += fold_out
+        fold_out, fold_truth = _fold_readouts(model, trajs, labels, test, params)
+        readouts += fold_out
         truth += fold_truth
     if not truth:
         return model
     scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
               else f"{ONE_PERSON_FOLDS}-fold")
-    temperature = fit_temperature(np.array(log_proba), np.array(truth))
-    calibration = {"temperature": temperature, "scheme": scheme, "folds": len(folds),
-                   "predictions": len(truth), "fractions": list(FRACTIONS)}
+    calibration = choose(readouts, np.array(truth), end_spread(trajs, labels))
+    calibration |= {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
+                    "fractions": list(FRACTIONS)}
     return dataclasses.replace(model, calibration=calibration)
 
 

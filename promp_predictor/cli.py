@@ -41,13 +41,15 @@ def parse_fractions(text: str) -> list[float]:
 
 def parse_methods(text: str) -> list[str]:
     from .methods import METHODS
+    from .reference import REFERENCE_METHODS
 
+    known = [*METHODS, *REFERENCE_METHODS]
     names = [v.strip() for v in text.split(",") if v.strip()]
-    unknown = [n for n in names if n not in METHODS]
+    unknown = [n for n in names if n not in known]
     if not names or unknown:
         raise argparse.ArgumentTypeError(
             f"--methods: unknown {', '.join(unknown) or '(none)'}; choose from "
-            f"{', '.join(METHODS)}"
+            f"{', '.join(known)}"
         )
     return names
 
@@ -97,8 +99,9 @@ def cmd_evaluate(args) -> None:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
+        train = load_dataset(args.train) if args.train else None
         results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
-                                    jobs=args.jobs, progress=progress)
+                                    jobs=args.jobs, progress=progress, train=train)
         title = f"{args.dataset} with model {args.model}"
     calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
@@ -238,7 +241,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", help='JSON of method parameters, e.g. {"default": {...}}')
     s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
-    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG)")
+    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
+                                  "the reliability diagram (NAME_reliability.png)")
+    s.add_argument("--train", help="the training dataset, for the reference methods "
+                                   "(aeon_knn_dtw) when not --lopo")
     s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("plot", help="draw the learned ProMPs and a DTW rescaling example")

@@ -12,6 +12,7 @@ from .calibration import train_model
 from .dataset import Movement, resample
 from .methods import Method, make_method
 from .model import MovementModel
+from .reference import REFERENCE_METHODS, knn_dtw_answers
 
 PAPER_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 
@@ -130,7 +131,7 @@ def pooled_calibration(per_fraction: dict,
             "brier": float(brier.mean()) if len(brier) else 0.0,
             "mean_top_proba": float(top.mean()) if len(top) else 0.0,
             "accuracy_of_top": float(correct.mean()) if len(correct) else 0.0,
-            "predictions": int(len(top)), "fractions": [float(k) for k in keys]}
+            "predictions": len(top), "fractions": [float(k) for k in keys]}
 
 
 def evaluate(
@@ -141,8 +142,10 @@ def evaluate(
     params: dict[str, dict] | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
+    train: Sequence[Movement] | None = None,
 ) -> dict[str, dict]:
-    """Results per method and fraction for a model and a test set."""
+    """Results per method and fraction for a model and a test set. The reference methods
+    (``reference.py``) learn from ``train``, the movements the model was learned from."""
     trajs = [resample(m.t, m.xyz, model.rate_hz) for m in test]
     truth = [m.label for m in test]
     classes = sorted(set(model.classes) | set(truth))
@@ -150,8 +153,15 @@ def evaluate(
     for name in methods:
         if progress:
             progress(f"{name}: {len(trajs)} movements x {len(fractions)} fractions")
-        answers = predict_fractions(model, name, trajs, fractions, (params or {}).get(name),
-                                    jobs, classes)
+        if name in REFERENCE_METHODS:
+            if train is None:
+                raise ValueError(f"method {name} learns from the training movements: use "
+                                 "leave-one-person-out (--lopo) or give them (--train)")
+            answers = knn_dtw_answers([resample(m.t, m.xyz, model.rate_hz) for m in train],
+                                      [m.label for m in train], trajs, fractions, classes)
+        else:
+            answers = predict_fractions(model, name, trajs, fractions,
+                                        (params or {}).get(name), jobs, classes)
         results[name] = score(truth, answers, fractions, classes)
     return results
 
@@ -177,7 +187,7 @@ def leave_one_person_out(
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
         # Everything learned, the calibration included, sees the training persons only.
         model = train_model(train, n_basis=n_basis, params=(params or {}).get("default"))
-        fold = evaluate(model, test, methods, fractions, params, jobs)
+        fold = evaluate(model, test, methods, fractions, params, jobs, train=train)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})
             for f, res in per_fraction.items():

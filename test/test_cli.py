@@ -103,16 +103,28 @@ def test_train_writes_a_model_and_refuses_to_overwrite(
 
 def check_schema(doc: dict, dataset: str, fractions: list[float], methods: list[str],
                  classes: list[str]) -> None:
-    """Exactly {"dataset": str, "fractions": [float], "results": {METHOD: {FRACTION: {...}}}}."""
-    assert set(doc) == {"dataset", "fractions", "results"}
+    """Exactly {"dataset": str, "fractions": [float], "calibration": {METHOD: {...}},
+    "results": {METHOD: {FRACTION: {...}}}}."""
+    assert set(doc) == {"dataset", "fractions", "calibration", "results"}
+    assert list(doc["calibration"]) == methods
+    for pooled in doc["calibration"].values():
+        assert 0.0 <= pooled["ece"] <= 1.0 and 0.0 <= pooled["brier"] <= 2.0
+        assert pooled["fractions"] == [f for f in fractions if 0.3 <= f <= 0.9]
     assert doc["dataset"] == dataset
     assert doc["fractions"] == fractions and all(type(f) is float for f in doc["fractions"])
     assert list(doc["results"]) == methods
     for per_fraction in doc["results"].values():
         assert list(per_fraction) == [str(f) for f in fractions]
         for res in per_fraction.values():
-            assert set(res) == {"accuracy", "none", "per_class"}
+            assert set(res) == {"accuracy", "none", "per_class", "ece", "brier", "top_proba",
+                                "top_correct", "brier_each"}
             assert type(res["accuracy"]) is float and 0.0 <= res["accuracy"] <= 1.0
+            assert 0.0 <= res["ece"] <= 1.0 and 0.0 <= res["brier"] <= 2.0
+            n = sum(c["total"] for c in res["per_class"].values())
+            assert len(res["top_proba"]) == len(res["top_correct"]) == n
+            # the top class's accuracy is the accuracy when no answer is None
+            if res["none"] == 0:
+                assert abs(np.mean(res["top_correct"]) - res["accuracy"]) < 1e-9
             assert type(res["none"]) is int
             assert sorted(res["per_class"]) == classes
             for counts in res["per_class"].values():

@@ -35,6 +35,7 @@ from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
+from .posterior import GoalTerm, calibrated_proba, class_log_posterior
 
 FRAMES = ("relative", "absolute")
 
@@ -135,16 +136,16 @@ class DefaultMethod(Method):
         """One pass over ``x``, read out after each prefix length (same result as predict_one)."""
         return self._prefixes(x, lengths, raw=False)
 
-    def prefix_loglik(self, x: np.ndarray, lengths) -> list[np.ndarray]:
-        """The filters' log likelihoods (F, C, K) after each prefix length: all that calibration
-        needs, since the temperature acts on them alone."""
+    def prefix_readouts(self, x: np.ndarray, lengths) -> list[tuple]:
+        """``(log_joint, phases, distances)`` after each prefix length: all that the goal term and
+        the calibration act on (``posterior.class_log_posterior``)."""
         return self._prefixes(x, lengths, raw=True)
 
     def _prefixes(self, x: np.ndarray, lengths, raw: bool) -> list:
         stream, out = self.new_stream(), []
         for n in sorted(lengths):
             stream.extend(x[len(stream):n])
-            out.append(stream.frame_loglik() if raw else stream.predict())
+            out.append(stream.readout() if raw else stream.predict())
         order = np.argsort(np.argsort(lengths))
         return [out[i] for i in order]
 
@@ -156,12 +157,10 @@ class DefaultMethod(Method):
         """log p(c, f, T_k, x | x_0) up to a constant, (F, C, K), from the filters' (F, C, K)."""
         return self.log_prior_[None] + loglik / self.temperature - np.log(len(self.frames))
 
-    def posterior(self, joint: np.ndarray) -> np.ndarray:
-        """The calibrated p(c | x) (C,) from ``log_joint`` (F, C, K)."""
-        log_post = np.log(np.exp(joint - joint.max()).sum(axis=(0, 2)))
-        log_post = log_post / self.calibration_temperature_
-        proba = np.exp(log_post - log_post.max())
-        return proba / proba.sum()
+    @property
+    def goal_(self) -> GoalTerm:
+        """The goal term learned with the calibration (off without one, or uncalibrated)."""
+        return GoalTerm.from_dict(self.model_.calibration) if self.calibrated else GoalTerm()
 
 
 class DefaultStream(Stream):
@@ -172,6 +171,7 @@ class DefaultStream(Stream):
         self.method = method
         self.n = 0
         self.origin = np.zeros(N_DOF)
+        self.last = np.zeros(N_DOF)
         self._start_loglik = np.zeros(0)
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
@@ -189,6 +189,7 @@ class DefaultStream(Stream):
         points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
         if len(points) == 0:
             return
+        self.last = points[-1].copy()
         if self.n == 0:
             self._start(points[0])
             points = points[1:]
@@ -224,13 +225,20 @@ class DefaultStream(Stream):
         loglik = self.bank.loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def predict(self) -> Prediction:
+    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``log_joint`` (F, C, K), the newest sample's phases (K,), its distances to the class
+        end points (C,)."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
-        loglik = self.frame_loglik()
-        joint = m.log_joint(loglik)
-        proba = m.posterior(joint)
+        distances = np.sqrt(((m.model_.end_points - self.last) ** 2).sum(axis=1))
+        return m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances
+
+    def predict(self) -> Prediction:
+        m = self.method
+        joint, phases, distances = self.readout()
+        log_post = class_log_posterior(joint, phases, distances, m.goal_)
+        proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
         f, k = np.unravel_index(int(np.argmax(joint[:, c])), joint[:, c].shape)
         z_now = float(m.phases(self.n - 1)[k])

@@ -1,0 +1,59 @@
+"""Reference methods from general time-series libraries, for comparison in ``evaluate`` only.
+
+``aeon_knn_dtw``: aeon's ``KNeighborsTimeSeriesClassifier`` (1-NN, DTW), the kind of classifier a
+user might pick instead of ours. Unlike ``default`` it is told the observed fraction: for every
+fraction it is trained on the training movements cut to that fraction, made start-relative and
+resampled to ``N_POINTS`` points, and classifies the test movements cut the same way. It needs the
+training movements themselves (not a model file), so it runs in ``evaluate --lopo`` or with
+``evaluate --train``. aeon is a benchmark-only dependency (``requirements-bench.txt``), imported
+only here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+REFERENCE_METHODS = ("aeon_knn_dtw",)
+N_POINTS = 30
+
+
+class ReferenceUnavailable(ValueError):
+    """A reference method whose library is not installed."""
+
+
+def _classifier():
+    try:
+        from aeon.classification.distance_based import KNeighborsTimeSeriesClassifier
+    except ImportError as exc:
+        raise ReferenceUnavailable(
+            f"method aeon_knn_dtw needs aeon, a benchmark-only dependency ({exc}); install it "
+            "with: pip install -r requirements-bench.txt") from None
+    return KNeighborsTimeSeriesClassifier(n_neighbors=1, distance="dtw")
+
+
+def series(x: np.ndarray, n: int, points: int = N_POINTS) -> np.ndarray:
+    """The first ``n`` samples of ``x`` (m, 3), start-relative, resampled: (3, points)."""
+    part = np.asarray(x[:n], dtype=float) - x[0]
+    u = np.linspace(0.0, len(part) - 1, points)
+    return np.stack([np.interp(u, np.arange(len(part)), part[:, k]) for k in range(3)])
+
+
+def knn_dtw_answers(train: Sequence[np.ndarray], train_labels: Sequence[str],
+                    test: Sequence[np.ndarray], fractions: Sequence[float],
+                    classes: Sequence[str]) -> list[list[tuple[str, np.ndarray]]]:
+    """(label, probabilities in the order of ``classes``) [test movement][fraction]."""
+    from .evaluate import cut_length
+
+    out: list[list] = [[] for _ in test]
+    for f in fractions:
+        clf = _classifier()
+        clf.fit(np.stack([series(x, cut_length(len(x), f)) for x in train]),
+                np.asarray(train_labels))
+        proba = clf.predict_proba(np.stack([series(x, cut_length(len(x), f)) for x in test]))
+        order = [list(clf.classes_).index(c) if c in clf.classes_ else -1 for c in classes]
+        for i, row in enumerate(proba):
+            aligned = np.array([row[j] if j >= 0 else 0.0 for j in order])
+            out[i].append((str(classes[int(np.argmax(aligned))]), aligned))
+    return out
