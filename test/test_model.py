@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import stat
@@ -13,11 +14,11 @@ import pytest
 
 from promp_predictor import synth
 from promp_predictor.dataset import Movement, resample
-from promp_predictor.model import FORMAT, VERSION, ModelError, MovementModel
+from promp_predictor.model import FORMAT, READABLE_VERSIONS, VERSION, ModelError, MovementModel
 
 FIELDS = (
     "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",
-    "duration_counts", "metadata",
+    "duration_counts", "metadata", "calibration",
     "absolute_mu_w", "absolute_cov_w", "absolute_noise_var",
     "relative_mu_w", "relative_cov_w", "relative_noise_var",
 )
@@ -26,7 +27,7 @@ FIELDS = (
 def assert_same_model(a: MovementModel, b: MovementModel) -> None:
     assert a.classes == b.classes
     assert a.rate_hz == b.rate_hz and a.template_len == b.template_len
-    assert a.metadata == b.metadata
+    assert a.metadata == b.metadata and a.calibration == b.calibration
     np.testing.assert_array_equal(a.end_points, b.end_points)
     assert len(a.durations) == len(b.durations)
     for x, y in zip(a.durations, b.durations):
@@ -149,8 +150,29 @@ def test_a_folder_is_not_a_model(tmp_path: Path) -> None:
 def test_wrong_version(tmp_path: Path, model_file: Path) -> None:
     path = rewrite(model_file, tmp_path / "v99.npz", version=99)
     with pytest.raises(ModelError, match=re.escape(
-            f"{path}: model version 99, this code reads version {VERSION}")):
+            f"{path}: model version 99, this code reads versions "
+            f"{', '.join(map(str, READABLE_VERSIONS))}")):
         MovementModel.load(path)
+
+
+def test_version_1_files_load_without_calibration(tmp_path: Path, model_file: Path) -> None:
+    """A model written before the calibration existed (version 1, no such field) still loads;
+    ``default`` then uses its probabilities as they are."""
+    path = rewrite(model_file, tmp_path / "v1.npz", version=1, calibration=None)
+    assert MovementModel.load(path).calibration == {}
+
+
+def test_calibration_round_trip_and_bad_values(tmp_path: Path,
+                                               table_model: MovementModel) -> None:
+    calibrated = dataclasses.replace(table_model, calibration={"temperature": 0.4,
+                                                               "scheme": "3-fold"})
+    path = tmp_path / "calibrated.npz"
+    calibrated.save(path)
+    assert MovementModel.load(path).calibration == {"temperature": 0.4, "scheme": "3-fold"}
+    for bad in ("{not json", "[1, 2]", '{"temperature": -1}', '{"temperature": "hot"}'):
+        broken = rewrite(path, tmp_path / "bad.npz", calibration=bad)
+        with pytest.raises(ModelError, match=re.escape(f"{broken}: field 'calibration'")):
+            MovementModel.load(broken)
 
 
 def test_wrong_format(tmp_path: Path, model_file: Path) -> None:

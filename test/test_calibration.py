@@ -1,0 +1,152 @@
+"""What ``default`` learns at training time (promp_predictor.calibration), and that the person
+tested never reaches it."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+import pytest
+
+from promp_predictor import calibration, evaluate, reference, synth
+from promp_predictor.dataset import Movement, resample
+from promp_predictor.methods import DefaultMethod
+from promp_predictor.methods.posterior import GoalTerm
+from promp_predictor.model import MovementModel
+from promp_predictor.plots import plot_reliability
+
+COUNTS = dict.fromkeys(synth.TABLE_LABELS, 12)  # 3 movements per person and class
+
+
+@pytest.fixture(scope="module")
+def movements() -> list[Movement]:
+    return synth.table_set(5, COUNTS, noise_m=0.002)
+
+
+def fingerprint(x: np.ndarray) -> bytes:
+    return np.ascontiguousarray(x, dtype=float).tobytes()
+
+
+def test_the_held_out_person_never_reaches_what_train_chooses(
+        movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
+    """Spy on every model fit (the outer model, the calibration's inner folds) and on every
+    evaluation: within a leave-one-person-out fold, no movement of the tested person may be
+    among the movements any fit of that fold saw."""
+    seen: list[bytes] = []
+    fits = {"count": 0}
+    original_fit = MovementModel.fit.__func__
+    original_evaluate = evaluate.evaluate
+
+    def spy_fit(cls, trajectories, labels, *args, **kwargs):
+        fits["count"] += 1
+        seen.extend(fingerprint(x) for x in trajectories)
+        return original_fit(cls, trajectories, labels, *args, **kwargs)
+
+    def spy_evaluate(model, test, *args, **kwargs):
+        tested = {fingerprint(resample(m.t, m.xyz, model.rate_hz)) for m in test}
+        assert tested, "a fold with no test movements"
+        assert not tested & set(seen), "the held-out person's data reached train's choices"
+        assert model.calibration["scheme"] == "leave-one-person-out"
+        assert model.calibration["folds"] == 3  # the three training persons, not four
+        seen.clear()
+        return original_evaluate(model, test, *args, **kwargs)
+
+    monkeypatch.setattr(MovementModel, "fit", classmethod(spy_fit))
+    monkeypatch.setattr(evaluate, "evaluate", spy_evaluate)
+    results = evaluate.leave_one_person_out(movements, ["default"], fractions=(1.0, 0.5))
+    # 4 folds, each: the model and 3 inner calibration folds.
+    assert fits["count"] == 4 * (1 + 3)
+    assert results["default"]["1.0"]["accuracy"] > 0.9
+
+
+def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movement],
+                                                         tmp_path) -> None:
+    model = calibration.train_model(movements)
+    cal = model.calibration
+    assert cal["scheme"] == "leave-one-person-out" and cal["folds"] == 4
+    assert cal["predictions"] == len(movements) * len(calibration.FRACTIONS)
+    lo, hi = calibration.TEMPERATURE_BOUNDS
+    assert lo < cal["temperature"] < hi
+    spread = calibration.end_spread([resample(m.t, m.xyz, 100.0) for m in movements],
+                                    np.array([m.label for m in movements]))
+    chosen = (cal["goal_weight"], cal["goal_power"], cal["goal_scale_m"] / spread)
+    assert any(np.allclose(chosen, c) for c in calibration.GOAL_CHOICES)
+    path = tmp_path / "m.npz"
+    model.save(path)
+    assert MovementModel.load(path).calibration == cal
+    # One person only: k-fold over that person's movements.
+    anna = [m for m in movements if m.person == "anna"]
+    one = calibration.train_model(anna).calibration
+    assert one["scheme"] == f"{calibration.ONE_PERSON_FOLDS}-fold"
+    assert one["folds"] == calibration.ONE_PERSON_FOLDS
+
+
+def test_default_uses_the_stored_calibration(movements: list[Movement]) -> None:
+    trajs = [resample(m.t, m.xyz, 100.0) for m in movements]
+    model = MovementModel.fit(trajs, [m.label for m in movements])
+    calibrated = dataclasses.replace(model, calibration={"temperature": 0.5})
+    x = trajs[0][: len(trajs[0]) // 3]
+    raw = DefaultMethod().use_model(model).predict_one(x).proba
+    sharp = DefaultMethod().use_model(calibrated).predict_one(x).proba
+    off = DefaultMethod(calibrated=False).use_model(calibrated).predict_one(x).proba
+    expected = raw**2 / (raw**2).sum()
+    np.testing.assert_allclose(sharp, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(off, raw)
+    assert np.argmax(sharp) == np.argmax(raw)  # temperature never changes the choice
+    # The goal term pulls towards the class whose end point is nearest the newest sample.
+    goal = dataclasses.replace(model, calibration={"temperature": 1.0,
+                                                   **GoalTerm(3.0, 1.0, 0.01).to_dict()})
+    end = trajs[0][-5:]
+    near = int(np.argmin(np.linalg.norm(model.end_points - end[-1], axis=1)))
+    assert np.argmax(DefaultMethod().use_model(goal).predict_one(trajs[0][:-4]).proba) == near
+
+
+def test_fit_temperature_recovers_an_overconfidence() -> None:
+    """Labels drawn from softmax(z); the model reports 3 z: the fitted temperature is ~3."""
+    rng = np.random.default_rng(0)
+    z = rng.normal(scale=2.0, size=(4000, 4))
+    p = np.exp(z) / np.exp(z).sum(axis=1, keepdims=True)
+    truth = np.array([rng.choice(4, p=row) for row in p])
+    temperature, nll = calibration.fit_temperature(3.0 * z, truth)
+    assert 2.7 < temperature < 3.3
+    assert nll < calibration.fit_temperature(3.0 * z, truth)[1] + 1e-12
+
+
+def test_ece_brier_and_the_reliability_diagram(movements: list[Movement], tmp_path) -> None:
+    train = [m for m in movements if m.person != "dmitri"]
+    test = [m for m in movements if m.person == "dmitri"]
+    results = evaluate.evaluate(calibration.train_model(train), test, ["default", "euclidean"],
+                                fractions=(0.9, 0.5, 0.3))
+    for per_fraction in results.values():
+        for res in per_fraction.values():
+            top, correct = np.array(res["top_proba"]), np.array(res["top_correct"])
+            assert res["ece"] == pytest.approx(evaluate.expected_calibration_error(top, correct))
+            assert 0.0 <= res["brier"] <= 2.0
+    pooled = evaluate.pooled_calibration(results["default"])
+    assert pooled["fractions"] == [0.3, 0.5, 0.9] and pooled["predictions"] == 3 * len(test)
+    # ECE is |confidence - accuracy| per bin: all-right at confidence 1 is perfect.
+    assert evaluate.expected_calibration_error(np.ones(5), np.ones(5)) == 0.0
+    assert evaluate.expected_calibration_error(np.full(4, 0.9), np.array([1, 0, 0, 1])) == (
+        pytest.approx(0.4))
+    png = plot_reliability(results, tmp_path / "rel.png", "test")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_peer_without_aeon_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "aeon", None)
+    monkeypatch.setitem(sys.modules, "aeon.classification.distance_based", None)
+    x = np.cumsum(np.ones((20, 3)), axis=0)
+    with pytest.raises(reference.ReferenceUnavailable, match=r"requirements-bench\.txt"):
+        reference.knn_dtw_answers([x, x], ["a", "b"], [x], [0.5], ["a", "b"])
+
+
+def test_the_peer_aeon_knn_dtw(movements: list[Movement]) -> None:
+    pytest.importorskip("aeon", reason="aeon (requirements-bench.txt) is not installed")
+    train = [m for m in movements if m.person != "dmitri"]
+    test = [m for m in movements if m.person == "dmitri"]
+    model = MovementModel.from_movements(train)
+    results = evaluate.evaluate(model, test, ["aeon_knn_dtw"], fractions=(1.0, 0.3), train=train)
+    assert results["aeon_knn_dtw"]["1.0"]["accuracy"] >= 0.9
+    with pytest.raises(ValueError, match="learns from the training movements"):
+        evaluate.evaluate(model, test, ["aeon_knn_dtw"], fractions=(1.0,))
