@@ -11,6 +11,11 @@ the rest and reads out its held-out movements cut to ``FRACTIONS``. For every go
 the most probable class) minimises the negative log likelihood (NLL) of the true classes; the
 pair with the lowest NLL is kept. The test person is never seen: ``leave_one_person_out`` hands
 this only its training persons.
+
+With one person only, the folds show how reliable the model is for *that* person, which overstates
+it for the next one (on a synthetic one-person-train/other-person-test set the raw probabilities
+are already over-confident, and the folds ask to sharpen them 3 to 5 times). So there the
+temperature never sharpens: ``T >= 1``.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ FRACTIONS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 ONE_PERSON_FOLDS = 3
 TEMPERATURE_BOUNDS = (0.05, 20.0)
 # Goal terms tried: (weight, phase power, scale as a multiple of the end points' spread).
-GOAL_CHOICES = ((0.0, 4.0, 1.0), *((w, p, s) for w in (0.3, 1.0, 3.0) for p in (2.0, 4.0, 8.0)
+GOAL_CHOICES = ((0.0, 4.0, 1.0), *((w, p, s) for w in (0.3, 1.0, 3.0, 10.0) for p in (2.0, 4.0, 8.0)
                                    for s in (1.0, 3.0)))
 MIN_SPREAD_M = 0.01  # floor on the end points' spread (m)
 
@@ -129,6 +134,9 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
               else f"{ONE_PERSON_FOLDS}-fold")
     calibration = choose(readouts, np.array(truth), end_spread(trajs, labels))
+    if scheme != "leave-one-person-out":
+        calibration["fitted_temperature"] = calibration["temperature"]
+        calibration["temperature"] = max(1.0, calibration["temperature"])
     calibration |= {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
                     "fractions": list(FRACTIONS)}
     return dataclasses.replace(model, calibration=calibration)

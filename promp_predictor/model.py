@@ -22,6 +22,11 @@ DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
 BASIS_CHOICES = (12, 16, 20, 24)
 FIT_TOLERANCE_M = 0.0015
 DEFAULT_RATE_HZ = 100.0
+# Where a movement starts is only known to a few samples online (the segmenter's onset, the
+# rest before it), and ``default`` reads each sample at a phase counted from the first. Its
+# relative ProMPs therefore learn from every demonstration started this much earlier (rest
+# samples before it) and later (its first samples dropped) too, in seconds.
+ONSET_SHIFTS_S = (-0.04, -0.02, 0.0, 0.02, 0.04)
 
 
 class ModelError(ValueError):
@@ -46,6 +51,20 @@ def choose_n_basis(
         if worst <= tolerance:
             return n_basis
     return choices[-1]
+
+
+def onset_shifted(x: np.ndarray, rate_hz: float,
+                  shifts_s: Sequence[float] = ONSET_SHIFTS_S) -> list[np.ndarray]:
+    """``x`` as seen from onsets shifted by ``shifts_s``: earlier repeats the first sample,
+    later drops samples (never below 3 left)."""
+    out = []
+    for shift in shifts_s:
+        k = round(shift * rate_hz)
+        if k < 0:
+            out.append(np.concatenate([np.repeat(x[:1], -k, axis=0), x]))
+        else:
+            out.append(x[min(k, len(x) - 3):])
+    return out
 
 
 @dataclass(frozen=True)
@@ -103,7 +122,8 @@ class MovementModel:
             if len(demos) < 2:
                 raise ModelError(f"class {label!r}: {len(demos)} demonstration(s), need >= 2")
             absolute.append(ProMP.fit(demos, n_basis))
-            relative.append(ProMP.fit([d - d[0] for d in demos], n_basis))
+            relative.append(ProMP.fit([s - s[0] for d in demos
+                                       for s in onset_shifted(d, rate_hz)], n_basis))
             durations.append(np.array([(len(d) - 1) / rate_hz for d in demos]))
             ends.append(np.mean([d[-1] for d in demos], axis=0))
         template_len = round(float(np.median([len(x) for x in trajs])))

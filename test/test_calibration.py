@@ -80,6 +80,7 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     one = calibration.train_model(anna).calibration
     assert one["scheme"] == f"{calibration.ONE_PERSON_FOLDS}-fold"
     assert one["folds"] == calibration.ONE_PERSON_FOLDS
+    assert one["temperature"] == max(1.0, one["fitted_temperature"])  # never sharper
 
 
 def test_default_uses_the_stored_calibration(movements: list[Movement]) -> None:
