@@ -74,12 +74,6 @@ class DefaultMethod(Method):
         self.max_table_mb = max_table_mb
         self.calibrated = calibrated
 
-    @property
-    def calibration_temperature_(self) -> float:
-        """The learned calibration temperature ``T`` in use (1: none)."""
-        if not self.calibrated:
-            return 1.0
-        return float(self.model_.calibration.get("temperature", 1.0))
 
     def _prepare(self) -> None:
         model = self.model_
@@ -99,6 +93,10 @@ class DefaultMethod(Method):
         self._cov0 = np.array([p.cov_w for p in promps])  # (F*C, D*B, D*B)
         self._noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
+        # What the calibration learned (calibration.py); none when uncalibrated.
+        cal = model.calibration if self.calibrated else {}
+        self.calibration_temperature_ = float(cal.get("temperature", 1.0))
+        self.goal_ = GoalTerm.from_dict(cal)
         # The covariance half of every update depends on the sample index only: precompute it
         # once (gain_table.py) unless that table would be larger than max_table_mb.
         n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
@@ -157,10 +155,7 @@ class DefaultMethod(Method):
         """log p(c, f, T_k, x | x_0) up to a constant, (F, C, K), from the filters' (F, C, K)."""
         return self.log_prior_[None] + loglik / self.temperature - np.log(len(self.frames))
 
-    @property
-    def goal_(self) -> GoalTerm:
-        """The goal term learned with the calibration (off without one, or uncalibrated)."""
-        return GoalTerm.from_dict(self.model_.calibration) if self.calibrated else GoalTerm()
+
 
 
 class DefaultStream(Stream):
@@ -172,7 +167,7 @@ class DefaultStream(Stream):
         self.n = 0
         self.origin = np.zeros(N_DOF)
         self.last = np.zeros(N_DOF)
-        self._start_loglik = np.zeros(0)
+        self._start_loglik: np.ndarray | None = None  # with an absolute frame
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
         if table is not None:
@@ -207,7 +202,8 @@ class DefaultStream(Stream):
         self._update(np.zeros((1, N_DOF)))
         # Only the absolute frame is conditioned on x_0; x_0 - x_0 = 0 under the relative ProMP
         # is evidence of the start's spread, which differs between classes.
-        self._start_loglik = self.bank.loglik * m._absolute[:, None]
+        if m._absolute.any():
+            self._start_loglik = self.bank.loglik * m._absolute[:, None]
 
     def _update(self, ys: np.ndarray) -> None:
         m = self.method
@@ -222,7 +218,9 @@ class DefaultStream(Stream):
     def frame_loglik(self) -> np.ndarray:
         """log p(x_1..x_n | x_0, c, f, T_k) of every filter: (F, C, K)."""
         m = self.method
-        loglik = self.bank.loglik - self._start_loglik
+        loglik = self.bank.loglik
+        if self._start_loglik is not None:
+            loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
     def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -240,8 +238,8 @@ class DefaultStream(Stream):
         log_post = class_log_posterior(joint, phases, distances, m.goal_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
-        f, k = np.unravel_index(int(np.argmax(joint[:, c])), joint[:, c].shape)
-        z_now = float(m.phases(self.n - 1)[k])
+        f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])
+        z_now = float(phases[k])
         z = np.linspace(z_now, 1.0, m.path_points)
         b = m.model_.n_basis
         n_classes = len(m.model_.classes)
