@@ -51,7 +51,7 @@ class PoseRecord:
 
 @dataclass
 class BagData:
-    """The wrist poses (sorted by stamp) and ground-truth events (bag time ns, label) of a bag."""
+    """The wrist poses (in recorded order) and ground-truth events (bag time ns, label) of a bag."""
 
     path: Path
     poses: list[PoseRecord]
@@ -156,6 +156,7 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
         raise FileNotFoundError(f"{path}: no such bag")
     ts = typestore()
     poses: list[PoseRecord] = []
+    pose_bag_ns: list[int] = []
     truth: list[tuple[int, str]] = []
     try:
         with Reader(path) as reader:
@@ -171,11 +172,14 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
                     continue
                 stamp = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
                 p = msg.pose.position
+                pose_bag_ns.append(int(bag_ns))
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
                                         np.array([p.x, p.y, p.z], dtype=float), bytes(raw)))
     except ReaderError as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
-    poses.sort(key=lambda r: r.stamp_ns)
+    # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
+    # stamps that go back in time, and the segmenter must see them as they came (a time reset).
+    poses = [poses[i] for i in sorted(range(len(poses)), key=pose_bag_ns.__getitem__)]
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=pose_topic)
 
@@ -215,7 +219,8 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
         raise FileExistsError(f"{out_dir}: not empty; pass force=True to write into it")
     bag = read_bag(bag_path, pose_topic=pose_topic)
     segments = labelled_segments(bag)
-    stamps, xyz = bag.stamps_ns, bag.xyz
+    order = np.argsort(bag.stamps_ns, kind="stable")  # poses come in recorded order
+    stamps, xyz = bag.stamps_ns[order], bag.xyz[order]
     counters: dict[str, int] = {}
     written: list[Path] = []
     for onset, end, label in segments:

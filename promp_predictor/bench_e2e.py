@@ -18,7 +18,7 @@ import numpy as np
 
 from . import synth
 from .bagfile import write_bag
-from .demo import demo_model_path
+from .model_loading import demo_model_path
 from .replay import replay_bag
 from .tables import format_rows
 

@@ -143,7 +143,7 @@ def _online_output(report: dict, args) -> None:
 
 
 def _params(args) -> dict:
-    from .online import load_params
+    from .param_file import load_params
 
     params = load_params(args.params) if args.params else {}
     if getattr(args, "method", None):
@@ -152,7 +152,7 @@ def _params(args) -> dict:
 
 
 def cmd_stream(args) -> None:
-    from .online import stream_bag
+    from .pipeline import stream_bag
 
     _online_output(stream_bag(args.bag, args.model, _params(args)), args)
 
@@ -184,7 +184,8 @@ def cmd_bench(args) -> None:
 
 
 def cmd_build_demo_model(args) -> None:
-    from .demo import build_demo_model, demo_model_path
+    from .demo import build_demo_model
+    from .model_loading import demo_model_path
 
     path = Path(args.output) if args.output else demo_model_path()
     build_demo_model(path, force=args.force)

@@ -9,14 +9,10 @@ from pathlib import Path
 from . import evaluate, synth, tables
 from .dataset import atomic_write_json, load_dataset
 from .model import MovementModel
+from .model_loading import demo_model_path
 
 DEMO_SEED = 0
 REPO = Path(__file__).resolve().parents[1]
-
-
-def demo_model_path() -> Path:
-    """The demo model shipped inside the package."""
-    return Path(__file__).resolve().parent / "data" / "demo_model.npz"
 
 
 def demo_bag_path() -> Path:
@@ -106,7 +102,7 @@ def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
 
 def run_online(out: Path, progress: Callable[[str], None]) -> None:
     """The shipped bag through the deterministic stream and through the node over DDS."""
-    from .online import stream_bag
+    from .pipeline import stream_bag
     from .replay import replay_bag
     from .report import format_online_report
 

@@ -3,10 +3,10 @@
 Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that reliable publishers
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
-validates and appends the pose (``online.Segmenter``) and, while a movement is under way, hands
+validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
 the buffer to a worker thread through a latest-wins slot that keeps the newest two: it never
 waits for a classification, and nothing queues without bound. The worker runs
-``online.Predictor`` and publishes, from the same snapshot and in this order:
+``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
@@ -36,7 +36,6 @@ from __future__ import annotations
 import array
 import gc
 import json
-import math
 import sys
 import threading
 import time
@@ -70,12 +69,14 @@ from rclpy.qos import (
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_msgs.msg import Header as HeaderMsg
 
-from . import online
+from .constants import NODE_NAME, NONE_LABEL, NS
+from .handoff import LatestSlot, Predictor, Snapshot
 from .methods import METHODS, Method, Prediction, make_method
 from .model import ModelError, MovementModel
+from .model_loading import load_model
+from .params import PARAMS, ParamSpec, check_values
+from .segmenter import REJECTIONS, SEGMENTER_PARAMS, Segmenter, segmenter_config
 
-NODE_NAME = "promp_predictor"
-NS = 10**9
 LOG_THROTTLE_S = 2.0
 # Sensor-data QoS (best effort, volatile: reliable publishers and bag players connect too) but
 # with a queue of 1 s at 100 Hz instead of 5 samples: the segmenter wants every pose, and a short
@@ -83,45 +84,10 @@ LOG_THROTTLE_S = 2.0
 POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
-SEGMENTER_PARAMS = online.SEGMENTER_PARAMS
 # Snapshots the worker may be behind: two, so that a burst of two poses (one delayed on the way,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
-
-
-@dataclass(frozen=True)
-class _Param:
-    default: object
-    description: str
-    low: float | None = None
-    high: float | None = None
-
-
-_D = online.DEFAULT_PARAMS  # one set of defaults for the node, stream_bag and params.yaml
-PARAMS: dict[str, _Param] = {
-    "model_path": _Param(_D["model_path"],
-                         "model file (.npz); empty: the demo model shipped with the package"),
-    "method": _Param(_D["method"], "classification method: " + ", ".join(METHODS)),
-    "threshold": _Param(_D["threshold"],
-                        "minimum class probability to publish a label, else 'None'", 0.0, 1.0),
-    "reset_time": _Param(_D["reset_time"],
-                         "s of stillness (within reset_distance) that end a movement", 0.0, 60.0),
-    "reset_distance": _Param(_D["reset_distance"], "m: radius of stillness for reset_time",
-                             0.0, 10.0),
-    "onset_distance": _Param(_D["onset_distance"],
-                             "m around the rest position where a movement starts", 0.0, 10.0),
-    "min_points": _Param(_D["min_points"], "samples of a movement before the first prediction",
-                         1, 100000),
-    "max_gap": _Param(_D["max_gap"], "s: a longer gap between poses starts a new movement",
-                      0.0, 60.0),
-    "max_speed": _Param(_D["max_speed"], "m/s: a faster jump between poses is rejected",
-                        0.0, 1000.0),
-    "frame_id": _Param(_D["frame_id"], "accepted header frame_id; empty: the first frame seen"),
-    "max_points": _Param(_D["max_points"], "samples in one movement before it is reset",
-                         3, 10_000_000),
-}
-assert set(PARAMS) == set(_D), "node parameters out of step with online.DEFAULT_PARAMS"
 
 
 class StartupError(Exception):
@@ -146,7 +112,7 @@ def load_active(model_path: str, method_name: str) -> Active:
     """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
     if method_name not in METHODS:
         raise ModelError(f"unknown method {method_name!r}; choose from {', '.join(METHODS)}")
-    path, model = online.load_model(model_path)
+    path, model = load_model(model_path)
     return Active(path, method_name, model, warm_up(make_method(method_name, model)))
 
 
@@ -163,37 +129,18 @@ def warm_up(method: Method) -> Method:
     return method
 
 
-def _descriptor(name: str, spec: _Param) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=spec.description)
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ROS descriptor of a parameter of the schema: description, range, choices."""
+    d = ParameterDescriptor(name=spec.name, description=spec.description)
     if spec.low is not None and isinstance(spec.default, float):
         d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
                                                      to_value=float(spec.high), step=0.0)]
     elif spec.low is not None and isinstance(spec.default, int):
         d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
                                         step=1)]
-    if name == "method":
-        d.additional_constraints = "one of: " + ", ".join(METHODS)
+    if spec.choices is not None:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices())
     return d
-
-
-def check_values(values: dict) -> str | None:
-    """Why these parameter values are unusable, or None when they are fine."""
-    for name, spec in PARAMS.items():
-        value = values[name]
-        if isinstance(spec.default, float):
-            if not isinstance(value, float) or not math.isfinite(value):
-                return f"{name} must be a finite number, got {value!r}"
-        if spec.low is not None and not spec.low <= value <= spec.high:
-            return f"{name} must be in [{spec.low}, {spec.high}], got {value!r}"
-    for name in ("reset_time", "reset_distance", "max_gap", "max_speed"):
-        if values[name] <= 0.0:
-            return f"{name} must be > 0, got {values[name]!r}"
-    if values["max_points"] < values["min_points"]:
-        return (f"max_points ({values['max_points']}) must be >= min_points "
-                f"({values['min_points']})")
-    if values["method"] not in METHODS:
-        return f"method must be one of {', '.join(METHODS)}, got {values['method']!r}"
-    return None
 
 
 class Outputs:
@@ -223,7 +170,7 @@ class Outputs:
                                                          stride=len(classes))]
         self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
         label = prediction.label
-        self.label.data = "None" if label is None else str(label)
+        self.label.data = NONE_LABEL if label is None else str(label)
         path = np.asarray(prediction.path, dtype=float).tolist()
         while len(self._poses) < len(path):
             pose = PoseStamped(header=self.header)
@@ -243,7 +190,7 @@ class PredictorNode(Node):
         self._lock = threading.Lock()  # worker-side statistics and the receipt table
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._slot: online.LatestSlot | None = None
+        self._slot: LatestSlot | None = None
 
     # ----- start-up -----
     def start(self) -> None:
@@ -255,7 +202,7 @@ class PredictorNode(Node):
         for name, spec in PARAMS.items():
             try:
                 values[name] = self.declare_parameter(name, spec.default,
-                                                      _descriptor(name, spec)).value
+                                                      _descriptor(spec)).value
             except ParameterException as exc:  # out of range or wrong type in an override
                 raise StartupError(f"parameter {name}: {exc}") from None
         reason = check_values(values)
@@ -268,18 +215,18 @@ class PredictorNode(Node):
                                       f"known: {', '.join(PARAMS)}")
         try:
             active = load_active(values["model_path"], values["method"])
-            config = online.segmenter_config(values, active.model.rate_hz)
+            config = segmenter_config(values, active.model.rate_hz)
         except (ModelError, ValueError, OSError) as exc:
             raise StartupError(f"cannot load the model: {exc}") from None
         self._values = values
         self._active = active
         self._threshold = float(values["threshold"])
-        self._segmenter = online.Segmenter(config)
+        self._segmenter = Segmenter(config)
         self._id_base = 0  # movement ids stay unique across segmenter rebuilds
         self._counts_base: dict[str, int] = {}
-        self._predictor = online.Predictor()
+        self._predictor = Predictor()
         self._outputs = Outputs()
-        self._slot = online.LatestSlot(depth=PENDING_SNAPSHOTS)
+        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS)
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
         self._received = 0
         self._callback_errors = 0
@@ -339,7 +286,10 @@ class PredictorNode(Node):
             frame_id = msg.header.frame_id
             p = msg.pose.position
             seg = self._segmenter
+            time_resets = seg.counts["time_resets"]
             reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
+            if seg.counts["time_resets"] != time_resets:
+                self._log_time_reset(stamp_ns)
             if reason is not None:
                 self.get_logger().warning(
                     f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, "
@@ -350,7 +300,7 @@ class PredictorNode(Node):
             if not seg.ready:
                 return
             active = self._active
-            snap = online.Snapshot(movement_id=self._id_base + seg.movement_id,
+            snap = Snapshot(movement_id=self._id_base + seg.movement_id,
                                    points=seg.points(), stamp_ns=seg.last_stamp_ns,
                                    method=active.method, threshold=self._threshold)
             with self._lock:
@@ -364,6 +314,12 @@ class PredictorNode(Node):
                                     f"{type(exc).__name__}: {exc}",
                                     throttle_duration_sec=LOG_THROTTLE_S)
 
+    def _log_time_reset(self, stamp_ns: int) -> None:
+        self.get_logger().warning(
+            f"time reset: stamp {stamp_ns} ns is more than max_gap before the previous pose (a "
+            f"bag played again or looped, a clock set back); a new movement starts there; time "
+            f"resets so far: {self.counts()['time_resets']}", throttle_duration_sec=LOG_THROTTLE_S)
+
     def counts(self) -> dict[str, int]:
         """Segmenter counters since start, across segmenter rebuilds."""
         now = dict(self._segmenter.counts)
@@ -372,7 +328,7 @@ class PredictorNode(Node):
 
     def _rejection_summary(self) -> str:
         counts = self.counts()
-        return ", ".join(f"{k}={counts.get(k, 0)}" for k in online.REJECTIONS
+        return ", ".join(f"{k}={counts.get(k, 0)}" for k in REJECTIONS
                          if counts.get(k, 0)) or "none"
 
     # ----- worker thread -----
@@ -408,7 +364,7 @@ class PredictorNode(Node):
                 if received is not None:
                     self._window_latency.append((done - received) * 1e3)
 
-    def _publish_prediction(self, snap: online.Snapshot, prediction, frame_id: str) -> None:
+    def _publish_prediction(self, snap: Snapshot, prediction, frame_id: str) -> None:
         out = self._outputs
         out.fill(snap.stamp_ns, frame_id, snap.method.model_.classes, prediction)
         self._pub_goal.publish(out.goal)
@@ -453,7 +409,7 @@ class PredictorNode(Node):
         else:
             active = self._active
         try:
-            online.segmenter_config(values, active.model.rate_hz)
+            segmenter_config(values, active.model.rate_hz)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=f"segmenter: {exc}")
         return SetParametersResult(successful=True)
@@ -482,7 +438,7 @@ class PredictorNode(Node):
         old = self._segmenter
         self._counts_base = self.counts()
         self._id_base += old.movement_id + 1
-        self._segmenter = online.Segmenter(online.segmenter_config(self._values,
+        self._segmenter = Segmenter(segmenter_config(self._values,
                                                             self._active.model.rate_hz))
         settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
         self.get_logger().info(f"segmentation parameters changed, segmenter restarted: {settings}")
@@ -504,7 +460,7 @@ class PredictorNode(Node):
         errors = sum(totals[k] for k in ("prediction_errors", "publish_errors"))
         errors += self._callback_errors
         new_errors, self._diag_errors = errors - self._diag_errors, errors
-        rejected = sum(counts.get(k, 0) for k in online.REJECTIONS)
+        rejected = sum(counts.get(k, 0) for k in REJECTIONS)
         new_rejected, self._diag_rejected = rejected - self._diag_rejected, rejected
         if new_errors:
             status.level = DiagnosticStatus.WARN
@@ -523,8 +479,8 @@ class PredictorNode(Node):
             "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
             "latency_max_ms": max(lat) if lat else 0.0,
             "received": self._received,
-            **{k: counts.get(k, 0) for k in online.REJECTIONS},
-            **{k: v for k, v in counts.items() if k not in online.REJECTIONS},
+            **{k: counts.get(k, 0) for k in REJECTIONS},
+            **{k: v for k, v in counts.items() if k not in REJECTIONS},
             "slot_overwrites": self._slot.overwritten,
             "callback_errors": self._callback_errors,
             **totals,

@@ -33,13 +33,12 @@ from pathlib import Path
 import promp_predictor
 
 from .bagfile import labelled_segments, read_bag
+from .constants import NODE_NAME, NONE_LABEL, NS
 from .dataset import atomic_write_json
-from .online import load_params
+from .param_file import load_params
 from .report import format_online_report, online_report
 
-NODE_NAME = "promp_predictor"
 POSE_TOPIC = f"/{NODE_NAME}/pose"
-NS = 10**9
 TEXT_KEYS = ("model_path", "method", "classes")  # diagnostics values kept as text
 
 
@@ -309,7 +308,7 @@ def replay_bag(
         err_file.close()
 
     pairs, pairing = _pair(goals, labels)
-    predictions = [(stamp, None if lab == "None" else lab) for stamp, lab, _ in pairs]
+    predictions = [(stamp, None if lab == NONE_LABEL else lab) for stamp, lab, _ in pairs]
     latencies = [(t - published[s]) * 1e3 for s, _, t in pairs if s in published]
     report = online_report(classes[-1], segments, predictions, latencies)
     answered = {s for s, _ in goals}

@@ -13,9 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .constants import NONE_LABEL as NONE
 from .tables import format_rows, percent
-
-NONE = "None"
 
 
 def _ratio(num: float, den: float) -> float | None:

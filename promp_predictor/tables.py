@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from .constants import NONE_LABEL
+
 
 def percent(value: float) -> str:
     return f"{100.0 * value:.1f}%"
@@ -11,7 +13,7 @@ def percent(value: float) -> str:
 
 def method_table(name: str, results: dict, classes: Sequence[str]) -> str:
     """One method's table, one row per fraction, as in the paper's Tables 1 to 4."""
-    head = ["observed", *classes, "accuracy", "None"]
+    head = ["observed", *classes, "accuracy", NONE_LABEL]
     rows = [head]
     for fraction, res in results.items():
         cells = [percent(float(fraction))]

@@ -15,8 +15,8 @@ import pytest
 from promp_predictor import synth
 from promp_predictor.cli import build_parser, main
 from promp_predictor.dataset import load_dataset, write_dataset
-from promp_predictor.demo import demo_model_path
 from promp_predictor.model import MovementModel
+from promp_predictor.model_loading import demo_model_path
 
 SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 1000,
              "five_test": 200}

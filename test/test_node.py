@@ -37,8 +37,8 @@ from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor import bagfile, synth
 from promp_predictor.model import MovementModel
-from promp_predictor.online import REJECTIONS
 from promp_predictor.replay import ReplayError, replay_bag
+from promp_predictor.segmenter import REJECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
 NS = 10**9
@@ -497,10 +497,9 @@ def test_default_is_the_demo_model(client: Client, start_node) -> None:
 
 def test_defaults_agree_everywhere() -> None:
     """The node's parameter defaults, config/params.yaml and the stream path's defaults."""
-    from promp_predictor import node
-    from promp_predictor.online import DEFAULT_PARAMS, load_params
+    from promp_predictor.param_file import load_params
+    from promp_predictor.params import DEFAULT_PARAMS
 
-    assert {name: spec.default for name, spec in node.PARAMS.items()} == DEFAULT_PARAMS
     assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
 
 
@@ -528,3 +527,26 @@ def test_output_messages_are_refilled_not_rebuilt() -> None:
         got = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in out.path.poses]
         assert got == path.tolist()
         assert all(p.pose.orientation.w == 1.0 for p in out.path.poses)
+
+
+# ----- time -----
+def test_a_replay_played_again_is_a_time_reset(client: Client, start_node,
+                                               models: dict[str, Path]) -> None:
+    """The same stamps again (``ros2 bag play`` twice): one time reset, no rejections, one
+    throttled log line, and predictions on the second pass too."""
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
+    client.wait_ready(node)
+    xyz = movement(7, "Box")
+    msgs = [client.pose(STAMP0_NS + (i + 1) * STEP_NS, p) for i, p in enumerate(xyz)]
+    client.send(msgs)
+    client.settle(node)
+    first = len(client.labels)
+    client.send(msgs)  # played again: the stamps go back to the start
+    counts = client.settle(node)
+    assert first > 0 and len(client.labels) > first
+    if int(counts["received"]) == client.sent:  # nothing lost in DDS: exact counts
+        assert int(counts["accepted"]) == client.sent
+        assert all(int(counts[k]) == 0 for k in REJECTIONS), counts
+    assert int(counts["time_resets"]) == 1
+    assert node.stderr().count("time reset:") == 1
+    assert node.stop() == 0, node.stderr()

@@ -1,4 +1,4 @@
-"""Tests of the ROS-free online path (promp_predictor.online)."""
+"""Tests of the ROS-free online path (segmenter, handoff, pipeline, param_file)."""
 
 from __future__ import annotations
 
@@ -10,18 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor import bagfile, online, synth
+from promp_predictor import bagfile, synth
+from promp_predictor.handoff import LatestSlot, Predictor, Snapshot
 from promp_predictor.methods import make_method
 from promp_predictor.model import MovementModel
-from promp_predictor.online import (
-    REJECTIONS,
-    LatestSlot,
-    Predictor,
-    Segmenter,
-    SegmenterConfig,
-    Snapshot,
-)
+from promp_predictor.param_file import load_params
+from promp_predictor.params import DEFAULT_PARAMS
+from promp_predictor.pipeline import run_stream, stream_bag
 from promp_predictor.report import online_report
+from promp_predictor.segmenter import REJECTIONS, Segmenter, SegmenterConfig, segmenter_config
 
 S0 = bagfile.STAMP0_NS
 DT = 10_000_000  # 100 Hz in ns
@@ -303,7 +300,7 @@ def test_run_stream_predicts_every_movement(model: MovementModel) -> None:
     poses = [(S0 + round(t * 1e9), "world", x) for t, x in zip(stream.t, stream.xyz)]
     segments = [(S0 + round(a * 1e9), S0 + round(b * 1e9), lab) for a, b, lab in stream.segments]
     method = make_method("default", model)
-    predictions, seg = online.run_stream(poses, method, SegmenterConfig(), 0.8)
+    predictions, seg = run_stream(poses, method, SegmenterConfig(), 0.8)
     assert seg.counts["accepted"] == len(poses)
     assert seg.counts["gaps_filled"] > 0 and seg.counts["gap_resets"] == 0
     for onset, end, _ in segments:
@@ -312,7 +309,7 @@ def test_run_stream_predicts_every_movement(model: MovementModel) -> None:
                            [(p.stamp_ns, p.prediction.label) for p in predictions])
     assert report["movements"] == 8
     assert report["last_correct"]["all"] >= 0.75
-    again, _ = online.run_stream(poses, make_method("default", model), SegmenterConfig(), 0.8)
+    again, _ = run_stream(poses, make_method("default", model), SegmenterConfig(), 0.8)
     assert [(p.stamp_ns, p.movement_id, p.prediction.label) for p in again] == \
         [(p.stamp_ns, p.movement_id, p.prediction.label) for p in predictions]
 
@@ -323,12 +320,12 @@ def test_load_params(tmp_path: Path) -> None:
     path.write_text("/**:\n  ros__parameters:\n    threshold: 0.5\n    min_points: 4\n"
                     "promp_predictor:\n  ros__parameters:\n    threshold: 0.7\n"
                     "    model_path: m.npz\n")
-    params = online.load_params(path)
+    params = load_params(path)
     assert params["threshold"] == 0.7 and params["min_points"] == 4
     assert params["model_path"] == "m.npz" and params["reset_time"] == 0.3
-    assert online.load_params(None) == online.DEFAULT_PARAMS
-    assert online.load_params(path, "other")["threshold"] == 0.5
-    config = online.segmenter_config(params, 120.0)
+    assert load_params(None) == DEFAULT_PARAMS
+    assert load_params(path, "other")["threshold"] == 0.5
+    config = segmenter_config(params, 120.0)
     assert config.rate_hz == 120.0 and config.min_points == 4
 
 
@@ -342,7 +339,7 @@ def test_load_params_errors_name_the_file(tmp_path: Path, text: str, message: st
     path = tmp_path / "bad.yaml"
     path.write_text(text)
     with pytest.raises(ValueError, match=message) as err:
-        online.load_params(path)
+        load_params(path)
     assert str(path) in str(err.value)
 
 
@@ -351,10 +348,10 @@ def test_stream_bag(tmp_path: Path, model: MovementModel) -> None:
     bagfile.synth_bag(bag, 2, 1)
     model_path = tmp_path / "model.npz"
     model.save(model_path)
-    report = online.stream_bag(bag, model_path, {"method": "euclidean", "threshold": 0.0})
+    report = stream_bag(bag, model_path, {"method": "euclidean", "threshold": 0.0})
     assert report["movements"] == 4 and report["predictions"] > 0
     assert report["method"] == "euclidean" and report["counts"]["accepted"] > 0
     assert report["latency_ms"]["p50"] is not None
     json.dumps(report, allow_nan=False)
     with pytest.raises(ValueError, match="unknown parameter"):
-        online.stream_bag(bag, model_path, {"speed": 1})
+        stream_bag(bag, model_path, {"speed": 1})

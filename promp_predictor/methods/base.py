@@ -31,9 +31,7 @@ class Method:
     name = "base"
 
     def __init__(self, threshold: float = 0.0) -> None:
-        if not 0.0 <= threshold <= 1.0:
-            raise ValueError(f"threshold must be in [0, 1], got {threshold}")
-        self.threshold = threshold
+        self.threshold = checked_threshold(threshold)
 
     # ----- estimator API -----
     def fit(
@@ -90,6 +88,16 @@ class Method:
         """The chosen class (argmax by default), or None when its probability is below threshold."""
         k = int(np.argmax(proba)) if choice is None else choice
         return self.model_.classes[k] if proba[k] >= self.threshold else None
+
+
+def checked_threshold(threshold: float) -> float:
+    """``threshold`` if it is a probability (the rule of ``params.PARAMS``), else ValueError."""
+    from ..params import check_value  # late: params looks the method names up in this package
+
+    reason = check_value("threshold", threshold)
+    if reason:
+        raise ValueError(reason)
+    return threshold
 
 
 class Stream:

@@ -1,0 +1,26 @@
+"""Constants shared by the pure core and the ROS shell: the time unit, the node and its topic
+names, and the label published when no class reaches the threshold. Imports nothing."""
+
+from __future__ import annotations
+
+NS = 10**9
+"""Nanoseconds per second: header stamps are integer ns."""
+
+NODE_NAME = "promp_predictor"
+
+# Topics relative to the node (``~/...``); ``node_topic`` gives the absolute name.
+POSE_TOPIC = "~/pose"
+GOAL_TOPIC = "~/goal"
+PATH_TOPIC = "~/predicted_path"
+PROBABILITIES_TOPIC = "~/probabilities"
+LABEL_TOPIC = "~/label"
+CLASSES_TOPIC = "~/classes"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+NONE_LABEL = "None"
+"""The text of ``~/label`` (and the report's column) when no class reaches the threshold."""
+
+
+def node_topic(topic: str, node_name: str = NODE_NAME) -> str:
+    """The absolute name of a ``~/`` topic of the node (``~/goal`` -> ``/promp_predictor/goal``)."""
+    return f"/{node_name}/{topic[2:]}" if topic.startswith("~/") else topic

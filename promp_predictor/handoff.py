@@ -1,0 +1,110 @@
+"""The hand-off from the pose callback to the prediction worker: the snapshot of a movement, the
+latest-wins slot that carries it across threads, and the worker's incremental predictor.
+Pure core: no rclpy.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .methods import Method, Prediction, Stream
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What the prediction worker needs: the movement so far and how to classify it."""
+
+    movement_id: int
+    points: np.ndarray
+    stamp_ns: int  # header stamp of the newest pose in points
+    method: Method
+    threshold: float
+
+
+@dataclass
+class _Entry:
+    movement_id: int
+    stream: Stream
+    first: np.ndarray
+
+
+class Predictor:
+    """Worker side: one method stream per (movement, method), fed only the samples it has not
+    seen, so the default method costs O(new samples) per prediction. Streams of older movements
+    are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one worker."""
+
+    def __init__(self, max_methods: int = 4) -> None:
+        self._entries: OrderedDict[Method, _Entry] = OrderedDict()
+        self._max_methods = max_methods
+
+    def predict(self, snap: Snapshot) -> Prediction:
+        """The prediction for ``snap.points`` with ``snap.method``; sets the method's threshold
+        to ``snap.threshold``. A snapshot whose points do not extend what its movement's stream
+        has seen (shorter, or another first point) gets a fresh stream."""
+        points = snap.points
+        if len(points) == 0:
+            raise ValueError("a snapshot needs at least one point")
+        method = snap.method
+        entry = self._entries.get(method)
+        if (entry is None or entry.movement_id != snap.movement_id
+                or len(points) < len(entry.stream) or not np.array_equal(points[0], entry.first)):
+            entry = _Entry(snap.movement_id, method.new_stream(), np.array(points[0]))
+            self._entries[method] = entry
+        self._entries.move_to_end(method)
+        while len(self._entries) > self._max_methods:
+            self._entries.popitem(last=False)
+        if len(points) > len(entry.stream):
+            entry.stream.extend(points[len(entry.stream):])
+        if not 0.0 <= snap.threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {snap.threshold}")
+        method.threshold = snap.threshold
+        return entry.stream.predict()
+
+
+class LatestSlot:
+    """Latest-wins, thread-safe hand-off of snapshots from the pose callback to the worker.
+
+    It holds the newest ``depth`` untaken snapshots and drops the oldest beyond them, so the
+    worker is never more than ``depth`` snapshots behind and nothing queues without bound. With
+    ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
+    each; with 1 the worker always takes the very newest.
+    """
+
+    def __init__(self, depth: int = 1) -> None:
+        if depth < 1:
+            raise ValueError(f"depth must be >= 1, got {depth}")
+        self._cond = threading.Condition()
+        self._pending: deque[Snapshot] = deque()
+        self._depth = depth
+        self._closed = False
+        self.overwritten = 0
+
+    def put(self, snap: Snapshot) -> None:
+        """Offer ``snap``; beyond ``depth`` untaken ones the oldest is dropped (counted in
+        ``overwritten``)."""
+        with self._cond:
+            self._pending.append(snap)
+            if len(self._pending) > self._depth:
+                self._pending.popleft()
+                self.overwritten += 1
+            self._cond.notify()
+
+    def take(self, timeout: float | None = None) -> Snapshot | None:
+        """The oldest untaken snapshot, waiting up to ``timeout`` s; None on timeout or once
+        closed."""
+        with self._cond:
+            self._cond.wait_for(lambda: self._pending or self._closed, timeout)
+            if self._closed or not self._pending:
+                return None
+            return self._pending.popleft()
+
+    def close(self) -> None:
+        """Wake every waiting ``take``; from now on it returns None."""
+        with self._cond:
+            self._closed = True
+            self._pending.clear()
+            self._cond.notify_all()

@@ -1,0 +1,47 @@
+"""ROS parameter files (``node_name: ros__parameters: {...}``) read without ROS, checked
+against the schema in ``params``. Pure core: no rclpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from .constants import NODE_NAME
+from .params import DEFAULT_PARAMS, check_params
+
+
+def load_params(path: str | Path | None, node_name: str = NODE_NAME,
+                extra_keys: Iterable[str] = ()) -> dict:
+    """Parameters from a ROS parameter file (``node_name: ros__parameters: {...}``; the ``/**``
+    wildcard and ``/node_name`` keys count too, the node's own entry winning), over
+    ``DEFAULT_PARAMS``. None gives the defaults. ``extra_keys`` are accepted as they are (the
+    node's own parameters); any other unknown key is an error naming the file.
+    """
+    if path is None:
+        return dict(DEFAULT_PARAMS)
+    import yaml  # only needed here
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read parameter file: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of node names, got {type(data).__name__}")
+    params: dict = {}
+    for key in ("/**", f"/{node_name}", node_name):
+        if key not in data:
+            continue
+        entry = data[key]
+        inner = entry.get("ros__parameters") if isinstance(entry, dict) else None
+        if not isinstance(inner, dict) or set(entry) != {"ros__parameters"}:
+            raise ValueError(f"{path}: {key!r} must hold exactly a 'ros__parameters' mapping")
+        params.update(inner)
+    return check_params(params, str(path), extra_keys)

@@ -1,0 +1,81 @@
+"""The online path without ROS: segment poses, predict after every accepted pose, and score a
+bag run that way (``promp-predictor stream``). Deterministic, and the same code the node runs.
+Pure core: no rclpy.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .handoff import Predictor, Snapshot
+from .methods import Method, Prediction, make_method
+from .model_loading import load_model
+from .params import check_params
+from .segmenter import Segmenter, SegmenterConfig, segmenter_config
+
+
+@dataclass(frozen=True)
+class OnlinePrediction:
+    """One prediction of the online path and the movement state it was made from."""
+
+    stamp_ns: int
+    movement_id: int
+    n_points: int
+    prediction: Prediction
+
+
+def run_stream(
+    poses: Iterable[tuple[int, str, Sequence[float]]],
+    method: Method,
+    config: SegmenterConfig,
+    threshold: float,
+    latencies_ms: list[float] | None = None,
+) -> tuple[list[OnlinePrediction], Segmenter]:
+    """Segment (stamp ns, frame, xyz) poses and predict after every accepted pose once ready.
+
+    Deterministic. If ``latencies_ms`` is given, the compute time of each prediction (wall
+    clock, ms) is appended to it; it does not affect the results.
+    """
+    segmenter, predictor = Segmenter(config), Predictor()
+    out: list[OnlinePrediction] = []
+    for stamp, frame, xyz in poses:
+        if segmenter.push(stamp, frame, xyz) is not None or not segmenter.ready:
+            continue
+        start = time.perf_counter()
+        snap = Snapshot(segmenter.movement_id, segmenter.points(), segmenter.last_stamp_ns,
+                        method, threshold)
+        prediction = predictor.predict(snap)
+        if latencies_ms is not None:
+            latencies_ms.append(1e3 * (time.perf_counter() - start))
+        out.append(OnlinePrediction(snap.stamp_ns, snap.movement_id, len(snap.points),
+                                    prediction))
+    return out, segmenter
+
+
+def stream_bag(bag_path: str | Path, model_path: str | Path | None,
+               params: dict | None = None) -> dict:
+    """Replay a bag through the online path and score it: ``report.online_report`` plus
+    ``bag``, ``model``, ``method``, ``threshold`` and the segmenter ``counts``.
+
+    ``model_path`` None or "" falls back to ``params["model_path"]``, then to the demo model
+    shipped in the package. Latencies are the compute time per prediction on this machine.
+    """
+    from .bagfile import labelled_segments, read_bag  # rosbags: only for bags
+    from .report import online_report
+
+    checked = check_params(dict(params or {}), "stream_bag parameters")
+    path, model = load_model(model_path or checked["model_path"])
+    bag = read_bag(bag_path)
+    segments = labelled_segments(bag)
+    method = make_method(checked["method"], model)
+    latencies: list[float] = []
+    predictions, segmenter = run_stream(
+        ((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), method,
+        segmenter_config(checked, model.rate_hz), checked["threshold"], latencies)
+    report = online_report(model.classes, segments,
+                           [(o.stamp_ns, o.prediction.label) for o in predictions], latencies)
+    return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
+            "threshold": checked["threshold"], "counts": dict(segmenter.counts)}

@@ -1,0 +1,124 @@
+"""Stamps that go back in time (issue 10, "Time"): a bag played twice or looped, a clock set
+back. A step back of more than ``max_gap`` is a time reset, not a rejection storm; the same
+recording gives the same predictions on every pass."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Writer
+
+from promp_predictor import bagfile, synth
+from promp_predictor.cli import main
+from promp_predictor.constants import NS
+from promp_predictor.methods import make_method
+from promp_predictor.model_loading import load_model
+from promp_predictor.pipeline import run_stream
+from promp_predictor.segmenter import REJECTIONS, Segmenter, SegmenterConfig
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO_BAG = REPO / "bags" / "demo"
+S0 = bagfile.STAMP0_NS
+
+
+def recording(n: int) -> list[tuple[int, str, np.ndarray]]:
+    """The first ``n`` poses of a continuous synthetic recording (with dropped frames)."""
+    rec = synth.continuous_stream(0, 2)
+    return [(S0 + round(t * NS), "world", x) for t, x in zip(rec.t[:n], rec.xyz[:n])]
+
+
+def comparable(predictions) -> list[tuple]:
+    """What a pass published: stamp, points used, label, probabilities and goal."""
+    return [(o.stamp_ns, o.n_points, o.prediction.label, o.prediction.proba.tolist(),
+             o.prediction.goal.tolist()) for o in predictions]
+
+
+def test_same_poses_twice_is_one_time_reset_and_the_same_predictions() -> None:
+    poses = recording(1000)
+    model = load_model(None)[1]
+    once, _ = run_stream(poses, make_method("default", model), SegmenterConfig(), 0.8)
+    twice, seg = run_stream(poses + poses, make_method("default", model), SegmenterConfig(), 0.8)
+    assert sum(seg.counts[r] for r in REJECTIONS) == 0, seg.counts
+    assert seg.counts["time_resets"] == 1
+    assert seg.counts["accepted"] == 2000 and seg.counts["gap_resets"] == 0
+    assert once and comparable(twice[:len(once)]) == comparable(once)
+    assert comparable(twice[len(once):]) == comparable(once)
+    assert twice[len(once)].movement_id > twice[len(once) - 1].movement_id  # a new movement
+    first_ids = {o.movement_id for o in once}
+    assert first_ids.isdisjoint({o.movement_id for o in twice[len(once):]})
+
+
+@pytest.mark.parametrize("step_back_s, reason", [(0.005, "stamp_backwards"),
+                                                 (0.5, "stamp_backwards"),
+                                                 (0.0, "stamp_duplicate")])
+def test_small_steps_back_are_still_rejected(step_back_s: float, reason: str) -> None:
+    seg = Segmenter()
+    poses = recording(200)
+    for stamp, frame, xyz in poses:
+        assert seg.push(stamp, frame, xyz) is None
+    last = poses[-1][0]
+    assert seg.push(last - round(step_back_s * NS), "world", poses[-1][2]) == reason
+    assert seg.counts[reason] == 1 and seg.counts["time_resets"] == 0
+
+
+def test_a_step_back_beyond_max_gap_starts_a_movement_there() -> None:
+    seg = Segmenter(SegmenterConfig(max_gap=0.5))
+    poses = recording(200)
+    for stamp, frame, xyz in poses:
+        seg.push(stamp, frame, xyz)
+    back = poses[-1][0] - round(0.51 * NS)
+    far = poses[-1][2] + np.array([1.0, 0.0, 0.0])  # no jump check across a reset
+    assert seg.push(back, "world", far) is None
+    assert seg.counts["time_resets"] == 1 and seg.last_stamp_ns == back
+    np.testing.assert_array_equal(seg.points(), [far])
+    assert not seg.ready  # as after a long gap: reset_time of stream is needed again
+
+
+def test_a_forward_jump_of_hours_is_a_gap_reset() -> None:
+    seg = Segmenter()
+    poses = recording(200)
+    for stamp, frame, xyz in poses:
+        seg.push(stamp, frame, xyz)
+    assert seg.push(poses[-1][0] + 3 * 3600 * NS, "world", poses[-1][2]) is None
+    assert seg.counts["gap_resets"] == 1 and seg.counts["time_resets"] == 0
+
+
+def write_looped_bag(src: Path, dst: Path) -> bagfile.BagData:
+    """``src``'s poses twice in a row, as ``ros2 bag play`` twice would record them: the same
+    header stamps again, later bag (receive) times."""
+    bag = bagfile.read_bag(src)
+    span = bag.poses[-1].stamp_ns - bag.poses[0].stamp_ns + NS
+    with Writer(dst, version=9) as writer:
+        conn = writer.add_connection(bagfile.POSE_TOPIC, bagfile.POSE_TYPE,
+                                     typestore=bagfile.typestore())
+        for lap in range(2):
+            for record in bag.poses:
+                writer.write(conn, record.stamp_ns + lap * span, record.raw)
+    return bag
+
+
+@pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
+def test_stream_of_the_shipped_bag_looped_gives_the_same_predictions(
+        tmp_path: Path) -> None:
+    looped = tmp_path / "looped"
+    original = write_looped_bag(DEMO_BAG, looped)
+    bag = bagfile.read_bag(looped)
+    n = len(original.poses)
+    assert len(bag.poses) == 2 * n and bag.poses[n].stamp_ns == bag.poses[0].stamp_ns
+    model = load_model(None)[1]
+    poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
+    predictions, seg = run_stream(poses, make_method("default", model), SegmenterConfig(), 0.8)
+    assert seg.counts["time_resets"] == 1
+    assert sum(seg.counts[r] for r in REJECTIONS) == 0
+    stamps = [o.stamp_ns for o in predictions]
+    half = next(i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1])  # 2nd pass
+    assert comparable(predictions[:half]) == comparable(predictions[half:])
+
+    out = tmp_path / "looped.json"
+    assert main(["stream", str(looped), "--json", str(out)]) == 0
+    counts = json.loads(out.read_text())["counts"]
+    assert counts["time_resets"] == 1 and counts["accepted"] == 2 * n
+    assert all(counts[r] == 0 for r in REJECTIONS)
