@@ -26,7 +26,7 @@ DEFAULT_RATE_HZ = 100.0
 # rest before it), and ``default`` reads each sample at a phase counted from the first. Its
 # relative ProMPs therefore learn from every demonstration started this much earlier (rest
 # samples before it) and later (its first samples dropped) too, in seconds.
-ONSET_SHIFTS_S = (-0.04, -0.02, 0.0, 0.02, 0.04)
+ONSET_SHIFTS_S = (-0.02, 0.0, 0.02)
 
 
 class ModelError(ValueError):
