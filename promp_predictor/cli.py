@@ -80,6 +80,10 @@ def cmd_train(args) -> None:
     model.save(args.output, force=args.force)
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
+    cal = model.calibration
+    if cal:
+        print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
+              f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}")
 
 
 def cmd_evaluate(args) -> None:
