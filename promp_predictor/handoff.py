@@ -16,13 +16,17 @@ from .methods import Method, Prediction, Stream
 
 @dataclass(frozen=True)
 class Snapshot:
-    """What the prediction worker needs: the movement so far and how to classify it."""
+    """One movement so far and everything its prediction and outputs need: how to classify it
+    (``method``, ``threshold``) and what to stamp the outputs with (``stamp_ns``, ``frame_id``,
+    ``received_s``). Immutable: the worker writes nothing back."""
 
     movement_id: int
     points: np.ndarray
     stamp_ns: int  # header stamp of the newest pose in points
     method: Method
     threshold: float
+    frame_id: str = ""  # frame of the newest pose
+    received_s: float | None = None  # time.monotonic() when the newest pose arrived
 
 
 @dataclass
@@ -35,34 +39,41 @@ class _Entry:
 class Predictor:
     """Worker side: one method stream per (movement, method), fed only the samples it has not
     seen, so the default method costs O(new samples) per prediction. Streams of older movements
-    are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one worker."""
+    are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one worker.
+
+    The snapshot's threshold decides through a copy of its method that only this predictor's
+    stream holds (``Method.with_threshold``): the shared method object is never written."""
 
     def __init__(self, max_methods: int = 4) -> None:
         self._entries: OrderedDict[Method, _Entry] = OrderedDict()
         self._max_methods = max_methods
 
     def predict(self, snap: Snapshot) -> Prediction:
-        """The prediction for ``snap.points`` with ``snap.method``; sets the method's threshold
-        to ``snap.threshold``. A snapshot whose points do not extend what its movement's stream
-        has seen (shorter, or another first point) gets a fresh stream."""
+        """The prediction for ``snap.points`` with ``snap.method`` at ``snap.threshold``. A
+        snapshot whose points do not extend what its movement's stream has seen (shorter, or
+        another first point) gets a fresh stream."""
         points = snap.points
         if len(points) == 0:
             raise ValueError("a snapshot needs at least one point")
-        method = snap.method
+        entry = self._entry(snap)
+        if len(points) > len(entry.stream):
+            entry.stream.extend(points[len(entry.stream):])
+        if entry.stream.method.threshold != snap.threshold:
+            entry.stream.method = snap.method.with_threshold(snap.threshold)
+        return entry.stream.predict()
+
+    def _entry(self, snap: Snapshot) -> _Entry:
+        method, points = snap.method, snap.points
         entry = self._entries.get(method)
         if (entry is None or entry.movement_id != snap.movement_id
                 or len(points) < len(entry.stream) or not np.array_equal(points[0], entry.first)):
-            entry = _Entry(snap.movement_id, method.new_stream(), np.array(points[0]))
+            stream = method.with_threshold(snap.threshold).new_stream()
+            entry = _Entry(snap.movement_id, stream, np.array(points[0]))
             self._entries[method] = entry
         self._entries.move_to_end(method)
         while len(self._entries) > self._max_methods:
             self._entries.popitem(last=False)
-        if len(points) > len(entry.stream):
-            entry.stream.extend(points[len(entry.stream):])
-        if not 0.0 <= snap.threshold <= 1.0:
-            raise ValueError(f"threshold must be in [0, 1], got {snap.threshold}")
-        method.threshold = snap.threshold
-        return entry.stream.predict()
+        return entry
 
 
 class LatestSlot:

@@ -1,11 +1,15 @@
-"""Where models come from: a model file, or the demo model shipped in the package. Pure core:
-no rclpy."""
+"""Where models come from: a model file or the demo model shipped in the package, and the active
+model of the node (the model and its method, swapped as a whole). Pure core: no rclpy."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
-from .model import MovementModel
+import numpy as np
+
+from .methods import METHODS, Method, make_method
+from .model import ModelError, MovementModel
 
 
 def demo_model_path() -> Path:
@@ -18,3 +22,52 @@ def load_model(model_path: str | Path | None) -> tuple[str, MovementModel]:
     the path it was read from. Raises ModelError."""
     path = Path(model_path).expanduser() if model_path else demo_model_path()
     return str(path), MovementModel.load(path)
+
+
+@dataclass(frozen=True)
+class ActiveModel:
+    """The model in use: swapped as a whole, so a snapshot sees one consistent set."""
+
+    path: str
+    method_name: str
+    model: MovementModel
+    method: Method
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        return tuple(self.model.classes)
+
+    def with_method(self, method_name: str) -> ActiveModel:
+        """The same model under another method (built and warmed up). Raises ModelError."""
+        return ActiveModel(self.path, method_name, self.model,
+                           warm_up(_make(method_name, self.model)))
+
+
+def load_active(model_path: str, method_name: str) -> ActiveModel:
+    """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
+    _known(method_name)  # an unknown method fails before the file is read
+    path, model = load_model(model_path)
+    return ActiveModel(path, method_name, model, warm_up(_make(method_name, model)))
+
+
+def _known(method_name: str) -> None:
+    if method_name not in METHODS:
+        raise ModelError(f"unknown method {method_name!r}; choose from {', '.join(METHODS)}")
+
+
+def _make(method_name: str, model: MovementModel) -> Method:
+    _known(method_name)
+    return make_method(method_name, model)
+
+
+def warm_up(method: Method) -> Method:
+    """One throw-away prediction, so that lazy work (the compiled filter loop's cache, imports)
+    is done before the first pose rather than stalling the first prediction. Raises ModelError."""
+    try:
+        stream = method.new_stream()
+        stream.extend(np.zeros((5, 3)))
+        stream.predict()
+    except Exception as exc:
+        raise ModelError(f"the {method.name} method cannot predict with this model: "
+                         f"{type(exc).__name__}: {exc}") from None
+    return method

@@ -33,48 +33,29 @@ install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM
 
 from __future__ import annotations
 
-import array
 import gc
-import json
 import sys
 import threading
 import time
-from collections import deque
-from collections.abc import Sequence
-from dataclasses import dataclass
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped
-from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-from rclpy.exceptions import ParameterException
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_sensor_data,
-)
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
-from std_msgs.msg import Header as HeaderMsg
+from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
 
-from .constants import NODE_NAME, NONE_LABEL, NS
+from .constants import NODE_NAME, NS, POSE_TOPIC
 from .handoff import LatestSlot, Predictor, Snapshot
-from .methods import METHODS, Method, Prediction, make_method
-from .model import ModelError, MovementModel
-from .model_loading import load_model
-from .params import PARAMS, ParamSpec, check_values
+from .model import ModelError
+from .model_loading import ActiveModel, load_active
+from .node_outputs import Publishers
+from .node_params import declare_parameters, prepare_change, proposed
+from .node_stats import NodeStats, StatsWindow
+from .params import PARAMS
 from .segmenter import REJECTIONS, SEGMENTER_PARAMS, Segmenter, segmenter_config
 
 LOG_THROTTLE_S = 2.0
@@ -88,248 +69,99 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
+ERRORS = ("callback_errors", "prediction_errors", "publish_errors")
 
 
 class StartupError(Exception):
     """A problem at start-up, reported as one line and a non-zero exit."""
 
 
-@dataclass(frozen=True)
-class Active:
-    """The model in use: swapped as a whole, so a snapshot sees one consistent set."""
-
-    path: str
-    method_name: str
-    model: MovementModel
-    method: Method
-
-    @property
-    def classes(self) -> tuple[str, ...]:
-        return tuple(self.model.classes)
-
-
-def load_active(model_path: str, method_name: str) -> Active:
-    """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
-    if method_name not in METHODS:
-        raise ModelError(f"unknown method {method_name!r}; choose from {', '.join(METHODS)}")
-    path, model = load_model(model_path)
-    return Active(path, method_name, model, warm_up(make_method(method_name, model)))
-
-
-def warm_up(method: Method) -> Method:
-    """One throw-away prediction, so that lazy work (the compiled filter loop's cache, imports)
-    is done before the first pose rather than stalling the first prediction. Raises ModelError."""
-    try:
-        stream = method.new_stream()
-        stream.extend(np.zeros((5, 3)))
-        stream.predict()
-    except Exception as exc:
-        raise ModelError(f"the {method.name} method cannot predict with this model: "
-                         f"{type(exc).__name__}: {exc}") from None
-    return method
-
-
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The ROS descriptor of a parameter of the schema: description, range, choices."""
-    d = ParameterDescriptor(name=spec.name, description=spec.description)
-    if spec.low is not None and isinstance(spec.default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                     to_value=float(spec.high), step=0.0)]
-    elif spec.low is not None and isinstance(spec.default, int):
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                        step=1)]
-    if spec.choices is not None:
-        d.additional_constraints = "one of: " + ", ".join(spec.choices())
-    return d
-
-
-class Outputs:
-    """The worker's output messages, built once and refilled for every prediction: no message
-    objects are made in the hot path (rclpy copies a message when it is published)."""
-
-    def __init__(self) -> None:
-        self.header = HeaderMsg()  # shared by every output of one prediction
-        self.goal = PointStamped(header=self.header)
-        self.proba = Float64MultiArray()
-        self.label = String()
-        self.path = PathMsg(header=self.header)
-        self._poses: list[PoseStamped] = []
-        self._classes: tuple[str, ...] = ()
-
-    def fill(self, stamp_ns: int, frame_id: str, classes: Sequence[str],
-             prediction: Prediction) -> None:
-        """Set every message from one prediction, stamped with ``stamp_ns``."""
-        self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
-        self.header.frame_id = frame_id
-        self.goal.point.x, self.goal.point.y, self.goal.point.z = (
-            float(v) for v in prediction.goal)
-        if tuple(classes) != self._classes:
-            self._classes = tuple(classes)
-            self.proba.layout.dim = [MultiArrayDimension(label=",".join(classes),
-                                                         size=len(classes),
-                                                         stride=len(classes))]
-        self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
-        label = prediction.label
-        self.label.data = NONE_LABEL if label is None else str(label)
-        path = np.asarray(prediction.path, dtype=float).tolist()
-        while len(self._poses) < len(path):
-            pose = PoseStamped(header=self.header)
-            pose.pose.orientation.w = 1.0
-            self._poses.append(pose)
-        for pose, (x, y, z) in zip(self._poses, path):
-            position = pose.pose.position
-            position.x, position.y, position.z = x, y, z
-        self.path.poses = self._poses[: len(path)]
-
-
 class PredictorNode(Node):
-    """Subscription, worker thread, publishers, parameters and diagnostics."""
+    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs; with the
+    parameters and the diagnostics. Counters live in ``NodeStats`` and the segmenter."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self._lock = threading.Lock()  # worker-side statistics and the receipt table
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._slot: LatestSlot | None = None
+        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS)
+        self._stats = NodeStats()
+        self._predictor = Predictor()
+        self._prepared: ActiveModel | None = None
+        self._diag_time = time.monotonic()
 
     # ----- start-up -----
     def start(self) -> None:
         """Declare parameters, load the model, create the interfaces, start the worker.
-
-        Raises StartupError with one clear line.
-        """
-        values = {}
-        for name, spec in PARAMS.items():
-            try:
-                values[name] = self.declare_parameter(name, spec.default,
-                                                      _descriptor(spec)).value
-            except ParameterException as exc:  # out of range or wrong type in an override
-                raise StartupError(f"parameter {name}: {exc}") from None
-        reason = check_values(values)
-        if reason:
-            raise StartupError(f"invalid parameters: {reason}")
-        unknown = sorted(set(getattr(self, "_parameter_overrides", {})) - set(PARAMS)
-                         - {"use_sim_time", "start_type_description_service"})
-        if unknown:  # a typo in a parameter file would otherwise go unnoticed
-            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}; "
-                                      f"known: {', '.join(PARAMS)}")
+        Raises StartupError with one clear line."""
         try:
-            active = load_active(values["model_path"], values["method"])
-            config = segmenter_config(values, active.model.rate_hz)
-        except (ModelError, ValueError, OSError) as exc:
+            self._values = declare_parameters(self)
+            self._active = load_active(self._values["model_path"], self._values["method"])
+            self._segmenter = Segmenter(self._segmenter_config())
+        except (ModelError, OSError) as exc:
             raise StartupError(f"cannot load the model: {exc}") from None
-        self._values = values
-        self._active = active
-        self._threshold = float(values["threshold"])
-        self._segmenter = Segmenter(config)
-        self._id_base = 0  # movement ids stay unique across segmenter rebuilds
-        self._counts_base: dict[str, int] = {}
-        self._predictor = Predictor()
-        self._outputs = Outputs()
-        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS)
-        self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
-        self._received = 0
-        self._callback_errors = 0
-        self._predictions = 0
-        self._prediction_errors = 0
-        self._publish_errors = 0
-        self._window_received = 0
-        self._window_predictions = 0
-        self._window_latency: deque[float] = deque(maxlen=10_000)
-        self._last_frame = ""
-        self._diag_time = time.monotonic()
-        self._diag_errors = 0
-        self._diag_rejected = 0
-
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._pub_goal = self.create_publisher(PointStamped, "~/goal", reliable)
-        self._pub_path = self.create_publisher(PathMsg, "~/predicted_path", reliable)
-        self._pub_proba = self.create_publisher(Float64MultiArray, "~/probabilities", reliable)
-        self._pub_label = self.create_publisher(String, "~/label", reliable)
-        self._pub_classes = self.create_publisher(String, "~/classes", latched)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self._publish = Publishers(self)
         self._log_model("using")
-        self._publish_classes()
-
-        self._prepared: Active | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
-        self._sub = self.create_subscription(PoseStamped, "~/pose", self._on_pose, POSE_QOS)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
+        self.create_timer(1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="promp_predictor_worker",
                                         daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"listening on {self._sub.topic_name}; threshold {self._threshold}")
+            f"listening on {self._sub.topic_name}; threshold {self._values['threshold']}")
+
+    def _segmenter_config(self):
+        return segmenter_config(self._values, self._active.model.rate_hz)
 
     def _log_model(self, verb: str) -> None:
         a = self._active
-        demo = " (the demo model shipped with the package)" if not self._values[
-            "model_path"] else ""
-        self.get_logger().info(
-            f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
-            f"{', '.join(a.classes)}")
-
-    def _publish_classes(self) -> None:
-        self._pub_classes.publish(String(data=json.dumps(list(self._active.classes))))
+        demo = "" if self._values["model_path"] else " (the demo model shipped with the package)"
+        self.get_logger().info(f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
+                               f"{', '.join(a.classes)}")
+        self._publish.classes(a.classes)
 
     # ----- input (executor thread) -----
     def _on_pose(self, msg: PoseStamped) -> None:
-        now = time.monotonic()
-        self._received += 1
-        self._window_received += 1
+        received = time.monotonic()
+        self._stats.add("received")
         try:
-            stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
-            frame_id = msg.header.frame_id
-            p = msg.pose.position
-            seg = self._segmenter
-            time_resets = seg.counts["time_resets"]
-            reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
-            if seg.counts["time_resets"] != time_resets:
-                self._log_time_reset(stamp_ns)
-            if reason is not None:
-                self.get_logger().warning(
-                    f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, "
-                    f"position ({p.x}, {p.y}, {p.z}); rejections so far: "
-                    f"{self._rejection_summary()}", throttle_duration_sec=LOG_THROTTLE_S)
-                return
-            self._last_frame = frame_id
-            if not seg.ready:
-                return
-            active = self._active
-            snap = Snapshot(movement_id=self._id_base + seg.movement_id,
-                                   points=seg.points(), stamp_ns=seg.last_stamp_ns,
-                                   method=active.method, threshold=self._threshold)
-            with self._lock:
-                self._receipts[seg.last_stamp_ns] = (now, frame_id)
-                while len(self._receipts) > 1024:
-                    del self._receipts[next(iter(self._receipts))]
-            self._slot.put(snap)
+            self._take_pose(msg, received)
         except Exception as exc:  # bad input must never stop the node
-            self._callback_errors += 1
-            self.get_logger().error(f"pose callback failed ({self._callback_errors} so far): "
-                                    f"{type(exc).__name__}: {exc}",
-                                    throttle_duration_sec=LOG_THROTTLE_S)
+            self._stats.add("callback_errors")
+            self.get_logger().error(
+                f"pose callback failed ({self._stats.total('callback_errors')} so far): "
+                f"{type(exc).__name__}: {exc}", throttle_duration_sec=LOG_THROTTLE_S)
 
-    def _log_time_reset(self, stamp_ns: int) -> None:
-        self.get_logger().warning(
-            f"time reset: stamp {stamp_ns} ns is more than max_gap before the previous pose (a "
-            f"bag played again or looped, a clock set back); a new movement starts there; time "
-            f"resets so far: {self.counts()['time_resets']}", throttle_duration_sec=LOG_THROTTLE_S)
+    def _take_pose(self, msg: PoseStamped, received: float) -> None:
+        stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        frame_id, p, seg = msg.header.frame_id, msg.pose.position, self._segmenter
+        time_resets = seg.counts["time_resets"]
+        reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
+        if reason is not None:
+            self._stats.add("rejected")
+            self.get_logger().warning(
+                f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, position "
+                f"({p.x}, {p.y}, {p.z}); rejections so far: {self._rejections()}",
+                throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if seg.counts["time_resets"] != time_resets:
+            self.get_logger().warning(
+                f"time reset: stamp {stamp_ns} ns is more than max_gap before the previous pose "
+                f"(a bag played again or looped, a clock set back); a new movement starts "
+                f"there; time resets so far: {seg.counts['time_resets']}",
+                throttle_duration_sec=LOG_THROTTLE_S)
+        if seg.ready:
+            self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
+                                    self._active.method, self._values["threshold"], frame_id,
+                                    received))
 
-    def counts(self) -> dict[str, int]:
-        """Segmenter counters since start, across segmenter rebuilds."""
-        now = dict(self._segmenter.counts)
-        return {k: self._counts_base.get(k, 0) + now.get(k, 0)
-                for k in dict.fromkeys([*self._counts_base, *now])}
-
-    def _rejection_summary(self) -> str:
-        counts = self.counts()
-        return ", ".join(f"{k}={counts.get(k, 0)}" for k in REJECTIONS
-                         if counts.get(k, 0)) or "none"
+    def _rejections(self) -> str:
+        counts = self._segmenter.counts
+        return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
 
     # ----- worker thread -----
     def _work(self) -> None:
@@ -340,168 +172,101 @@ class PredictorNode(Node):
             try:
                 prediction = self._predictor.predict(snap)
             except Exception as exc:
-                with self._lock:
-                    self._prediction_errors += 1
-                self.get_logger().error(f"prediction failed: {type(exc).__name__}: {exc}",
-                                        throttle_duration_sec=LOG_THROTTLE_S)
+                self._worker_error("prediction", exc)
                 continue
-            with self._lock:
-                received, frame_id = self._receipts.pop(snap.stamp_ns, (None, self._last_frame))
             try:
-                self._publish_prediction(snap, prediction, frame_id)
+                self._publish.prediction(snap, prediction)
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return
-                with self._lock:
-                    self._publish_errors += 1
-                self.get_logger().error(f"publishing failed: {type(exc).__name__}: {exc}",
-                                        throttle_duration_sec=LOG_THROTTLE_S)
+                self._worker_error("publish", exc)
                 continue
-            done = time.monotonic()
-            with self._lock:
-                self._predictions += 1
-                self._window_predictions += 1
-                if received is not None:
-                    self._window_latency.append((done - received) * 1e3)
+            self._stats.add("predictions")
+            if snap.received_s is not None:
+                self._stats.latency((time.monotonic() - snap.received_s) * 1e3)
 
-    def _publish_prediction(self, snap: Snapshot, prediction, frame_id: str) -> None:
-        out = self._outputs
-        out.fill(snap.stamp_ns, frame_id, snap.method.model_.classes, prediction)
-        self._pub_goal.publish(out.goal)
-        self._pub_proba.publish(out.proba)
-        self._pub_label.publish(out.label)
-        # The path last: it is the largest message, and the label should not wait for it.
-        self._pub_path.publish(out.path)
+    def _worker_error(self, what: str, exc: Exception) -> None:
+        self._stats.add(f"{what}_errors")
+        self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}",
+                                throttle_duration_sec=LOG_THROTTLE_S)
 
     # ----- parameters (executor thread) -----
-    def _proposed(self, params: list[Parameter]) -> dict:
-        values = dict(self._values)
-        for p in params:
-            values[p.name] = p.value
-        return values
-
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate; load a new model here so that a bad one is refused. Nothing is applied."""
         self._prepared = None
-        params = [p for p in params if p.name in PARAMS]  # e.g. use_sim_time: not ours
-        if not params:
+        names = {p.name for p in params if p.name in PARAMS}  # e.g. use_sim_time: not ours
+        if not names:
             return SetParametersResult(successful=True)
-        values = self._proposed(params)
-        reason = check_values(values)
-        if reason:
-            self.get_logger().warning(f"parameter change refused: {reason}")
-            return SetParametersResult(successful=False, reason=reason)
-        names = {p.name for p in params}
-        # setting model_path, even to the same value, (re)loads the file (e.g. after retraining)
-        if "model_path" in names or values["method"] != self._values["method"]:
-            try:
-                if "model_path" not in names:
-                    model = self._active.model  # only the method changes
-                    active = Active(self._active.path, values["method"], model,
-                                    warm_up(make_method(values["method"], model)))
-                else:
-                    active = load_active(values["model_path"], values["method"])
-            except (ModelError, ValueError, OSError) as exc:
-                reason = f"model not changed: {exc}"
-                self.get_logger().error(f"parameter change refused: {reason}")
-                return SetParametersResult(successful=False, reason=reason)
-            self._prepared = active
-        else:
-            active = self._active
         try:
-            segmenter_config(values, active.model.rate_hz)
+            self._prepared = prepare_change(self._values, proposed(self._values, params),
+                                            names, self._active)
+        except (ModelError, OSError) as exc:
+            reason = f"model not changed: {exc}"
         except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=f"segmenter: {exc}")
-        return SetParametersResult(successful=True)
+            reason = str(exc)
+        else:
+            return SetParametersResult(successful=True)
+        self.get_logger().warning(f"parameter change refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
 
     def _post_set_parameters(self, params: list[Parameter]) -> None:
-        """Apply accepted values: threshold, model swap, segmenter rebuild."""
-        params = [p for p in params if p.name in PARAMS]
-        if not params:
-            return
-        old = self._values
-        self._values = values = self._proposed(params)
-        self._threshold = float(values["threshold"])
+        """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
+        old, self._values = self._values, proposed(self._values, params)
+        old_rate = self._active.model.rate_hz
         if self._prepared is not None:
-            rate_changed = self._prepared.model.rate_hz != self._active.model.rate_hz
             self._active, self._prepared = self._prepared, None  # next snapshot uses it
             self._log_model("switched to")
-            self._publish_classes()
-        else:
-            rate_changed = False
-        if rate_changed or any(values[n] != old[n] for n in SEGMENTER_PARAMS):
-            self._rebuild_segmenter()
-        if values["threshold"] != old["threshold"]:
-            self.get_logger().info(f"threshold {self._threshold}")
-
-    def _rebuild_segmenter(self) -> None:
-        old = self._segmenter
-        self._counts_base = self.counts()
-        self._id_base += old.movement_id + 1
-        self._segmenter = Segmenter(segmenter_config(self._values,
-                                                            self._active.model.rate_hz))
-        settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
-        self.get_logger().info(f"segmentation parameters changed, segmenter restarted: {settings}")
+        if (self._active.model.rate_hz != old_rate
+                or any(self._values[n] != old[n] for n in SEGMENTER_PARAMS)):
+            self._segmenter.reconfigure(self._segmenter_config())
+            settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
+            self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
+        if self._values["threshold"] != old["threshold"]:
+            self.get_logger().info(f"threshold {self._values['threshold']}")
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:
-        with self._lock:
-            n_pred, self._window_predictions = self._window_predictions, 0
-            lat = list(self._window_latency)
-            self._window_latency.clear()
-            totals = {"predictions": self._predictions,
-                      "prediction_errors": self._prediction_errors,
-                      "publish_errors": self._publish_errors}
-        n_in, self._window_received = self._window_received, 0
-        now = time.monotonic()
+        stats, now = self._stats.take_window(), time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
-        counts = self.counts()
         status = DiagnosticStatus(name=f"{NODE_NAME}: prediction", hardware_id=NODE_NAME)
-        errors = sum(totals[k] for k in ("prediction_errors", "publish_errors"))
-        errors += self._callback_errors
-        new_errors, self._diag_errors = errors - self._diag_errors, errors
-        rejected = sum(counts.get(k, 0) for k in REJECTIONS)
-        new_rejected, self._diag_rejected = rejected - self._diag_rejected, rejected
-        if new_errors:
-            status.level = DiagnosticStatus.WARN
-            status.message = f"{new_errors} error(s) in the last {elapsed:.1f} s (see counts)"
-        elif new_rejected:
-            status.level = DiagnosticStatus.WARN
-            status.message = f"{new_rejected} pose(s) rejected in the last {elapsed:.1f} s"
-        elif n_in == 0:
-            status.level, status.message = DiagnosticStatus.OK, "waiting for poses"
-        else:
-            status.level, status.message = DiagnosticStatus.OK, "receiving poses"
-        a = self._active
+        status.level, status.message = self._health(stats, elapsed)
+        a, lat = self._active, stats.latencies_ms
         values = {
-            "input_rate_hz": n_in / elapsed,
-            "prediction_rate_hz": n_pred / elapsed,
+            "input_rate_hz": stats.window.get("received", 0) / elapsed,
+            "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
             "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
             "latency_max_ms": max(lat) if lat else 0.0,
-            "received": self._received,
-            **{k: counts.get(k, 0) for k in REJECTIONS},
-            **{k: v for k, v in counts.items() if k not in REJECTIONS},
+            "received": stats.totals.get("received", 0),
+            **self._segmenter.counts,
             "slot_overwrites": self._slot.overwritten,
-            "callback_errors": self._callback_errors,
-            **totals,
-            "movement_id": self._id_base + self._segmenter.movement_id,
-            "model_path": a.path,
-            "method": a.method_name,
-            "classes": ",".join(a.classes),
-            "threshold": self._threshold,
+            **{k: stats.totals.get(k, 0) for k in ("predictions", *ERRORS)},
+            "movement_id": self._segmenter.movement_id,
+            "model_path": a.path, "method": a.method_name, "classes": ",".join(a.classes),
+            "threshold": self._values["threshold"],
         }
         status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
-        self._pub_diag.publish(array)
+        self._publish.diagnostics(array)
+
+    def _health(self, stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
+        errors = sum(stats.window.get(k, 0) for k in ERRORS)
+        new_rejected = stats.window.get("rejected", 0)
+        if errors:
+            return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
+        if new_rejected:
+            return DiagnosticStatus.WARN, (f"{new_rejected} pose(s) rejected in the last "
+                                           f"{elapsed:.1f} s")
+        if not stats.window.get("received", 0):
+            return DiagnosticStatus.OK, "waiting for poses"
+        return DiagnosticStatus.OK, "receiving poses"
 
     # ----- shutdown -----
     def stop(self) -> None:
         """Close the slot and join the worker (idempotent)."""
         self._stop.set()
-        if self._slot is not None:
-            self._slot.close()
+        self._slot.close()
         if self._worker is not None:
             try:
                 self._worker.join(timeout=10.0)

@@ -506,7 +506,7 @@ def test_defaults_agree_everywhere() -> None:
 def test_output_messages_are_refilled_not_rebuilt() -> None:
     """The worker's reused messages carry each prediction whole, whatever the path length."""
     from promp_predictor.methods import Prediction
-    from promp_predictor.node import Outputs
+    from promp_predictor.node_outputs import Outputs
 
     out = Outputs()
     rng = np.random.default_rng(0)

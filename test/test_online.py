@@ -355,3 +355,40 @@ def test_stream_bag(tmp_path: Path, model: MovementModel) -> None:
     json.dumps(report, allow_nan=False)
     with pytest.raises(ValueError, match="unknown parameter"):
         stream_bag(bag, model_path, {"speed": 1})
+
+
+def test_the_snapshot_threshold_decides_without_writing_the_method(model: MovementModel) -> None:
+    method = make_method("default", model, threshold=0.3)
+    seg, predictor = Segmenter(), Predictor()
+    stream = synth.continuous_stream(5, 1)
+    labels: dict[float, list] = {0.0: [], 1.0: []}
+    for t, x in zip(stream.t[:400], stream.xyz[:400]):
+        if seg.push(S0 + round(t * 1e9), "world", x) is not None or not seg.ready:
+            continue
+        for threshold, got in labels.items():
+            snap = Snapshot(seg.movement_id, seg.points(), seg.last_stamp_ns, method, threshold)
+            prediction = predictor.predict(snap)
+            got.append(prediction.label)
+            assert (prediction.label is None) == (prediction.proba.max() < threshold)
+    assert method.threshold == 0.3  # the shared method was never written
+    assert labels[0.0] and None not in labels[0.0] and None in labels[1.0]
+    with pytest.raises(ValueError, match="threshold"):
+        predictor.predict(Snapshot(seg.movement_id, seg.points(), 1, method, 1.5))
+
+
+def test_reconfigure_in_place_keeps_counts_and_unique_ids() -> None:
+    xyz, _ = reach()
+    seg = Segmenter()
+    ids = set()
+    for t, x in zip(stamps(len(xyz)), xyz):
+        seg.push(t, "world", x)
+        ids.add(seg.movement_id)
+    accepted = seg.counts["accepted"]
+    seg.reconfigure(SegmenterConfig(reset_time=0.4, min_points=5))
+    assert seg.config.min_points == 5 and not seg.ready
+    assert seg.counts["accepted"] == accepted  # the counters carry on
+    later = set()
+    for t, x in zip(stamps(len(xyz), start=S0), xyz):  # any stamp again, as at start-up
+        assert seg.push(t, "world", x) is None
+        later.add(seg.movement_id)
+    assert ids.isdisjoint(later)

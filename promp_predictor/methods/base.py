@@ -3,6 +3,7 @@ the decision rule with a threshold, and a per-sample stream for online use."""
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -73,6 +74,16 @@ class Method:
         """Predictions for the first ``n`` samples of ``x``, for each ``n`` in ``lengths``."""
         return [self.predict_one(x[:n]) for n in lengths]
 
+    def with_threshold(self, threshold: float) -> Method:
+        """This method deciding at ``threshold``: a shallow copy (the learned state is shared)
+        when it differs, else ``self``. Nothing of ``self`` changes."""
+        threshold = checked_threshold(threshold)
+        if threshold == self.threshold:
+            return self
+        clone = copy.copy(self)
+        clone.threshold = threshold
+        return clone
+
     def new_stream(self) -> Stream:
         """A stream that takes one movement sample by sample (the online path)."""
         return Stream(self)
@@ -102,7 +113,8 @@ def checked_threshold(threshold: float) -> float:
 
 class Stream:
     """One movement fed sample by sample. This generic form keeps the samples and predicts on the
-    whole buffer; methods with an incremental update override it."""
+    whole buffer; methods with an incremental update override it. ``method`` decides the label
+    (its threshold); it may be replaced by ``method.with_threshold(...)`` between predictions."""
 
     def __init__(self, method: Method) -> None:
         self.method = method

@@ -1,0 +1,104 @@
+"""The node's output topics and their messages: goal, predicted path, probabilities and label of
+each prediction (reliable), the latched class list, and /diagnostics."""
+
+from __future__ import annotations
+
+import array
+import json
+from collections.abc import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Header as HeaderMsg
+
+from .constants import (
+    CLASSES_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    GOAL_TOPIC,
+    LABEL_TOPIC,
+    NONE_LABEL,
+    NS,
+    PATH_TOPIC,
+    PROBABILITIES_TOPIC,
+)
+from .handoff import Snapshot
+from .methods import Prediction
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Outputs:
+    """The worker's output messages, built once and refilled for every prediction: no message
+    objects are made in the hot path (rclpy copies a message when it is published)."""
+
+    def __init__(self) -> None:
+        self.header = HeaderMsg()  # shared by every output of one prediction
+        self.goal = PointStamped(header=self.header)
+        self.proba = Float64MultiArray()
+        self.label = String()
+        self.path = PathMsg(header=self.header)
+        self._poses: list[PoseStamped] = []
+        self._classes: tuple[str, ...] = ()
+
+    def fill(self, stamp_ns: int, frame_id: str, classes: Sequence[str],
+             prediction: Prediction) -> None:
+        """Set every message from one prediction, stamped with ``stamp_ns``."""
+        self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
+        self.header.frame_id = frame_id
+        self.goal.point.x, self.goal.point.y, self.goal.point.z = (
+            float(v) for v in prediction.goal)
+        if tuple(classes) != self._classes:
+            self._classes = tuple(classes)
+            self.proba.layout.dim = [MultiArrayDimension(label=",".join(classes),
+                                                         size=len(classes),
+                                                         stride=len(classes))]
+        self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
+        label = prediction.label
+        self.label.data = NONE_LABEL if label is None else str(label)
+        path = np.asarray(prediction.path, dtype=float).tolist()
+        while len(self._poses) < len(path):
+            pose = PoseStamped(header=self.header)
+            pose.pose.orientation.w = 1.0
+            self._poses.append(pose)
+        for pose, (x, y, z) in zip(self._poses, path):
+            position = pose.pose.position
+            position.x, position.y, position.z = x, y, z
+        self.path.poses = self._poses[: len(path)]
+
+
+class Publishers:
+    """The node's publishers. ``prediction`` is called by the worker only, the others by the
+    executor thread."""
+
+    def __init__(self, node: Node) -> None:
+        self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
+        self._path = node.create_publisher(PathMsg, PATH_TOPIC, RELIABLE)
+        self._proba = node.create_publisher(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
+        self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
+        self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
+        self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._messages = Outputs()
+
+    def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
+        """Goal, probabilities, label, then the path, all stamped with the snapshot's pose."""
+        out = self._messages
+        out.fill(snap.stamp_ns, snap.frame_id, snap.method.model_.classes, prediction)
+        self._goal.publish(out.goal)
+        self._proba.publish(out.proba)
+        self._label.publish(out.label)
+        # The path last: it is the largest message, and the label should not wait for it.
+        self._path.publish(out.path)
+
+    def classes(self, classes: Sequence[str]) -> None:
+        self._classes.publish(String(data=json.dumps(list(classes))))
+
+    def diagnostics(self, array: DiagnosticArray) -> None:
+        self._diagnostics.publish(array)
