@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .dataset import write_movement
-from .synth import Stream, continuous_stream
+from .synth import Recording, continuous_stream
 
 POSE_TOPIC = "/wrist/pose"
 TRUTH_TOPIC = "/wrist/ground_truth"
@@ -97,7 +97,7 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
-def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
+def write_bag(path: str | Path, stream: Recording, frame_id: str = "world",
               stamp0_ns: int = STAMP0_NS, force: bool = False,
               storage: str = "sqlite3") -> None:
     """Write a stream as a rosbag2 (version 9) folder, atomically; refuse to overwrite.
@@ -240,7 +240,7 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
 
 
 def synth_bag(path: str | Path, seed: int, movements_per_class: int,
-              force: bool = False) -> Stream:
+              force: bool = False) -> Recording:
     """Write a synthetic continuous wrist bag; return the stream it holds."""
     stream = continuous_stream(seed, movements_per_class)
     write_bag(path, stream, force=force)

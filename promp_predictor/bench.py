@@ -14,8 +14,10 @@ from collections.abc import Callable
 import numpy as np
 
 from . import synth
+from .dataset import interpolate
 from .methods import make_method
 from .model import MovementModel
+from .report import latency_summary
 from .tables import format_rows
 
 LENGTHS = (10, 50, 100, 200, 300)
@@ -48,13 +50,11 @@ def long_trajectory(n: int, seed: int = 1) -> np.ndarray:
     """A table movement slowed down to ``n`` samples (a long observation)."""
     m = synth.table_movement(np.random.default_rng(seed), "Box", "carla")
     u = np.linspace(0.0, len(m.xyz) - 1, n)
-    return np.column_stack([np.interp(u, np.arange(len(m.xyz)), m.xyz[:, k]) for k in range(3)])
+    return interpolate(u, np.arange(len(m.xyz)), m.xyz)
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
-    ms = np.asarray(samples_s) * 1e3
-    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
-            "max": float(ms.max()), "count": len(ms)}
+    return {**latency_summary(np.asarray(samples_s) * 1e3), "count": len(samples_s)}
 
 
 def time_default(model: MovementModel, x: np.ndarray, lengths, updates: int) -> dict:

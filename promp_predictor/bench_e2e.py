@@ -18,6 +18,7 @@ import numpy as np
 
 from . import synth
 from .bagfile import write_bag
+from .dataset import interpolate
 from .model_loading import demo_model_path
 from .replay import replay_bag
 from .tables import format_rows
@@ -25,14 +26,14 @@ from .tables import format_rows
 SEED = 11
 
 
-def stream_for(duration_s: float, rate_hz: float) -> synth.Stream:
+def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
     """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops)."""
     per_class = max(1, int(np.ceil(duration_s / 4.0 / len(synth.TABLE_LABELS))) + 1)
     base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
     t = np.arange(0.0, min(duration_s, base.t[-1]), 1.0 / rate_hz)
-    xyz = np.column_stack([np.interp(t, base.t, base.xyz[:, k]) for k in range(3)])
+    xyz = interpolate(t, base.t, base.xyz)
     segments = [s for s in base.segments if s[1] <= t[-1]]
-    return synth.Stream(t=t, xyz=xyz, segments=segments, person=base.person)
+    return synth.Recording(t=t, xyz=xyz, segments=segments, person=base.person)
 
 
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),

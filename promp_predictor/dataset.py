@@ -159,8 +159,14 @@ def atomic_write_json(path: str | Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
+def interpolate(t_new: np.ndarray, t: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """The samples ``xyz`` (n, d) taken at times ``t``, linearly interpolated at ``t_new``, per
+    column: (len(t_new), d)."""
+    xyz = np.asarray(xyz, dtype=float)
+    return np.column_stack([np.interp(t_new, t, xyz[:, k]) for k in range(xyz.shape[1])])
+
+
 def resample(t: np.ndarray, xyz: np.ndarray, rate_hz: float) -> np.ndarray:
     """Positions on a uniform grid at ``rate_hz`` from the first sample, by linear interpolation."""
     n = math.floor((t[-1] - t[0]) * rate_hz + 1e-6) + 1
-    grid = t[0] + np.arange(n) / rate_hz
-    return np.column_stack([np.interp(grid, t, xyz[:, k]) for k in range(3)])
+    return interpolate(t[0] + np.arange(n) / rate_hz, t, xyz)

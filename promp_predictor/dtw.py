@@ -40,37 +40,3 @@ def jump_rescale(observed: np.ndarray, path: list[tuple[int, int]]) -> np.ndarra
             out.append(observed[i])
             j0, i0 = j, i
     return np.array(out)
-
-
-def cost_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Euclidean distances between every sample of ``a`` (n, d) and ``b`` (m, d)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=-1))
-
-
-def dtw_distance(observed: np.ndarray, template: np.ndarray, open_end: bool = False) -> float:
-    """Exact DTW distance (sum of Euclidean costs along the best path).
-
-    Steps are (1, 0), (0, 1) and (1, 1). With ``open_end`` the path must start at (0, 0) and cover
-    all of ``observed`` but may stop at any template sample.
-    """
-    cost = cost_matrix(observed, template)
-    row = np.cumsum(cost[0])
-    for i in range(1, len(cost)):
-        row = open_end_row(row, cost[i])
-    return float(row.min() if open_end else row[-1])
-
-
-def open_end_row(previous: np.ndarray, cost: np.ndarray) -> np.ndarray:
-    """One new row of the accumulated DTW cost, given the previous row and this row's costs.
-
-    ``D[i, j] = cost[j] + min(D[i-1, j], D[i-1, j-1], D[i, j-1])``: one row per observed sample,
-    O(template length), which is what makes DTW incremental.
-    """
-    diag = np.minimum(previous, np.concatenate(([np.inf], previous[:-1])))
-    out = np.empty_like(previous)
-    acc = np.inf
-    for j in range(len(cost)):
-        acc = cost[j] + min(diag[j], acc)
-        out[j] = acc
-    return out

@@ -101,7 +101,6 @@ def leave_one_person_out(
     methods: Sequence[str],
     fractions: Sequence[float] = PAPER_FRACTIONS,
     params: dict[str, dict] | None = None,
-    n_basis: int | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, dict]:
@@ -115,8 +114,7 @@ def leave_one_person_out(
         test = [m for m in movements if m.person == person]
         if progress:
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
-        kwargs = {"n_basis": n_basis} if n_basis else {}
-        model = MovementModel.from_movements(train, **kwargs)
+        model = MovementModel.from_movements(train)
         fold = evaluate(model, test, methods, fractions, params, jobs)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})

@@ -23,8 +23,9 @@ Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` ta
 next prediction; a new ``model_path`` or ``method`` is loaded and swapped in atomically, for the
 next pose (setting ``model_path`` to its current value reloads the file; a model that fails to
 load is refused with the reason and the old one keeps running); a change of a segmentation
-parameter rebuilds the segmenter at once: the movement under way is dropped and the next onset
-starts a movement under the new settings (the counters carry on).
+parameter reconfigures the segmenter in place at once: the movement under way is dropped and the
+next onset starts a movement under the new settings, with a new movement id (the counters carry
+on). The parameters, their types, defaults and ranges are those of ``params.PARAMS``.
 
 Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
 install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .dataset import atomic_write_bytes
+from .dataset import atomic_write_bytes, interpolate
 from .dtw import fastdtw_align, jump_rescale
 from .model import MovementModel
 
@@ -55,8 +55,7 @@ def plot_dtw_rescaling(model: MovementModel, path: str | Path, label: str | None
     template = model.absolute[c].mean(np.linspace(0.0, 1.0, n))
     part = template[: int(fraction * n)]
     slow_t = np.linspace(0.0, len(part) - 1, 2 * len(part))
-    slow = np.column_stack([np.interp(slow_t, np.arange(len(part)), part[:, k])
-                            for k in range(3)])
+    slow = interpolate(slow_t, np.arange(len(part)), part)
     _, warp = fastdtw_align(template, slow)
     rescaled = jump_rescale(slow, warp)
     k = int(np.argmax(np.ptp(template, axis=0)))

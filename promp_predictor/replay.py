@@ -1,54 +1,40 @@
-"""Replay a bag through the ROS node over DDS, on loopback, and score what comes back.
+"""Replay a bag through the ROS node over DDS, on loopback, and score what comes back
+(``promp-predictor replay``).
 
 ``replay_bag`` starts the node as a subprocess in a DDS domain of its own, with discovery limited
-to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), waits for its latched
-``~/classes``, publishes the bag's poses as their recorded CDR bytes on ``/promp_predictor/pose``
-at the recorded timing (scaled by ``rate``, on a monotonic-clock schedule), collects every label,
-stops the node with SIGINT and returns ``report.online_report`` with the end-to-end latency
-(pose published -> label received).
-
-Matching a label to its pose: the node publishes, per snapshot, ``~/goal`` (stamped with the
-newest pose used) and then ``~/label``, both reliable. Each topic arrives in publication order,
-so the k-th label answers the k-th goal; if their counts differ (a lost message), each label is
-paired with the newest goal received before it instead.
+to this machine (``ros_env``), waits for its latched ``~/classes``, publishes the bag's poses as
+their recorded CDR bytes on ``/promp_predictor/pose`` at the recorded timing (scaled by ``rate``,
+on a monotonic-clock schedule; ``replay_client``), collects every label, stops the node with
+SIGINT and returns ``report.online_report`` with the end-to-end latency (pose published -> label
+received), paired and scored by ``replay_scoring``.
 """
 
 from __future__ import annotations
 
-import argparse
-import bisect
+import contextlib
 import gc
-import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import promp_predictor
 
-from .bagfile import labelled_segments, read_bag
-from .constants import NODE_NAME, NONE_LABEL, NS
-from .dataset import atomic_write_json
+from .bagfile import BagData, labelled_segments, read_bag
+from .constants import NODE_NAME
 from .param_file import load_params
-from .report import format_online_report, online_report
+from .replay_scoring import ReplayCapture, format_replay_summary, score
+from .ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
 
-POSE_TOPIC = f"/{NODE_NAME}/pose"
-TEXT_KEYS = ("model_path", "method", "classes")  # diagnostics values kept as text
+__all__ = ["ReplayError", "format_replay_summary", "node_command", "replay_bag"]
 
 
 class ReplayError(RuntimeError):
     """The node did not start, or the replay could not run; the message says why."""
-
-
-def default_domain_id() -> int:
-    """A DDS domain for this process (100-199: away from the tests' 40-99 and the CI's 31)."""
-    return 100 + os.getpid() % 100
 
 
 def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str | None = None,
@@ -71,16 +57,6 @@ def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str |
     return [*cmd, "--ros-args", *ros] if ros else cmd
 
 
-def ros_env(domain_id: int, base: dict | None = None) -> dict:
-    """An environment with DDS confined to loopback in ``domain_id``."""
-    env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_STATIC_PEERS"] = ""
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
-
-
 def _tail(path_or_file, limit: int = 4000) -> str:
     try:
         path_or_file.flush()
@@ -89,28 +65,6 @@ def _tail(path_or_file, limit: int = 4000) -> str:
     except (OSError, ValueError):
         return ""
     return text[-limit:].strip()
-
-
-def stop_process(proc: subprocess.Popen, timeout: float = 15.0) -> int:
-    """SIGINT, wait, then kill. The exit code (negative: the signal that ended it)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10.0)
-    return proc.returncode
-
-
-def _value(text: str) -> int | float | str:
-    """A diagnostics value as the number it holds, else the text."""
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def process_usage(pid: int) -> tuple[float, float]:
@@ -124,18 +78,84 @@ def process_usage(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
-def _pair(goals: list[tuple[int, float]], labels: list[tuple[str, float]]
-          ) -> tuple[list[tuple[int, str, float]], str]:
-    """(stamp, label, label receive time) per label, and how they were paired."""
-    if len(goals) == len(labels):
-        return [(s, lab, t) for (s, _), (lab, t) in zip(goals, labels)], "index"
-    times = [t for _, t in goals]
-    out = []
-    for lab, t in labels:
-        i = bisect.bisect_right(times, t) - 1
-        if i >= 0:
-            out.append((goals[i][0], lab, t))
-    return out, "receive_time"
+def _check_args(bag_path, model_path, params_path, rate: float, domain: int) -> BagData:
+    """The bag to replay, once every argument is known to be usable."""
+    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be a positive number, got {rate!r}")
+    if model_path is not None and not Path(model_path).is_file():
+        raise FileNotFoundError(f"{model_path}: no such model file")
+    if params_path is not None:
+        load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early, clearly
+    if not 0 <= domain <= 232:
+        raise ValueError(f"domain_id must be in [0, 232], got {domain}")
+    bag = read_bag(bag_path)
+    if not bag.poses:
+        raise ValueError(f"{bag_path}: no poses to replay")
+    return bag
+
+
+@contextlib.contextmanager
+def _environ(env: dict, keys: Sequence[str]) -> Iterator[None]:
+    """``keys`` of ``env`` set in this process (rclpy reads them), restored afterwards."""
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: env[k] for k in keys})
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+@contextlib.contextmanager
+def _collection_paused() -> Iterator[None]:
+    """No collection pauses in the measurement: what is allocated so far is frozen (see
+    node.main), and the collector stays off while the poses go out, or its passes over the
+    growing lists of answers would stall the publisher and send poses in bursts."""
+    was_enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: float,
+           startup_timeout: float, settle_s: float) -> tuple[ReplayCapture, dict]:
+    """Wait for the node, publish the bag, collect the answers; the capture and the node's
+    CPU and memory use while the poses went out."""
+    from .replay_client import ReplayClient  # rclpy: only for a replay
+
+    def node_alive() -> None:
+        if proc.poll() is not None:
+            raise ReplayError(f"the node exited with code {proc.returncode}\n{_tail(err_file)}")
+
+    client = ReplayClient(domain)
+    try:
+        deadline = time.monotonic() + startup_timeout
+        client.spin_while(lambda: not client.connected(), node_alive, until=deadline)
+        if not client.connected():
+            raise ReplayError(f"the node did not come up within {startup_timeout:g} s (no "
+                              f"{NODE_NAME}/classes or no matched topics)\n{_tail(err_file)}")
+        with _collection_paused():
+            usage_start, wall_start = process_usage(proc.pid), time.monotonic()
+            client.publish([(p.stamp_ns, p.raw) for p in bag.poses], rate, node_alive)
+            usage_end, wall_end = process_usage(proc.pid), time.monotonic()
+        last_pose = time.monotonic()
+        client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers
+        diagnostics = client.capture.diagnostics
+        client.spin_while(lambda: not (diagnostics and diagnostics[-1][0] > last_pose),
+                          until=time.monotonic() + 3.0)
+    finally:
+        client.close()
+    cpu = 100.0 * (usage_end[0] - usage_start[0]) / max(wall_end - wall_start, 1e-9)
+    return client.capture, {"node_cpu_percent": cpu, "node_rss_mb_start": usage_start[1],
+                            "node_rss_mb_end": usage_end[1],
+                            "duration_s": wall_end - wall_start}
 
 
 def replay_bag(
@@ -157,169 +177,28 @@ def replay_bag(
     (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
     answered, pairing, node exit code and command).
     """
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PointStamped, PoseStamped
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
-    from std_msgs.msg import String
-
-    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate must be a positive number, got {rate!r}")
-    if model_path is not None and not Path(model_path).is_file():
-        raise FileNotFoundError(f"{model_path}: no such model file")
-    if params_path is not None:
-        load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early, clearly
-    bag = read_bag(bag_path)
-    if not bag.poses:
-        raise ValueError(f"{bag_path}: no poses to replay")
-    segments = labelled_segments(bag)
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    if not 0 <= domain <= 232:
-        raise ValueError(f"domain_id must be in [0, 232], got {domain}")
+    bag = _check_args(bag_path, model_path, params_path, rate, domain)
+    segments = labelled_segments(bag)
     cmd = node_command(node_cmd, params_path, model_path, method)
     env = ros_env(domain)
     if node_cmd is None:  # run this very package, wherever it is imported from
-        root = str(Path(promp_predictor.__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-
-    saved_env = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
-    os.environ.update({k: env[k] for k in saved_env})
-    out_file = tempfile.TemporaryFile()
-    err_file = tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
-                            stderr=err_file)
-    context = Context()
-    node = executor = None
-    returncode = None
-    gc_was_enabled = gc.isenabled()
-    try:
-        rclpy.init(context=context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        node = rclpy.create_node(f"promp_predictor_replay_{os.getpid()}", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        classes: list[list[str]] = []
-        goals: list[tuple[int, float]] = []
-        labels: list[tuple[str, float]] = []
-        diagnostics: list[tuple[float, dict]] = []
-
-        def on_goal(msg: PointStamped) -> None:
-            goals.append((msg.header.stamp.sec * NS + msg.header.stamp.nanosec,
-                          time.monotonic()))
-
-        def on_label(msg: String) -> None:
-            labels.append((msg.data, time.monotonic()))
-
-        def on_diag(msg: DiagnosticArray) -> None:
-            for status in msg.status:
-                if status.name.startswith(f"{NODE_NAME}:"):
-                    diagnostics.append((time.monotonic(),
-                                        {kv.key: kv.value if kv.key in TEXT_KEYS
-                                         else _value(kv.value) for kv in status.values}))
-
-        # goal before label: when both are ready at once the executor takes the goal first
-        goal_sub = node.create_subscription(PointStamped, f"/{NODE_NAME}/goal", on_goal,
-                                            reliable)
-        label_sub = node.create_subscription(String, f"/{NODE_NAME}/label", on_label, reliable)
-        node.create_subscription(String, f"/{NODE_NAME}/classes",
-                                 lambda m: classes.append(json.loads(m.data)), latched)
-        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, reliable)
-        pose_pub = node.create_publisher(PoseStamped, POSE_TOPIC,
-                                         QoSProfile(depth=100,
-                                                    reliability=ReliabilityPolicy.RELIABLE))
-
-        deadline = time.monotonic() + startup_timeout
-        while not (classes and pose_pub.get_subscription_count() > 0
-                   and goal_sub.get_publisher_count() > 0
-                   and label_sub.get_publisher_count() > 0):
-            if proc.poll() is not None:
-                raise ReplayError(f"the node exited with code {proc.returncode} before it was "
-                                  f"ready: {' '.join(cmd)}\n{_tail(err_file)}")
-            if time.monotonic() > deadline:
-                raise ReplayError(f"the node did not come up within {startup_timeout:g} s (no "
-                                  f"{NODE_NAME}/classes or no matched topics): {' '.join(cmd)}"
-                                  f"\n{_tail(err_file)}")
-            executor.spin_once(timeout_sec=0.1)
-
-        # No collection pauses in the measurement: what is allocated so far is frozen (see
-        # node.main), and the collector stays off while the poses go out, or its passes over
-        # the growing lists of answers would stall the publisher and send poses in bursts.
-        gc.freeze()
-        gc.disable()
-        published: dict[int, float] = {}
-        failure: list[BaseException] = []
-        stamp0 = bag.poses[0].stamp_ns
-
-        def publish_all() -> None:
-            try:
-                start = time.monotonic() + 0.1
-                for record in bag.poses:
-                    target = start + (record.stamp_ns - stamp0) / NS / rate
-                    delay = target - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
-                    published.setdefault(record.stamp_ns, time.monotonic())
-                    pose_pub.publish(record.raw)
-            except BaseException as exc:  # reported by the main thread
-                failure.append(exc)
-
-        publisher = threading.Thread(target=publish_all, name="replay_publisher", daemon=True)
-        usage_start, wall_start = process_usage(proc.pid), time.monotonic()
-        publisher.start()
-        while publisher.is_alive():
-            executor.spin_once(timeout_sec=0.05)
-            if proc.poll() is not None:
-                raise ReplayError(f"the node exited with code {proc.returncode} during the "
-                                  f"replay\n{_tail(err_file)}")
-        if failure:
-            raise ReplayError(f"publishing failed: {failure[0]!r}")
-        usage_end, wall_end = process_usage(proc.pid), time.monotonic()
-        last_pose = time.monotonic()
-        end = last_pose + settle_s
-        while time.monotonic() < end:  # stragglers
-            executor.spin_once(timeout_sec=0.05)
-        end = time.monotonic() + 3.0
-        while time.monotonic() < end and not (diagnostics and diagnostics[-1][0] > last_pose):
-            executor.spin_once(timeout_sec=0.05)
-        returncode = stop_process(proc)
-    finally:
-        if gc_was_enabled:
-            gc.enable()
-        if returncode is None and proc.poll() is None:
-            returncode = stop_process(proc)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for key, value in saved_env.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        env = with_pythonpath(env, str(Path(promp_predictor.__file__).resolve().parent.parent))
+    with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
+          _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
+                                stderr=err_file)
+        try:
+            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s)
+        except ReplayError as exc:
+            raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
+        except RuntimeError as exc:  # the publisher thread failed
+            raise ReplayError(str(exc)) from None
+        finally:
+            returncode, _ = stop_process(proc)
         stderr_tail = _tail(err_file)
-        out_file.close()
-        err_file.close()
-
-    pairs, pairing = _pair(goals, labels)
-    predictions = [(stamp, None if lab == NONE_LABEL else lab) for stamp, lab, _ in pairs]
-    latencies = [(t - published[s]) * 1e3 for s, _, t in pairs if s in published]
-    report = online_report(classes[-1], segments, predictions, latencies)
-    answered = {s for s, _ in goals}
-    stamps = [p.stamp_ns for p in bag.poses]
-    in_movement = [s for s in stamps if any(a <= s <= b for a, b, _ in segments)]
-    answered_sorted = sorted(answered)
-    silent = [
-        label for a, b, label in segments
-        if bisect.bisect_right(answered_sorted, b) == bisect.bisect_left(answered_sorted, a)
-    ]
-    counts = diagnostics[-1][1] if diagnostics else {}
+    report, figures = score(capture, [p.stamp_ns for p in bag.poses], segments)
+    counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
     return {
         **report,
         "bag": str(bag_path),
@@ -327,63 +206,7 @@ def replay_bag(
         "method": counts.get("method", method),
         "threshold": float(counts["threshold"]) if "threshold" in counts else None,
         "counts": counts,
-        "replay": {
-            "rate": float(rate),
-            "domain_id": domain,
-            "poses_published": len(published),
-            "labels_received": len(labels),
-            "goals_received": len(goals),
-            "pairing": pairing,
-            "answered_poses": len(answered & set(stamps)),
-            "unanswered_poses": len(set(stamps) - answered),
-            "unanswered_in_movements": len(set(in_movement) - answered),
-            "movements_without_predictions": len(silent),
-            "node_cmd": cmd,
-            "node_returncode": returncode,
-            "node_cpu_percent": 100.0 * (usage_end[0] - usage_start[0])
-            / max(wall_end - wall_start, 1e-9),
-            "node_rss_mb_start": usage_start[1],
-            "node_rss_mb_end": usage_end[1],
-            "duration_s": wall_end - wall_start,
-            "node_stderr_tail": stderr_tail[-2000:],
-        },
+        "replay": {"rate": float(rate), "domain_id": domain, **figures, "node_cmd": cmd,
+                   "node_returncode": returncode, **usage,
+                   "node_stderr_tail": stderr_tail[-2000:]},
     }
-
-
-def format_replay_summary(report: dict) -> str:
-    """One line of what went over DDS: poses out and in, labels, what the node left unanswered."""
-    r, counts = report["replay"], report["counts"]
-    return (f"{r['poses_published']} poses published, {counts.get('received', '?')} received by "
-            f"the node, {r['labels_received']} labels, {r['unanswered_poses']} poses never "
-            f"answered ({r['unanswered_in_movements']} during labelled movements); snapshots "
-            f"dropped by the worker's slot: {counts.get('slot_overwrites', '?')}")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m promp_predictor.replay BAG [--model M] [--params P] [--rate R] ...``"""
-    p = argparse.ArgumentParser(prog="python -m promp_predictor.replay",
-                                description="Replay a bag through the ROS node on loopback.")
-    p.add_argument("bag")
-    p.add_argument("--model")
-    p.add_argument("--params")
-    p.add_argument("--method")
-    p.add_argument("--rate", type=float, default=1.0)
-    p.add_argument("--domain-id", type=int)
-    p.add_argument("--node-cmd", help="the node executable (default: python -m ...node)")
-    p.add_argument("--json", help="write the report as JSON")
-    args = p.parse_args(argv)
-    try:
-        report = replay_bag(args.bag, args.model, args.params, args.rate, args.method,
-                            args.domain_id, args.node_cmd)
-    except (ReplayError, ValueError, OSError) as exc:
-        print(f"replay: error: {exc}", file=sys.stderr)
-        return 1
-    print(format_online_report(report))
-    print("\n" + format_replay_summary(report))
-    if args.json:
-        atomic_write_json(args.json, report)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -89,12 +89,7 @@ def online_report(
     n_pred = sum(len(p) for p in per)
     correct = sum(confusion[c][c] for c in labels)
     predicted = {c: sum(confusion[a][c] for a in labels) for c in labels}
-    if latencies_ms is not None and len(latencies_ms) > 0:
-        lat = np.asarray(latencies_ms, dtype=float)
-        latency = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
-                   "max": float(lat.max())}
-    else:
-        latency = {"p50": None, "p99": None, "max": None}
+    latency = latency_summary(latencies_ms)
     n_mov = len(segments)
     return {
         "classes": labels,
@@ -110,6 +105,15 @@ def online_report(
         "decision_fraction": float(np.mean(fractions)) if fractions else None,
         "latency_ms": latency,
     }
+
+
+def latency_summary(latencies_ms: Sequence[float] | np.ndarray | None) -> dict:
+    """p50, p99 and max (ms) of latencies; None values when there are none."""
+    if latencies_ms is None or len(latencies_ms) == 0:
+        return {"p50": None, "p99": None, "max": None}
+    lat = np.asarray(latencies_ms, dtype=float)
+    return {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
+            "max": float(lat.max())}
 
 
 def _pct(value: float | None) -> str:

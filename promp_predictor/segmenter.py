@@ -1,7 +1,40 @@
 """Segmentation of a stream of wrist poses into movements on the model's time grid.
 
 Everything runs on header stamps, never on wall time, so a live stream and a bag replayed at any
-rate give the same movements. Pure core: no rclpy.
+rate give the same movements. Pure core: no rclpy. The rules of ``Segmenter``:
+
+- Validation first: a pose with non-finite xyz, a zero stamp, the stamp of the last
+  accepted pose (duplicate) or one up to ``max_gap`` earlier (backwards), another frame
+  than the expected one, or a jump faster than ``max_speed`` from the last accepted pose is
+  rejected: ``push`` returns the reason, it is counted and the state is left untouched.
+- Grid: accepted poses are linearly interpolated onto the ``rate_hz`` grid that starts at
+  the movement's first pose, so dropped frames are filled in (``gaps_filled`` counts the
+  samples) and are not a reset. A gap longer than ``max_gap`` starts a new movement
+  (``gap_resets``).
+- Time reset: a stamp more than ``max_gap`` *earlier* than the last accepted one (a bag
+  played again or looped, a clock set back, a simulation reset) is not rejected: a new
+  movement starts from that pose, as after a long gap, counted in ``time_resets``. A
+  smaller step back (jitter, a late packet) is rejected as ``stamp_backwards``.
+- Reset rule (paper §4.1): the movement restarts when the hand has moved less than
+  ``reset_distance`` during the last ``reset_time``: every accepted pose of the window lies
+  within ``reset_distance`` of the newest, and the window really spans ``reset_time`` (its
+  oldest pose is at least that old).
+- Where it restarts: the rule also fires during the first ~0.2 s of a real movement, before
+  the hand has covered ``reset_distance``. So when the hand is leaving a rest position (it
+  moved more in the second half of the window than in the first), the movement restarts at
+  the onset: the last pose of the window within ``onset_distance`` of the rest position
+  (the mean of the window's oldest third, which averages out tremor) or, once later poses
+  lie outside that ball, the last pose before them within ``ONSET_REFINE`` of it, followed
+  by all later poses. At rest that leaves one or two
+  points (too few to predict); once the hand leaves the rest position the movement starts
+  where it left, not ``reset_time`` late. When the hand is coming to rest (the end of a
+  movement) it restarts at the newest pose, so a hold gives no predictions either.
+- ``movement_id`` increments when a movement that was ``ready`` after some push is
+  replaced, so one id always names one append-only sequence of points; restarts of a
+  movement that never became ready (at rest, every sample) keep the id.
+  ``counts["resets"]`` counts the increments due to the reset rule.
+- ``ready`` also waits until ``reset_time`` of stream has been seen (since the start or the
+  last long gap): before that the rule cannot tell a still hand from a movement.
 """
 
 from __future__ import annotations
@@ -67,43 +100,10 @@ def segmenter_config(params: dict, rate_hz: float) -> SegmenterConfig:
 
 
 class Segmenter:
-    """Cuts a stream of wrist poses into movements on the model's uniform time grid.
-
-    - Validation first: a pose with non-finite xyz, a zero stamp, the stamp of the last
-      accepted pose (duplicate) or one up to ``max_gap`` earlier (backwards), another frame
-      than the expected one, or a jump faster than ``max_speed`` from the last accepted pose is
-      rejected: ``push`` returns the reason, it is counted and the state is left untouched.
-    - Grid: accepted poses are linearly interpolated onto the ``rate_hz`` grid that starts at
-      the movement's first pose, so dropped frames are filled in (``gaps_filled`` counts the
-      samples) and are not a reset. A gap longer than ``max_gap`` starts a new movement
-      (``gap_resets``).
-    - Time reset: a stamp more than ``max_gap`` *earlier* than the last accepted one (a bag
-      played again or looped, a clock set back, a simulation reset) is not rejected: a new
-      movement starts from that pose, as after a long gap, counted in ``time_resets``. A
-      smaller step back (jitter, a late packet) is rejected as ``stamp_backwards``.
-    - Reset rule (paper §4.1): the movement restarts when the hand has moved less than
-      ``reset_distance`` during the last ``reset_time``: every accepted pose of the window lies
-      within ``reset_distance`` of the newest, and the window really spans ``reset_time`` (its
-      oldest pose is at least that old).
-    - Where it restarts: the rule also fires during the first ~0.2 s of a real movement, before
-      the hand has covered ``reset_distance``. So when the hand is leaving a rest position (it
-      moved more in the second half of the window than in the first), the movement restarts at
-      the onset: the last pose of the window within ``onset_distance`` of the rest position
-      (the mean of the window's oldest third, which averages out tremor) or, once later poses
-      lie outside that ball, the last pose before them within ``ONSET_REFINE`` of it, followed
-      by all later poses. At rest that leaves one or two
-      points (too few to predict); once the hand leaves the rest position the movement starts
-      where it left, not ``reset_time`` late. When the hand is coming to rest (the end of a
-      movement) it restarts at the newest pose, so a hold gives no predictions either.
-    - ``movement_id`` increments when a movement that was ``ready`` after some push is
-      replaced, so one id always names one append-only sequence of points; restarts of a
-      movement that never became ready (at rest, every sample) keep the id.
-      ``counts["resets"]`` counts the increments due to the reset rule.
-    - ``ready`` also waits until ``reset_time`` of stream has been seen (since the start or the
-      last long gap): before that the rule cannot tell a still hand from a movement.
-
-    ``points()`` is a read-only view of a buffer that is only appended to; a restart moves to a
-    new buffer once a view has been handed out, so earlier views never change.
+    """Cuts a stream of wrist poses into movements on the model's uniform time grid (the
+    rules are in the module docstring). ``points()`` is a read-only view of a buffer that is
+    only appended to; a restart moves to a new buffer once a view has been handed out, so
+    earlier views never change.
     """
 
     def __init__(self, config: SegmenterConfig = SegmenterConfig()) -> None:

@@ -87,7 +87,7 @@ _NEUTRAL = Person("synth", 1.0, 0.0, 0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, du
 
 
 @dataclass(frozen=True)
-class Stream:
+class Recording:
     """A continuous wrist recording with the outbound movements marked (times in s)."""
 
     t: np.ndarray  # (n,) seconds from 0, gaps where frames were dropped
@@ -266,7 +266,7 @@ def _drop_mask(rng: np.random.Generator, n: int, drop_prob: float) -> np.ndarray
 
 def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.0,
                       drop_prob: float = 0.01, noise_m: float = 0.001,
-                      person: str = "anna") -> Stream:
+                      person: str = "anna") -> Recording:
     """Rest, outbound movement (labelled), hold, return, rest ... at ``rate_hz``, shuffled classes.
 
     Onset/end samples of the outbound movements are never dropped.
@@ -298,5 +298,5 @@ def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.
     keep[[i for a, b, _ in marks for i in (a, b)]] = True
     t = np.arange(n) / rate_hz
     segments = [(float(t[a]), float(t[b]), label) for a, b, label in marks]
-    return Stream(t=t[keep], xyz=xyz[keep], segments=segments, dropped=int(n - keep.sum()),
+    return Recording(t=t[keep], xyz=xyz[keep], segments=segments, dropped=int(n - keep.sum()),
                   person=person)

@@ -15,12 +15,12 @@ from promp_predictor.dataset import load_dataset
 
 
 @pytest.fixture(scope="module")
-def stream() -> synth.Stream:
+def stream() -> synth.Recording:
     return synth.continuous_stream(3, 2, drop_prob=0.02)
 
 
 @pytest.fixture(scope="module")
-def bag_path(tmp_path_factory: pytest.TempPathFactory, stream: synth.Stream) -> Path:
+def bag_path(tmp_path_factory: pytest.TempPathFactory, stream: synth.Recording) -> Path:
     path = tmp_path_factory.mktemp("bags") / "ben_session"
     bagfile.write_bag(path, stream)
     return path
@@ -35,7 +35,7 @@ def truth_bag(events: list[tuple[int, str]]) -> BagData:
     return BagData(path=Path("fake_bag"), poses=[], ground_truth=events)
 
 
-def test_round_trip(stream: synth.Stream, bag: BagData, bag_path: Path) -> None:
+def test_round_trip(stream: synth.Recording, bag: BagData, bag_path: Path) -> None:
     assert stream.dropped > 0
     assert len(bag.poses) == len(stream.t)  # every pose written, dropped frames absent
     stamps = bag.stamps_ns
@@ -59,7 +59,7 @@ def test_raw_bytes_deserialize_to_the_pose(bag: BagData) -> None:
         assert record.raw == bagfile.pose_bytes(record.stamp_ns, record.xyz, "world")
 
 
-def test_ground_truth_matches_segments(stream: synth.Stream, bag: BagData) -> None:
+def test_ground_truth_matches_segments(stream: synth.Recording, bag: BagData) -> None:
     labels = [label for _, label in bag.ground_truth]
     assert labels[1::2] == [""] * len(stream.segments)
     expected = [(STAMP0_NS + round(a * NS), STAMP0_NS + round(b * NS), label)
@@ -78,7 +78,7 @@ def test_same_seed_same_bag(tmp_path: Path) -> None:
             tmp_path / "b" / "bag" / name).read_bytes()
 
 
-def test_overwrite_is_refused_unless_forced(tmp_path: Path, stream: synth.Stream) -> None:
+def test_overwrite_is_refused_unless_forced(tmp_path: Path, stream: synth.Recording) -> None:
     path = tmp_path / "bag"
     bagfile.write_bag(path, stream)
     with pytest.raises(FileExistsError, match=str(path)):
@@ -91,7 +91,7 @@ def test_overwrite_is_refused_unless_forced(tmp_path: Path, stream: synth.Stream
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]  # no temporary leftovers
 
 
-def test_a_crash_leaves_no_half_bag(tmp_path: Path, stream: synth.Stream,
+def test_a_crash_leaves_no_half_bag(tmp_path: Path, stream: synth.Recording,
                                     monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
 
@@ -108,7 +108,7 @@ def test_a_crash_leaves_no_half_bag(tmp_path: Path, stream: synth.Stream,
     assert list(tmp_path.iterdir()) == []
 
 
-def test_mcap_is_readable(tmp_path: Path, stream: synth.Stream) -> None:
+def test_mcap_is_readable(tmp_path: Path, stream: synth.Recording) -> None:
     bagfile.write_bag(tmp_path / "m", stream, storage="mcap")
     data = bagfile.read_bag(tmp_path / "m")
     assert np.array_equal(data.xyz, stream.xyz)
@@ -141,7 +141,7 @@ def test_unmatched_ground_truth_is_reported() -> None:
         bagfile.labelled_segments(truth_bag([(1, "Box"), (3, "LT"), (5, "")]))
 
 
-def test_extract(tmp_path: Path, bag_path: Path, bag: BagData, stream: synth.Stream) -> None:
+def test_extract(tmp_path: Path, bag_path: Path, bag: BagData, stream: synth.Recording) -> None:
     out = tmp_path / "dataset"
     paths = bagfile.extract(bag_path, out)
     assert len(paths) == len(stream.segments)

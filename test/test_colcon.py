@@ -10,7 +10,6 @@ import configparser
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -24,12 +23,12 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from ros_helpers import REPO, next_domain_id, node_env, stop
 from std_msgs.msg import String
 
 from promp_predictor import synth
 from promp_predictor.model import MovementModel
 
-REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 COLCON = BIN / "colcon"
 PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
@@ -38,25 +37,12 @@ COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log",
                                      "out")
 
 
-def domain_id() -> int:
-    """40-99, away from the ids test_node.py takes first in the same run."""
-    return 40 + (os.getpid() + 50) % 60
-
-
 def run(cmd: list, timeout: float, **kwargs) -> subprocess.CompletedProcess:
     result = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
                             timeout=timeout, **kwargs)
     assert result.returncode == 0, (f"{cmd} failed ({result.returncode}):\n{result.stdout[-3000:]}"
                                     f"\n{result.stderr[-3000:]}")
     return result
-
-
-def ros_env(domain: int, **extra: str) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               ROS_STATIC_PEERS="", PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}", **extra)
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
 
 
 def wait_for_classes(domain: int, proc: subprocess.Popen, log: Path,
@@ -91,12 +77,8 @@ def start_and_stop(cmd: list, env: dict, cwd: Path, log: Path, domain: int) -> t
                                 stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
     try:
         classes = wait_for_classes(domain, proc, log)
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
+        code = stop(proc, log=log.read_text())
     text = log.read_text()
     assert code == 0, f"exit code {code} after SIGINT:\n{text}"
     assert "Traceback" not in text
@@ -106,7 +88,8 @@ def start_and_stop(cmd: list, env: dict, cwd: Path, log: Path, domain: int) -> t
 @pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
 def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
     build, install = tmp_path / "B", tmp_path / "I"
-    env = ros_env(domain_id())
+    domain = next_domain_id()
+    env = node_env(domain, this_tree=False, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop("PYTHONPATH", None)
     run([COLCON, "--log-base", tmp_path / "log", "build", "--base-paths", REPO,
          "--build-base", build, "--install-base", install], timeout=600, cwd=tmp_path, env=env)
@@ -124,13 +107,13 @@ def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
     run_env = {**env, "PYTHONPATH": str(site), "AMENT_PREFIX_PATH": str(prefix)}
     classes, log = start_and_stop(
         [node, "--ros-args", "--params-file", params, "-p", f"model_path:={model}"],
-        run_env, tmp_path, tmp_path / "node.log", domain_id())
+        run_env, tmp_path, tmp_path / "node.log", domain)
     assert classes == ["BC", "Box", "LB", "LT"]
     assert f"using model {model}" in log
 
     installed_demo = site / "promp_predictor" / "data" / "demo_model.npz"
     if installed_demo.exists():  # the default model is found inside the install
-        _, log = start_and_stop([node], run_env, tmp_path, tmp_path / "demo.log", domain_id())
+        _, log = start_and_stop([node], run_env, tmp_path, tmp_path / "demo.log", domain)
         assert str(installed_demo) in log
 
 

@@ -9,17 +9,13 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
+from dtw_reference import dtw_distance
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from promp_predictor.dtw import (
-    cost_matrix,
-    dtw_distance,
-    fastdtw_align,
-    jump_rescale,
-    open_end_row,
-)
+from promp_predictor.dataset import interpolate
+from promp_predictor.dtw import fastdtw_align, jump_rescale
 from promp_predictor.model import MovementModel
 
 STEPS = ((1, 0), (0, 1), (1, 1))
@@ -69,50 +65,10 @@ def test_brute_force_reference_itself() -> None:
 
 @settings(max_examples=200, deadline=None)
 @given(series_pair())
-def test_dtw_distance_equals_brute_force(pair: tuple[np.ndarray, np.ndarray]) -> None:
+def test_the_exact_reference_equals_brute_force(pair: tuple[np.ndarray, np.ndarray]) -> None:
     observed, template = pair
-    for open_end in (False, True):
-        expected = brute_force(observed, template, open_end)
-        got = dtw_distance(observed, template, open_end=open_end)
-        assert got == pytest.approx(expected, rel=1e-9, abs=1e-9), open_end
-
-
-@settings(max_examples=120, deadline=None)
-@given(series_pair())
-def test_open_end_row_builds_the_accumulated_cost(pair: tuple[np.ndarray, np.ndarray]) -> None:
-    observed, template = pair
-    cost = cost_matrix(observed, template)
-    assert cost.shape == (len(observed), len(template))
-    row = np.cumsum(cost[0])
-    for i in range(len(observed)):
-        if i:
-            before = row.copy()
-            new_row = open_end_row(row, cost[i])
-            np.testing.assert_array_equal(row, before)  # the previous row is not modified
-            row = new_row
-        expected = [min(path_cost(observed, template, p) for p in paths_to(i, j))
-                    for j in range(len(template))]
-        np.testing.assert_allclose(row, expected, rtol=1e-9, atol=1e-9)
-    # The last row gives both distances: its end (closed) and its minimum (open end).
-    assert dtw_distance(observed, template) == pytest.approx(row[-1], rel=1e-12, abs=1e-12)
-    assert dtw_distance(observed, template, open_end=True) == pytest.approx(row.min(), rel=1e-12,
-                                                                            abs=1e-12)
-
-
-def test_open_end_row_does_not_modify_its_input() -> None:
-    previous = np.array([1.0, 2.0, 3.0])
-    kept = previous.copy()
-    out = open_end_row(previous, np.array([0.5, 0.5, 0.5]))
-    np.testing.assert_array_equal(previous, kept)
-    np.testing.assert_allclose(out, [1.5, 1.5, 2.0])
-
-
-def test_open_end_matches_a_prefix_of_the_template() -> None:
-    template = np.linspace(0.0, 1.0, 50)[:, None] * np.array([1.0, 2.0, 0.5])
-    observed = template[:20] + 0.001
-    assert dtw_distance(observed, template, open_end=True) == pytest.approx(
-        20 * 0.001 * math.sqrt(3), rel=1e-9)
-    assert dtw_distance(observed, template) > 1.0  # closed: must reach the template's end
+    expected = brute_force(observed, template)
+    assert dtw_distance(observed, template) == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
 def check_warp_path(path: list[tuple[int, int]], n_template: int, n_observed: int) -> None:
@@ -171,8 +127,7 @@ def test_jump_rescale_walks_the_jumps() -> None:
 def half_speed(part: np.ndarray) -> np.ndarray:
     """``part`` played at half speed: linearly interpolated to twice the samples."""
     slow_t = np.linspace(0.0, len(part) - 1, 2 * len(part))
-    return np.column_stack([np.interp(slow_t, np.arange(len(part)), part[:, k])
-                            for k in range(part.shape[1])])
+    return interpolate(slow_t, np.arange(len(part)), part)
 
 
 @pytest.mark.parametrize("fraction", [0.6, 1.0])

@@ -8,8 +8,34 @@ import copy
 import numpy as np
 import pytest
 
-from promp_predictor.methods.kalman import PARALLEL_FILTERS, FilterBank
+from promp_predictor.methods.kalman import LOG_2PI, MIN_VARIANCE, PARALLEL_FILTERS, FilterBank
 from promp_predictor.promp import N_DOF, basis
+
+
+def update(bank: FilterBank, phi: np.ndarray, y: np.ndarray) -> None:
+    """Fold in one observation ``y`` (3,) with basis rows ``phi`` (K, B)."""
+    bank.update_many(phi[None], np.asarray(y, dtype=float)[None])
+
+
+def reference_update(bank: FilterBank, phi: np.ndarray, y: np.ndarray) -> None:
+    """The same update as ``update``, in batched numpy."""
+    c, k, d = bank.mean.shape
+    b = bank.n_basis
+    pht = np.einsum("ckdab,kb->ckda", bank.cov.reshape(c, k, d, N_DOF, b), phi)
+    s = np.einsum("ckabe,kb->ckae", pht.reshape(c, k, N_DOF, b, N_DOF), phi)
+    s += bank.noise[:, None, :, None] * np.eye(N_DOF)
+    pred = np.einsum("ckab,kb->cka", bank.mean.reshape(c, k, N_DOF, b), phi)
+    innov = y - pred
+    s_inv = np.linalg.inv(s)
+    _, logdet = np.linalg.slogdet(s)
+    maha = np.einsum("cka,ckae,cke->ck", innov, s_inv, innov)
+    bank.loglik -= 0.5 * (maha + logdet + N_DOF * LOG_2PI)
+    gain = pht @ s_inv  # (C, K, D, 3)
+    bank.mean += np.einsum("ckda,cka->ckd", gain, innov)
+    delta = gain @ np.swapaxes(pht, -1, -2)
+    bank.cov -= 0.5 * (delta + np.swapaxes(delta, -1, -2))
+    diag = np.einsum("ckdd->ckd", bank.cov)
+    np.maximum(diag, MIN_VARIANCE, out=diag)
 
 
 def random_bank(n_classes: int, n_durations: int, n_basis: int, seed: int = 0) -> FilterBank:
@@ -30,8 +56,8 @@ def test_compiled_update_equals_reference(n_classes: int) -> None:
     for i in range(60):
         phi = basis(np.minimum(i / np.linspace(20, 80, 8), 1.0), 6)
         y = rng.normal(scale=0.05, size=3)
-        bank.update(phi, y)
-        reference.update_reference(phi, y)
+        update(bank, phi, y)
+        reference_update(reference, phi, y)
     np.testing.assert_allclose(bank.loglik, reference.loglik, rtol=1e-9, atol=1e-6)
     np.testing.assert_allclose(bank.mean, reference.mean, atol=1e-10)
     np.testing.assert_allclose(bank.cov, reference.cov, atol=1e-12)
@@ -51,7 +77,7 @@ def test_loglik_is_the_batch_marginal_likelihood() -> None:
     rows = []
     for z, y in zip(zs, ys):
         phi = basis(np.array([z]), 5)
-        bank.update(phi, y)
+        update(bank, phi, y)
         rows.append(np.kron(np.eye(N_DOF), phi))  # (3, 15)
     h = np.vstack(rows)
     cov = h @ cov0 @ h.T + np.diag(np.tile(r, len(zs)))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from promp_predictor import synth
-from promp_predictor.dataset import Movement, resample
+from promp_predictor.dataset import Movement, interpolate, resample
 from promp_predictor.model import FORMAT, VERSION, ModelError, MovementModel
 
 FIELDS = (
@@ -230,8 +230,7 @@ def test_from_movements_resamples() -> None:
     movements = synth.table_set(9, {"Box": 3, "LT": 3})
     # The same movements recorded at 200 Hz give the same model at 100 Hz (up to interpolation).
     fast = [Movement(m.label, m.person, np.arange(2 * len(m) - 1) / 200.0,
-                     np.column_stack([np.interp(np.arange(2 * len(m) - 1) / 200.0, m.t,
-                                                m.xyz[:, k]) for k in range(3)]))
+                     interpolate(np.arange(2 * len(m) - 1) / 200.0, m.t, m.xyz))
             for m in movements]
     a, b = MovementModel.from_movements(movements), MovementModel.from_movements(fast)
     assert a.template_len == b.template_len

@@ -9,7 +9,6 @@ generous and nothing asserts on timing, for a loaded 2-core machine.
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -33,34 +32,28 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from ros_helpers import REPO, next_domain_id, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor import bagfile, synth
+from promp_predictor.constants import NS
 from promp_predictor.model import MovementModel
 from promp_predictor.replay import ReplayError, replay_bag
+from promp_predictor.ros_env import ros_env
 from promp_predictor.segmenter import REJECTIONS
 
-REPO = Path(__file__).resolve().parents[1]
-NS = 10**9
 STAMP0_NS = 1_700_000_000 * NS
 STEP_NS = 10_000_000  # 100 Hz
 NODE = "/promp_predictor"
 TABLE = ["BC", "Box", "LB", "LT"]
 FIVE = ["traj1", "traj2", "traj3", "traj4", "traj5"]
-_domains = itertools.count()
-
-
-def next_domain_id() -> int:
-    """A DDS domain in 40-99 for one test: distinct within a run, offset by the pid across runs."""
-    return 40 + (os.getpid() + next(_domains)) % 60
 
 
 @pytest.fixture
 def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     d = next_domain_id()
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_STATIC_PEERS", "")
+    for key, value in ros_env(d, base={}).items():
+        monkeypatch.setenv(key, value)
     monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
     return d
 
@@ -75,15 +68,6 @@ def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     MovementModel.from_movements(synth.five_set(0, 10)).save(paths["five"])
     paths["broken"].write_bytes(paths["table"].read_bytes()[:500])  # truncated
     return paths
-
-
-def node_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               ROS_STATIC_PEERS="", PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
-    return env
 
 
 class NodeProcess:
@@ -107,15 +91,7 @@ class NodeProcess:
         return self.proc.poll() is None
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-                raise AssertionError(f"node did not stop on {sig!r}:\n{self.stderr()}") from None
-        return self.proc.returncode
+        return stop(self.proc, sig, timeout, log=self.stderr())
 
     def close(self) -> None:
         if self.proc.poll() is None:

@@ -156,33 +156,9 @@ class FilterBank:
         self.loglik = np.zeros((c, n_durations))
         self._parallel = c * n_durations >= PARALLEL_FILTERS
 
-    def update(self, phi: np.ndarray, y: np.ndarray) -> None:
-        """Fold in one observation ``y`` (3,) with basis rows ``phi`` (K, B)."""
-        self.update_many(phi[None], np.asarray(y, dtype=float)[None])
-
     def update_many(self, phis: np.ndarray, ys: np.ndarray) -> None:
         """Fold in observations ``ys`` (S, 3) in order, with basis rows ``phis`` (S, K, B): the
-        same result as S calls of ``update``, in one compiled call."""
+        same result as S sequential Kalman updates, in one compiled call."""
         kernel = _update_parallel if self._parallel else _update_serial
         kernel(self.mean, self.cov, self.loglik, self.noise,
                np.ascontiguousarray(phis, dtype=float), np.ascontiguousarray(ys, dtype=float))
-
-    def update_reference(self, phi: np.ndarray, y: np.ndarray) -> None:
-        """The same update as ``update``, in batched numpy."""
-        c, k, d = self.mean.shape
-        b = self.n_basis
-        pht = np.einsum("ckdab,kb->ckda", self.cov.reshape(c, k, d, N_DOF, b), phi)
-        s = np.einsum("ckabe,kb->ckae", pht.reshape(c, k, N_DOF, b, N_DOF), phi)
-        s += self.noise[:, None, :, None] * np.eye(N_DOF)
-        pred = np.einsum("ckab,kb->cka", self.mean.reshape(c, k, N_DOF, b), phi)
-        innov = y - pred
-        s_inv = np.linalg.inv(s)
-        _, logdet = np.linalg.slogdet(s)
-        maha = np.einsum("cka,ckae,cke->ck", innov, s_inv, innov)
-        self.loglik -= 0.5 * (maha + logdet + N_DOF * LOG_2PI)
-        gain = pht @ s_inv  # (C, K, D, 3)
-        self.mean += np.einsum("ckda,cka->ckd", gain, innov)
-        delta = gain @ np.swapaxes(pht, -1, -2)
-        self.cov -= 0.5 * (delta + np.swapaxes(delta, -1, -2))
-        diag = np.einsum("ckdd->ckd", self.cov)
-        np.maximum(diag, MIN_VARIANCE, out=diag)
