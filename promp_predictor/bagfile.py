@@ -41,12 +41,14 @@ def typestore() -> Typestore:
 
 @dataclass
 class PoseRecord:
-    """One pose message: header stamp (ns), frame, position (m) and the CDR bytes as stored."""
+    """One pose message: header stamp (ns), frame, position (m), the CDR bytes as stored and
+    the bag time (ns) it was recorded at."""
 
     stamp_ns: int
     frame_id: str
     xyz: np.ndarray  # (3,)
     raw: bytes
+    bag_ns: int = 0
 
 
 @dataclass
@@ -156,7 +158,6 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
         raise FileNotFoundError(f"{path}: no such bag")
     ts = typestore()
     poses: list[PoseRecord] = []
-    pose_bag_ns: list[int] = []
     truth: list[tuple[int, str]] = []
     try:
         with Reader(path) as reader:
@@ -172,14 +173,14 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
                     continue
                 stamp = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
                 p = msg.pose.position
-                pose_bag_ns.append(int(bag_ns))
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
-                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw)))
+                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw),
+                                        int(bag_ns)))
     except ReaderError as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
     # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
     # stamps that go back in time, and the segmenter must see them as they came (a time reset).
-    poses = [poses[i] for i in sorted(range(len(poses)), key=pose_bag_ns.__getitem__)]
+    poses.sort(key=lambda r: r.bag_ns)
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=pose_topic)
 

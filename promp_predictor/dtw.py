@@ -1,9 +1,6 @@
-"""Dynamic Time Warping: fastdtw alignment with the paper's "jump" rescaling, and exact DTW.
+"""Dynamic Time Warping: fastdtw alignment with the paper's "jump" rescaling (§3.2.2).
 
-``fastdtw_align`` and ``jump_rescale`` are the paper's §3.2.2. ``dtw_distance`` is the exact
-dynamic programme of the paper's Algorithm 1 with Euclidean local cost; with ``open_end=True``
-the observed series must be matched whole but may end anywhere on the template (the start is
-anchored), which is what a partial movement needs.
+The exact dynamic programme it is tested against lives in ``test/dtw_reference.py``.
 """
 
 from __future__ import annotations

@@ -143,7 +143,7 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
                               f"{NODE_NAME}/classes or no matched topics)\n{_tail(err_file)}")
         with _collection_paused():
             usage_start, wall_start = process_usage(proc.pid), time.monotonic()
-            client.publish([(p.stamp_ns, p.raw) for p in bag.poses], rate, node_alive)
+            client.publish([(p.bag_ns, p.stamp_ns, p.raw) for p in bag.poses], rate, node_alive)
             usage_end, wall_end = process_usage(proc.pid), time.monotonic()
         last_pose = time.monotonic()
         client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers

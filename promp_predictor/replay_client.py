@@ -96,18 +96,19 @@ class ReplayClient:
             check()
             self.executor.spin_once(timeout_sec=0.05)
 
-    def publish(self, poses: Sequence[tuple[int, bytes]], rate: float,
+    def publish(self, poses: Sequence[tuple[int, int, bytes]], rate: float,
                 check: Callable[[], None]) -> None:
-        """Publish (stamp ns, CDR bytes) at their recorded timing scaled by ``rate`` (on a
-        monotonic schedule, from a thread) while this one spins; ``check`` as in spin_while."""
+        """Publish (bag time ns, header stamp ns, CDR bytes) at their recorded timing (bag time,
+        as ``ros2 bag play`` does) scaled by ``rate``, on a monotonic schedule, from a thread,
+        while this one spins; ``check`` as in spin_while."""
         failure: list[BaseException] = []
-        stamp0, published = poses[0][0], self.capture.published
+        t0, published = poses[0][0], self.capture.published
 
         def run() -> None:
             try:
                 start = time.monotonic() + 0.1
-                for stamp, raw in poses:
-                    delay = start + (stamp - stamp0) / NS / rate - time.monotonic()
+                for bag_ns, stamp, raw in poses:
+                    delay = start + (bag_ns - t0) / NS / rate - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
                     published.setdefault(stamp, time.monotonic())

@@ -526,3 +526,19 @@ def test_a_replay_played_again_is_a_time_reset(client: Client, start_node,
     assert int(counts["time_resets"]) == 1
     assert node.stderr().count("time reset:") == 1
     assert node.stop() == 0, node.stderr()
+
+
+def test_descriptors_come_from_the_schema() -> None:
+    from promp_predictor.node_params import descriptor
+    from promp_predictor.params import PARAMS
+
+    for name, spec in PARAMS.items():
+        d = descriptor(spec)
+        assert d.name == name and d.description == spec.description
+        ranges = [*d.floating_point_range, *d.integer_range]
+        if spec.low is None:
+            assert not ranges
+        else:
+            (r,) = ranges
+            assert (r.from_value, r.to_value) == (spec.low, spec.high)
+    assert "euclidean" in descriptor(PARAMS["method"]).additional_constraints

@@ -108,6 +108,7 @@ def test_stream_of_the_shipped_bag_looped_gives_the_same_predictions(
     bag = bagfile.read_bag(looped)
     n = len(original.poses)
     assert len(bag.poses) == 2 * n and bag.poses[n].stamp_ns == bag.poses[0].stamp_ns
+    assert bag.poses[n].bag_ns > bag.poses[n - 1].bag_ns  # in recorded order, not by stamp
     model = load_model(None)[1]
     poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
     predictions, seg = run_stream(poses, make_method("default", model), SegmenterConfig(), 0.8)

@@ -4,14 +4,14 @@ All filters see the same 3-D observation ``y`` through ``H = I_3 ⊗ φ_kᵀ``, 
 ``φ_k`` depends on the duration ``k`` only. Each update also accumulates the log predictive density,
 so that ``loglik`` is the exact log marginal likelihood of everything observed so far.
 
-``update`` is a compiled loop (numba) that exploits the Kronecker structure of ``H``, does the
+``update_many`` is a compiled loop (numba) that exploits the Kronecker structure of ``H``, does the
 covariance update as the rank-3 downdate ``P -= U Uᵀ`` through the Cholesky factor of the 3x3
 innovation covariance (symmetric by construction, over whole rows so that it vectorises; the
 form ``P -= K H P`` loses symmetry and then definiteness after many updates), and allocates
 nothing per filter. One update is three compiled pieces: ``gain`` (depends on ``P`` and ``φ``
 only), ``observe`` (folds ``y`` into the mean) and ``downdate``; ``gain_table.py`` runs the first
-and last once per model. ``update_reference`` is the same update in plain batched numpy, kept as
-the reference the tests compare against.
+and last once per model. The same update in plain batched numpy, the reference the tests compare
+against, lives in ``test/test_kalman.py``.
 """
 
 from __future__ import annotations
