@@ -53,11 +53,17 @@ from .constants import NODE_NAME, NS, POSE_TOPIC
 from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
 from .model_loading import ActiveModel, load_active
-from .node_outputs import Publishers
+from .node_outputs import ERRORS, Publishers, health
 from .node_params import declare_parameters, prepare_change, proposed
-from .node_stats import NodeStats, StatsWindow
+from .node_stats import NodeStats
 from .params import PARAMS
-from .segmenter import REJECTIONS, SEGMENTER_PARAMS, Segmenter, segmenter_config
+from .segmenter import (
+    REJECTIONS,
+    SEGMENTER_PARAMS,
+    Segmenter,
+    SegmenterConfig,
+    segmenter_config,
+)
 
 LOG_THROTTLE_S = 2.0
 # Sensor-data QoS (best effort, volatile: reliable publishers and bag players connect too) but
@@ -70,7 +76,6 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
-ERRORS = ("callback_errors", "prediction_errors", "publish_errors")
 
 
 class StartupError(Exception):
@@ -109,13 +114,13 @@ class PredictorNode(Node):
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
         self.create_timer(1.0, self._publish_diagnostics)
-        self._worker = threading.Thread(target=self._work, name="promp_predictor_worker",
+        self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
                                         daemon=True)
         self._worker.start()
         self.get_logger().info(
             f"listening on {self._sub.topic_name}; threshold {self._values['threshold']}")
 
-    def _segmenter_config(self):
+    def _segmenter_config(self) -> SegmenterConfig:
         return segmenter_config(self._values, self._active.model.rate_hz)
 
     def _log_model(self, verb: str) -> None:
@@ -230,7 +235,7 @@ class PredictorNode(Node):
         stats, now = self._stats.take_window(), time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
         status = DiagnosticStatus(name=f"{NODE_NAME}: prediction", hardware_id=NODE_NAME)
-        status.level, status.message = self._health(stats, elapsed)
+        status.level, status.message = health(stats, elapsed)
         a, lat = self._active, stats.latencies_ms
         values = {
             "input_rate_hz": stats.window.get("received", 0) / elapsed,
@@ -250,18 +255,6 @@ class PredictorNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._publish.diagnostics(array)
-
-    def _health(self, stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
-        errors = sum(stats.window.get(k, 0) for k in ERRORS)
-        new_rejected = stats.window.get("rejected", 0)
-        if errors:
-            return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
-        if new_rejected:
-            return DiagnosticStatus.WARN, (f"{new_rejected} pose(s) rejected in the last "
-                                           f"{elapsed:.1f} s")
-        if not stats.window.get("received", 0):
-            return DiagnosticStatus.OK, "waiting for poses"
-        return DiagnosticStatus.OK, "receiving poses"
 
     # ----- shutdown -----
     def stop(self) -> None:

@@ -8,7 +8,7 @@ import json
 from collections.abc import Sequence
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
@@ -28,7 +28,9 @@ from .constants import (
 )
 from .handoff import Snapshot
 from .methods import Prediction
+from .node_stats import StatsWindow
 
+ERRORS = ("callback_errors", "prediction_errors", "publish_errors")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -102,3 +104,17 @@ class Publishers:
 
     def diagnostics(self, array: DiagnosticArray) -> None:
         self._diagnostics.publish(array)
+
+
+def health(stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
+    """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
+    rejected poses in it, else OK (receiving or waiting)."""
+    errors = sum(stats.window.get(k, 0) for k in ERRORS)
+    rejected = stats.window.get("rejected", 0)
+    if errors:
+        return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
+    if rejected:
+        return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
+    if not stats.window.get("received", 0):
+        return DiagnosticStatus.OK, "waiting for poses"
+    return DiagnosticStatus.OK, "receiving poses"
