@@ -43,17 +43,30 @@ def diagnostic_value(text: str) -> int | float | str:
     return text
 
 
-class ReplayClient:
-    """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back."""
+class OwnContext:
+    """A node in an rclpy context of its own (in ``domain_id``, without signal handlers, so it
+    lives beside any other) and its executor: the replay's and the tests' side of DDS."""
 
-    def __init__(self, domain_id: int) -> None:
-        self.capture = ReplayCapture()
+    def __init__(self, domain_id: int, node_name: str) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"{NODE_NAME}_replay_{os.getpid()}", context=self.context)
+        self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class ReplayClient(OwnContext):
+    """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back."""
+
+    def __init__(self, domain_id: int) -> None:
+        super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
+        self.capture = ReplayCapture()
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -121,8 +134,3 @@ class ReplayClient:
         self.spin_while(thread.is_alive, check)
         if failure:
             raise RuntimeError(f"publishing failed: {failure[0]!r}")
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)

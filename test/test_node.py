@@ -23,15 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from ros_helpers import REPO, next_domain_id, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
@@ -39,6 +35,7 @@ from promp_predictor import bagfile, synth
 from promp_predictor.constants import NS
 from promp_predictor.model import MovementModel
 from promp_predictor.replay import ReplayError, replay_bag
+from promp_predictor.replay_client import OwnContext
 from promp_predictor.ros_env import ros_env
 from promp_predictor.segmenter import REJECTIONS
 
@@ -114,16 +111,11 @@ def start_node(domain_id: int):
         node.close()
 
 
-class Client:
+class Client(OwnContext):
     """The test side: a node in its own context listening to every output of the node."""
 
     def __init__(self, domain: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"test_client_{os.getpid()}", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain, f"test_client_{os.getpid()}")
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.goals: list[int] = []
         self.probas: list[tuple[list[float], str]] = []
@@ -161,11 +153,6 @@ class Client:
         for status in msg.status:
             if status.name.startswith("promp_predictor:"):
                 self.diagnostics.append({kv.key: kv.value for kv in status.values})
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str,
                    node: NodeProcess | None = None) -> None:
