@@ -23,7 +23,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .dataset import write_movement
-from .synth import Stream, continuous_stream
+from .synth import Recording, continuous_stream
 
 POSE_TOPIC = "/wrist/pose"
 TRUTH_TOPIC = "/wrist/ground_truth"
@@ -41,12 +41,14 @@ def typestore() -> Typestore:
 
 @dataclass
 class PoseRecord:
-    """One pose message: header stamp (ns), frame, position (m) and the CDR bytes as stored."""
+    """One pose message: header stamp (ns), frame, position (m), the CDR bytes as stored and
+    the bag time (ns) it was recorded at."""
 
     stamp_ns: int
     frame_id: str
     xyz: np.ndarray  # (3,)
     raw: bytes
+    bag_ns: int = 0
 
 
 @dataclass
@@ -97,7 +99,7 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
-def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
+def write_bag(path: str | Path, stream: Recording, frame_id: str = "world",
               stamp0_ns: int = STAMP0_NS, force: bool = False,
               storage: str = "sqlite3") -> None:
     """Write a stream as a rosbag2 (version 9) folder, atomically; refuse to overwrite.
@@ -156,7 +158,6 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
         raise FileNotFoundError(f"{path}: no such bag")
     ts = typestore()
     poses: list[PoseRecord] = []
-    pose_bag_ns: list[int] = []
     truth: list[tuple[int, str]] = []
     try:
         with Reader(path) as reader:
@@ -172,14 +173,14 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
                     continue
                 stamp = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
                 p = msg.pose.position
-                pose_bag_ns.append(int(bag_ns))
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
-                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw)))
+                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw),
+                                        int(bag_ns)))
     except ReaderError as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
     # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
     # stamps that go back in time, and the segmenter must see them as they came (a time reset).
-    poses = [poses[i] for i in sorted(range(len(poses)), key=pose_bag_ns.__getitem__)]
+    poses.sort(key=lambda r: r.bag_ns)
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=pose_topic)
 
@@ -240,7 +241,7 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
 
 
 def synth_bag(path: str | Path, seed: int, movements_per_class: int,
-              force: bool = False) -> Stream:
+              force: bool = False) -> Recording:
     """Write a synthetic continuous wrist bag; return the stream it holds."""
     stream = continuous_stream(seed, movements_per_class)
     write_bag(path, stream, force=force)

@@ -171,7 +171,6 @@ def leave_one_person_out(
     methods: Sequence[str],
     fractions: Sequence[float] = PAPER_FRACTIONS,
     params: dict[str, dict] | None = None,
-    n_basis: int | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, dict]:
@@ -186,7 +185,7 @@ def leave_one_person_out(
         if progress:
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
         # Everything learned, the calibration included, sees the training persons only.
-        model = train_model(train, n_basis=n_basis, params=(params or {}).get("default"))
+        model = train_model(train, params=(params or {}).get("default"))
         fold = evaluate(model, test, methods, fractions, params, jobs, train=train)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})

@@ -35,9 +35,10 @@ def _classifier():
 
 def series(x: np.ndarray, n: int, points: int = N_POINTS) -> np.ndarray:
     """The first ``n`` samples of ``x`` (m, 3), start-relative, resampled: (3, points)."""
+    from .dataset import interpolate
+
     part = np.asarray(x[:n], dtype=float) - x[0]
-    u = np.linspace(0.0, len(part) - 1, points)
-    return np.stack([np.interp(u, np.arange(len(part)), part[:, k]) for k in range(3)])
+    return interpolate(np.linspace(0.0, len(part) - 1, points), np.arange(len(part)), part).T
 
 
 def knn_dtw_answers(train: Sequence[np.ndarray], train_labels: Sequence[str],
