@@ -15,7 +15,12 @@ this only its training persons.
 With one person only, the folds show how reliable the model is for *that* person, which overstates
 it for the next one (on a synthetic one-person-train/other-person-test set the raw probabilities
 are already over-confident, and the folds ask to sharpen them 3 to 5 times). So there the
-temperature never sharpens: ``T >= 1``.
+temperature never sharpens: ``T >= 1``. Nor can they show how far the next person's end points
+and speed differ, so they never ask for the goal term (near the goal a nearest-end-point rule then
+beats the shape model for the next person). With one person the goal term is therefore fixed,
+``ONE_PERSON_GOAL``, gated by the spatial progress (``posterior.py``), which does not depend on the
+person's speed; only the temperature is fitted. Measured on a 20 Hz, 6-target, one-person-train
+synthetic proxy and on the 12 one-person-train pairs of ``icub_heights`` (README).
 """
 
 from __future__ import annotations
@@ -36,6 +41,9 @@ TEMPERATURE_BOUNDS = (0.05, 20.0)
 GOAL_CHOICES = ((0.0, 4.0, 1.0), *((w, p, s) for w in (0.3, 1.0, 3.0, 10.0) for p in (2.0, 4.0, 8.0)
                                    for s in (1.0, 3.0)))
 MIN_SPREAD_M = 0.01  # floor on the end points' spread (m)
+# The goal term with one training person: (weight, power of the spatial progress, scale as a
+# multiple of the end points' spread).
+ONE_PERSON_GOAL = (10.0, 16.0, 3.0)
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
@@ -83,18 +91,29 @@ def end_spread(trajs: Sequence[np.ndarray], labels: np.ndarray) -> float:
     return max(float(np.sqrt(np.mean(sq))), MIN_SPREAD_M)
 
 
-def choose(readouts: list[tuple], truth: np.ndarray, spread: float) -> dict:
-    """The goal term and temperature with the lowest held-out NLL (see the module docstring)."""
-    from .methods.posterior import GoalTerm, class_log_posterior
+def choose(readouts: list[tuple], truth: np.ndarray, spread: float,
+           one_person: bool = False) -> dict:
+    """The goal term and temperature with the lowest held-out NLL (see the module docstring);
+    with ``one_person`` the goal term is ``ONE_PERSON_GOAL`` and only the temperature is fitted."""
+    from .methods.posterior import GoalTerm
 
+    choices = ([(*ONE_PERSON_GOAL, "progress")] if one_person
+               else [(*c, "phase") for c in GOAL_CHOICES])
     best: dict = {}
-    for weight, power, scale in GOAL_CHOICES:
-        goal = GoalTerm(weight, power, scale * spread)
-        log_post = np.array([class_log_posterior(j, z, d, goal) for j, z, d in readouts])
+    for weight, power, scale, gate in choices:
+        goal = GoalTerm(weight, power, scale * spread, gate)
+        log_post = log_posteriors(readouts, goal)
         temperature, nll = fit_temperature(log_post, truth)
         if not best or nll < best["nll"]:
             best = {"temperature": temperature, **goal.to_dict(), "nll": nll}
     return best
+
+
+def log_posteriors(readouts: list[tuple], goal) -> np.ndarray:
+    """``posterior.class_log_posterior`` of every readout: (n, C)."""
+    from .methods.posterior import class_log_posterior
+
+    return np.array([class_log_posterior(*r, goal) for r in readouts])
 
 
 def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -133,7 +152,8 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
         return model
     scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
               else f"{ONE_PERSON_FOLDS}-fold")
-    calibration = choose(readouts, np.array(truth), end_spread(trajs, labels))
+    calibration = choose(readouts, np.array(truth), end_spread(trajs, labels),
+                         one_person=scheme != "leave-one-person-out")
     if scheme != "leave-one-person-out":
         calibration["fitted_temperature"] = calibration["temperature"]
         calibration["temperature"] = max(1.0, calibration["temperature"])

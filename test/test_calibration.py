@@ -81,6 +81,35 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     assert one["scheme"] == f"{calibration.ONE_PERSON_FOLDS}-fold"
     assert one["folds"] == calibration.ONE_PERSON_FOLDS
     assert one["temperature"] == max(1.0, one["fitted_temperature"])  # never sharper
+    # ... and its goal term is the fixed one, gated by the spatial progress.
+    weight, power, scale = calibration.ONE_PERSON_GOAL
+    assert (one["goal_weight"], one["goal_power"], one["goal_gate"]) == (weight, power, "progress")
+    anna_spread = calibration.end_spread([resample(m.t, m.xyz, 100.0) for m in anna],
+                                         np.array([m.label for m in anna]))
+    assert one["goal_scale_m"] == pytest.approx(scale * anna_spread)
+
+
+def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -> None:
+    """The same path at two speeds: the phase-gated goal term differs at the same place, the
+    progress-gated one does not (only the shape evidence differs)."""
+    trajs = [resample(m.t, m.xyz, 100.0) for m in movements]
+    model = MovementModel.fit(trajs, [m.label for m in movements])
+    x = trajs[0]
+    slow = resample(np.arange(len(x)) * 0.015, x, 100.0)  # 1.5 times slower
+    m = int(0.4 * len(x))  # the same place: sample 2m of x is sample 3m of slow
+    n, n_slow = 2 * m + 1, 3 * m + 1
+    method = DefaultMethod(calibrated=False).use_model(model)
+    (j, z, d, r), = method.prefix_readouts(x, [n])
+    (js, zs, ds, rs), = method.prefix_readouts(slow, [n_slow])
+    np.testing.assert_allclose(ds, d, atol=1e-9)
+    assert rs == pytest.approx(r)
+    for gate, same in (("progress", True), ("phase", False)):
+        goal = GoalTerm(10.0, 4.0, 0.03, gate)
+        term = calibration.log_posteriors([(j, z, d, r)], goal)[0] - \
+            calibration.log_posteriors([(j, z, d, r)], GoalTerm())[0]
+        term_slow = calibration.log_posteriors([(js, zs, ds, rs)], goal)[0] - \
+            calibration.log_posteriors([(js, zs, ds, rs)], GoalTerm())[0]
+        assert np.allclose(term, term_slow, rtol=0.05) == same, gate
 
 
 def test_default_uses_the_stored_calibration(movements: list[Movement]) -> None:

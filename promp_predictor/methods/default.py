@@ -135,8 +135,8 @@ class DefaultMethod(Method):
         return self._prefixes(x, lengths, raw=False)
 
     def prefix_readouts(self, x: np.ndarray, lengths) -> list[tuple]:
-        """``(log_joint, phases, distances)`` after each prefix length: all that the goal term and
-        the calibration act on (``posterior.class_log_posterior``)."""
+        """``(log_joint, phases, distances, travelled)`` after each prefix length: all that the goal
+        term and the calibration act on (``posterior.class_log_posterior``)."""
         return self._prefixes(x, lengths, raw=True)
 
     def _prefixes(self, x: np.ndarray, lengths, raw: bool) -> list:
@@ -223,19 +223,20 @@ class DefaultStream(Stream):
             loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """``log_joint`` (F, C, K), the newest sample's phases (K,), its distances to the class
-        end points (C,)."""
+        end points (C,) and to the start."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
         distances = np.sqrt(((m.model_.end_points - self.last) ** 2).sum(axis=1))
-        return m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances
+        travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
+        return m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances, travelled
 
     def predict(self) -> Prediction:
         m = self.method
-        joint, phases, distances = self.readout()
-        log_post = class_log_posterior(joint, phases, distances, m.goal_)
+        joint, phases, distances, travelled = self.readout()
+        log_post = class_log_posterior(joint, phases, distances, travelled, m.goal_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
         f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])
