@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -16,6 +18,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- numba, fastdtw and rosbags have no rosdep key that resolves on Ubuntu 24.04 (Jazzy):
+       rosdistro's python3-numba lists bionic and focal only, and there is no key for fastdtw or
+       rosbags. README.md ("The ROS 2 node") gives the pip line that installs them;
+       test/test_packaging.py keeps that line and this file in step with the imports. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,8 +1,8 @@
 """ament_python package promp_predictor.
 
-The ROS executable ``node`` goes to ``lib/promp_predictor`` (see setup.cfg), where ``ros2 run``
-finds it and where it cannot shadow Node.js on the user's PATH. The ``promp-predictor`` command
-is the offline/online tool.
+The ROS executable ``node`` goes to ``lib/promp_predictor``, where ``ros2 run`` finds it and where
+it cannot shadow Node.js on the user's PATH. The ``promp-predictor`` command is the
+offline/online tool.
 """
 
 import sys
@@ -12,15 +12,46 @@ from setuptools import find_packages, setup
 
 package_name = "promp_predictor"
 
-# colcon installs with ``setup.py install``/``develop`` and setup.cfg sends scripts to
-# lib/promp_predictor, where ``ros2 run promp_predictor node`` finds ``node``. pip builds a wheel,
-# whose scripts land on the user's PATH: there an executable named ``node`` would shadow Node.js,
-# so a wheel carries only ``promp-predictor``.
+# colcon installs with ``setup.py install`` (``develop`` for --symlink-install) and sends scripts
+# to lib/promp_predictor, where ``ros2 run promp_predictor node`` finds ``node``: setup.cfg's
+# ``[install] install_scripts`` for install; for develop, ``script_dir`` below, set only where the
+# develop command still has that option (setuptools < 80, which colcon-core requires for
+# --symlink-install; newer setuptools reject it, even for ``pip install -e .``). pip builds a
+# wheel, whose scripts land on the user's PATH: there an executable named ``node`` would shadow
+# Node.js, so a wheel carries only ``promp-predictor``.
 WHEEL_COMMANDS = {"bdist_wheel", "editable_wheel", "dist_info", "egg_info_for_wheel"}
 building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
 console_scripts = ["promp-predictor = promp_predictor.cli:main"]
 if not building_wheel:
     console_scripts.append("node = promp_predictor.node:main")
+
+
+def develop_options() -> dict:
+    """``script_dir`` for ``setup.py develop`` where the command takes it (setuptools < 80)."""
+    from setuptools.command.develop import develop
+
+    if "script-dir=" in {option[0] for option in develop.user_options}:
+        return {"develop": {"script_dir": "$base/lib/" + package_name}}
+    return {}
+
+
+# Run-time dependencies of the pure core, as compatible ranges (the tested pins are in
+# requirements.txt). ROS itself (rclpy and the message packages) comes from the ROS install, or
+# from PyPI with the ``ros`` extra. package.xml declares the same for rosdep.
+INSTALL_REQUIRES = [
+    "numpy>=2.0,<3",
+    "scipy>=1.13,<2",
+    "numba>=0.60,<1",
+    "fastdtw>=0.3.4,<0.4",
+    "rosbags>=0.10,<0.12",
+    "matplotlib>=3.8,<4",
+    "PyYAML>=6,<7",
+]
+ROS_FROM_PYPI = [
+    "ros-jazzy-rclpy>=7.1,<8",
+    "ros-jazzy-common-interfaces>=5.3,<6",
+    "ros-jazzy-rmw-fastrtps-cpp>=8.4,<9",
+]
 
 setup(
     name=package_name,
@@ -34,7 +65,9 @@ setup(
     ],
     package_data={package_name: ["data/*.npz"]},
     include_package_data=True,
-    install_requires=["setuptools"],
+    install_requires=INSTALL_REQUIRES,
+    extras_require={"ros": ROS_FROM_PYPI},
+    python_requires=">=3.12",
     zip_safe=True,
     maintainer="promp_predictor developers",
     maintainer_email="dev@promp-predictor.local",
@@ -42,4 +75,5 @@ setup(
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={"console_scripts": console_scripts},
+    options=develop_options(),
 )

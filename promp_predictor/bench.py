@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from . import synth
+from .dtw import fastdtw_backend, fastdtw_backends
 from .methods import make_method
 from .model import MovementModel
 from .tables import format_rows
@@ -90,10 +91,23 @@ def time_recompute(name: str, model: MovementModel, x: np.ndarray, lengths, repe
     return out
 
 
+def time_fastdtw(template: np.ndarray, x: np.ndarray, repeats: int) -> dict[str, float]:
+    """p50 ms of one fastdtw call (radius 1, Euclidean) with each backend that is installed."""
+    out = {}
+    for name, fn in fastdtw_backends().items():
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn(template, x, radius=1, dist=2)
+            times.append(time.perf_counter() - t0)
+        out[name] = float(np.median(times) * 1e3)
+    return out
+
+
 def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict:
     """The benchmark; ``quick`` uses fewer repetitions and no 16/64-class long runs."""
     say = progress or (lambda _m: None)
-    updates, paper_repeats = (30, 2) if quick else (200, 5)
+    updates, paper_repeats = (30, 5) if quick else (200, 30)
     lengths = LENGTHS
     x = long_trajectory(LONG_LENGTH + updates + 1)
     say("training the 4-class synthetic model")
@@ -105,8 +119,12 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
     results["methods"]["euclidean"] = {
         "4": time_recompute("euclidean", model4, x, lengths, updates)
     }
-    say("paper, 4 classes (fastdtw in pure Python: slow)")
+    backend = fastdtw_backend()
+    say(f"paper, 4 classes (fastdtw {backend})")
     results["methods"]["paper"] = {"4": time_recompute("paper", model4, x, lengths, paper_repeats)}
+    template = make_method("paper", model4)._templates[0]
+    results["fastdtw"] = {"backend": backend, "template_len": len(template), "observed": 100,
+                          "call_ms": time_fastdtw(template, x[:100], paper_repeats)}
     for n_classes in CLASS_COUNTS[1:]:
         say(f"default, {n_classes} classes")
         model = many_class_model(n_classes)
@@ -132,8 +150,13 @@ def format_results(results: dict) -> str:
                              f"{s['max']:.3f}"])
     lines = [format_rows(rows)]
     ratios = ", ".join(f"n={n}: {v:.0f}x" for n, v in results["paper_over_default"].items())
+    lines += [""]
+    if "fastdtw" in results:
+        fd = results["fastdtw"]
+        calls = ", ".join(f"{name} {ms:.2f} ms" for name, ms in fd["call_ms"].items())
+        lines.append(f"fastdtw in use: {fd['backend']}; one {fd['template_len']}x"
+                     f"{fd['observed']}x3 call: {calls}")
     lines += [
-        "",
         f"paper/default per-update p50 (same run): {ratios}",
         f"default growth, p50 at 300 samples / at 50: {results['default_growth_300_over_50']:.2f}",
         f"peak resident memory: {results['peak_rss_mb']:.0f} MB",

@@ -6,6 +6,7 @@ import numpy as np
 
 from promp_predictor import bench
 from promp_predictor.bench_e2e import format_e2e, stream_for
+from promp_predictor.dtw import fastdtw_backend, fastdtw_backends
 
 
 def test_many_class_model_and_timing_tables() -> None:
@@ -21,9 +22,13 @@ def test_many_class_model_and_timing_tables() -> None:
     results = {"methods": {"default": {"6": default}, "euclidean": {"6": euclid},
                            "paper": {"6": euclid}},
                "paper_over_default": {"50": 2.0}, "default_growth_300_over_50": 1.0,
-               "peak_rss_mb": bench.peak_rss_mb()}
+               "peak_rss_mb": bench.peak_rss_mb(),
+               "fastdtw": {"backend": fastdtw_backend(), "template_len": 80, "observed": 50,
+                           "call_ms": bench.time_fastdtw(x, x[:50], repeats=2)}}
     text = bench.format_results(results)
     assert "paper/default" in text and text.count("\n") >= 8
+    assert f"fastdtw in use: {fastdtw_backend()}; one 80x50x3 call: pure " in text
+    assert set(results["fastdtw"]["call_ms"]) == set(fastdtw_backends())
 
 
 def test_end_to_end_stream_is_sampled_at_the_asked_rate() -> None:

@@ -9,6 +9,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
+from fastdtw_backends import BACKENDS, COMPILED, use_fastdtw
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -17,6 +18,7 @@ from promp_predictor.dtw import (
     cost_matrix,
     dtw_distance,
     fastdtw_align,
+    fastdtw_backend,
     jump_rescale,
     open_end_row,
 )
@@ -121,12 +123,15 @@ def check_warp_path(path: list[tuple[int, int]], n_template: int, n_observed: in
         assert (j1 - j0, i1 - i0) in STEPS
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=150, deadline=None)
 @given(series_pair(max_len=7))
-def test_fastdtw_is_exact_with_a_covering_radius(pair: tuple[np.ndarray, np.ndarray]) -> None:
+def test_fastdtw_is_exact_with_a_covering_radius(backend: str,
+                                                 pair: tuple[np.ndarray, np.ndarray]) -> None:
     template, observed = pair
     radius = max(len(template), len(observed))
-    distance, path = fastdtw_align(template, observed, radius=radius)
+    with use_fastdtw(backend):
+        distance, path = fastdtw_align(template, observed, radius=radius)
     assert isinstance(distance, float)
     assert distance == pytest.approx(dtw_distance(observed, template), rel=1e-9, abs=1e-9)
     # Pairs are (template index, observed index), and the path costs the distance.
@@ -134,24 +139,30 @@ def test_fastdtw_is_exact_with_a_covering_radius(pair: tuple[np.ndarray, np.ndar
     assert path_cost(template, observed, path) == pytest.approx(distance, rel=1e-9, abs=1e-9)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @settings(max_examples=40, deadline=None)
 @given(series_pair(max_len=40))
-def test_fastdtw_is_an_upper_bound_at_any_radius(pair: tuple[np.ndarray, np.ndarray]) -> None:
+def test_fastdtw_is_an_upper_bound_at_any_radius(backend: str,
+                                                 pair: tuple[np.ndarray, np.ndarray]) -> None:
     template, observed = pair
     exact = dtw_distance(observed, template)
     for radius in (1, 2, 3):
-        distance, path = fastdtw_align(template, observed, radius=radius)
+        with use_fastdtw(backend):
+            distance, path = fastdtw_align(template, observed, radius=radius)
         check_warp_path(path, len(template), len(observed))
         assert distance >= exact - 1e-9 * max(1.0, exact)
 
 
-def test_fastdtw_uses_euclidean_local_cost() -> None:
-    distance, path = fastdtw_align(np.array([[0.0, 0.0]]), np.array([[3.0, 4.0]]))
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fastdtw_uses_euclidean_local_cost(backend: str) -> None:
+    with use_fastdtw(backend):
+        distance, path = fastdtw_align(np.array([[0.0, 0.0]]), np.array([[3.0, 4.0]]))
     assert distance == pytest.approx(5.0)  # L1 would be 7
     assert path == [(0, 0)]
     rng = np.random.default_rng(3)
     template, observed = rng.normal(size=(5, 3)), rng.normal(size=(4, 3))
-    distance, _ = fastdtw_align(template, observed, radius=5)
+    with use_fastdtw(backend):
+        distance, _ = fastdtw_align(template, observed, radius=5)
     assert distance == pytest.approx(brute_force(template, observed), rel=1e-9)
     assert abs(distance - brute_force(template, observed, p=1)) > 0.1
 
@@ -175,16 +186,18 @@ def half_speed(part: np.ndarray) -> np.ndarray:
                             for k in range(part.shape[1])])
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("fraction", [0.6, 1.0])
 def test_half_speed_movement_is_rescaled_to_the_template(table_model: MovementModel,
-                                                          fraction: float) -> None:
+                                                          fraction: float, backend: str) -> None:
     n = table_model.template_len
     for c, label in enumerate(table_model.classes):
         template = table_model.absolute[c].mean(np.linspace(0.0, 1.0, n))
         part = template[: int(fraction * n)]
         slow = half_speed(part)
         assert len(slow) == 2 * len(part)
-        _, path = fastdtw_align(template, slow)
+        with use_fastdtw(backend):
+            _, path = fastdtw_align(template, slow)
         rescaled = jump_rescale(slow, path)
         # Measured: 77 samples for a 76-sample 60 % and 128 for the whole 128, max error 5.1 mm
         # (60 %) and 3.3 mm (whole); one sample of the template moves up to ~8 mm.
@@ -195,3 +208,26 @@ def test_half_speed_movement_is_rescaled_to_the_template(table_model: MovementMo
         np.testing.assert_allclose(rescaled[0], part[0], atol=1e-12)
         # Without rescaling the slow copy would be far off the template's time scale.
         assert np.linalg.norm(slow[:m] - part[:m], axis=1).max() > 0.05
+
+
+@COMPILED
+def test_compiled_and_pure_fastdtw_agree_within_a_tolerance(table_model: MovementModel) -> None:
+    # The two backends differ slightly (measured: 263.56 vs 263.49 on a 100x150x3 call), never
+    # by more than a fraction of a percent here; each is exact at a covering radius (above).
+    n = table_model.template_len
+    rng = np.random.default_rng(4)
+    for c in range(len(table_model.classes)):
+        template = table_model.absolute[c].mean(np.linspace(0.0, 1.0, n))
+        observed = half_speed(template[: n // 2]) + rng.normal(scale=0.004, size=(n, 3))
+        distances = {}
+        for backend in ("compiled", "pure"):
+            with use_fastdtw(backend):
+                distances[backend], path = fastdtw_align(template, observed)
+            check_warp_path(path, len(template), len(observed))
+        assert distances["compiled"] == pytest.approx(distances["pure"], rel=5e-3)
+
+
+def test_fastdtw_backend_names_the_one_in_use() -> None:
+    for backend in BACKENDS:
+        with use_fastdtw(backend):
+            assert fastdtw_backend() == backend

@@ -28,15 +28,34 @@ Where the paper is ambiguous we read it as follows.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from ..dtw import fastdtw_align, jump_rescale
+from ..dtw import fastdtw_backend, fastdtw_path
 from ..promp import N_DOF, basis
 from .base import Method, Prediction
+from .paper_window import WindowTables, best_window, jump_indices
+
+PURE_FASTDTW_WARNING = (
+    "fastdtw runs in pure Python (its C++ extension was not built), so the paper method is "
+    "about 10x slower; reinstall it with `bash .ci/setup` or, with cython and numpy installed, "
+    "`CYTHON_FORCE_REGEN=1 pip install --no-build-isolation --no-cache-dir --force-reinstall "
+    "fastdtw==0.3.4`"
+)
+_warned_pure_fastdtw = False
+
+
+def warn_if_pure_fastdtw() -> None:
+    """Warn once per process when fastdtw is the pure-Python fallback."""
+    global _warned_pure_fastdtw
+    if not _warned_pure_fastdtw and fastdtw_backend() == "pure":
+        _warned_pure_fastdtw = True
+        warnings.warn(PURE_FASTDTW_WARNING, RuntimeWarning, stacklevel=3)
 
 
 class PaperMethod(Method):
-    """ProMP + DTW classification as in the paper (slow by design: fastdtw in pure Python)."""
+    """ProMP + DTW classification as in the paper."""
 
     name = "paper"
 
@@ -49,48 +68,34 @@ class PaperMethod(Method):
         self.noise_floor = noise_floor
 
     def _prepare(self) -> None:
+        warn_if_pure_fastdtw()
         model = self.model_
         n = model.template_len
         self._z = np.linspace(0.0, 1.0, n)
         phi = basis(self._z, model.n_basis)
         self._templates = [p.mean(self._z) for p in model.absolute]  # (n, 3) each
-        # Σ = σ²I + U Uᵀ with U = Φ chol(Σ_w) per DOF: windows are cheap row slices of U.
-        self._factors = []
-        for p in model.absolute:
-            per_dof = []
+        # Σ = σ²I + U Uᵀ with U = Φ chol(Σ_w) per DOF; the window sums of U's statistics are
+        # prefix sums, computed here once (paper_window.WindowTables).
+        self._tables = []
+        for p, template in zip(model.absolute, self._templates):
+            factors, noise = [], []
             for k in range(N_DOF):
                 _, cov = p.block(k)
                 chol = np.linalg.cholesky(cov + 1e-12 * np.eye(len(cov)))
-                per_dof.append((phi @ chol, p.noise_var[k] + self.noise_floor**2))
-            self._factors.append(per_dof)
+                factors.append(phi @ chol)
+                noise.append(p.noise_var[k] + self.noise_floor**2)
+            self._tables.append(WindowTables.build(template, np.stack(factors), np.array(noise)))
 
     def window_score(self, c: int, rescaled: np.ndarray) -> tuple[float, int]:
         """Best mean-over-DOF probability of eq. 10 over all window offsets, and that offset."""
-        template = self._templates[c]
-        n, length = len(template), min(len(rescaled), len(template))
-        r = rescaled[:length]
-        offsets = np.arange(n - length + 1)
-        fits = np.zeros(len(offsets))  # mean squared Mahalanobis distance per sample, all DOFs
-        scores = np.zeros(len(offsets))  # eq. 10 averaged over the DOFs
-        idx = offsets[:, None] + np.arange(length)[None, :]  # (O, L)
-        for k, (u_full, noise) in enumerate(self._factors[c]):
-            resid = r[None, :, k] - template[idx, k]  # (O, L)
-            u = u_full[idx]  # (O, L, B)
-            utr = np.einsum("olb,ol->ob", u, resid)
-            gram = np.einsum("olb,olc->obc", u, u) + noise * np.eye(u.shape[-1])
-            quad = np.einsum("ob,ob->o", utr, np.linalg.solve(gram, utr[..., None])[..., 0])
-            d2 = (np.einsum("ol,ol->o", resid, resid) - quad) / noise
-            fits += d2 / length / N_DOF
-            scores += np.exp(-0.5 * np.maximum(d2 / length - 1.0, 0.0)) / N_DOF
-        best = int(np.lexsort((fits, -scores))[0])  # highest score; ties to the closest fit
-        return float(scores[best]), int(offsets[best])
+        return best_window(self._tables[c], np.asarray(rescaled, float))
 
     def _predict_one(self, x: np.ndarray) -> Prediction:
         n_classes = len(self.model_.classes)
         scores, dists, offsets, lengths = (np.zeros(n_classes) for _ in range(4))
         for c in range(n_classes):
-            dist, path = fastdtw_align(self._templates[c], x, self.radius)
-            rescaled = jump_rescale(x, path)
+            dist, path = fastdtw_path(self._templates[c], x, self.radius)
+            rescaled = x[jump_indices(path)]  # dtw.jump_rescale, compiled
             scores[c], offsets[c] = self.window_score(c, rescaled)
             dists[c], lengths[c] = dist, min(len(rescaled), len(self._templates[c]))
         best = self.refine(scores, dists)

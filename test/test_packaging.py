@@ -1,0 +1,227 @@
+"""The package's declared dependencies match what its code imports: package.xml (rosdep), the
+README's pip line for what rosdep cannot install, setup.py's install_requires; and the wheel,
+installed with its dependencies into a fresh venv, runs the offline commands.
+
+The two tests that install into a fresh venv need a package index (the network one or the
+machine's local one); without one they skip and say so.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from packaging.requirements import Requirement
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = REPO / "promp_predictor"
+
+# Import name -> rosdep key (apt-backed on Ubuntu 24.04, or a ROS package).
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy",
+    "scipy": "python3-scipy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "rclpy": "rclpy",
+    "rcl_interfaces": "rcl_interfaces",
+    "ament_index_python": "ament_index_python",
+    "std_msgs": "std_msgs",
+    "geometry_msgs": "geometry_msgs",
+    "nav_msgs": "nav_msgs",
+    "diagnostic_msgs": "diagnostic_msgs",
+}
+# Import name -> PyPI distribution, for imports with no rosdep key resolving on Ubuntu 24.04
+# (rosdistro's python3-numba lists bionic and focal only; fastdtw and rosbags have none): the
+# README's ROS section installs them with pip.
+PIP_ONLY = {"numba": "numba", "fastdtw": "fastdtw", "rosbags": "rosbags"}
+# Import name -> PyPI distribution of everything the pure core needs (setup.py install_requires).
+DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "yaml": "PyYAML",
+                 "matplotlib": "matplotlib", **PIP_ONLY}
+ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-")}
+COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__",
+                                     "*.egg-info", ".pytest_cache", ".hypothesis", ".ruff_cache",
+                                     "out")
+
+
+def third_party_imports() -> dict[str, set[str]]:
+    """Top-level module -> the files of promp_predictor/ that import it (at any depth)."""
+    found: dict[str, set[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                top = name.split(".")[0]
+                if top not in sys.stdlib_module_names and top != "promp_predictor":
+                    found.setdefault(top, set()).add(str(path.relative_to(REPO)))
+    return found
+
+
+def exec_depends() -> set[str]:
+    root = ET.parse(REPO / "package.xml").getroot()
+    return {e.text.strip() for tag in ("exec_depend", "depend") for e in root.iter(tag)}
+
+
+def pins() -> dict[str, str]:
+    """Distribution (lower case) -> pinned version in requirements.txt."""
+    out = {}
+    for line in (REPO / "requirements.txt").read_text().splitlines():
+        if "==" in line and not line.startswith("#"):
+            name, version = line.split("#")[0].strip().split("==")
+            out[name.lower()] = version
+    return out
+
+
+def install_requires() -> list[Requirement]:
+    """setup.py's INSTALL_REQUIRES, read without running setup()."""
+    for node in ast.parse((REPO / "setup.py").read_text()).body:
+        if isinstance(node, ast.Assign) and node.targets[0].id == "INSTALL_REQUIRES":
+            return [Requirement(r) for r in ast.literal_eval(node.value)]
+    raise AssertionError("setup.py has no INSTALL_REQUIRES")
+
+
+def readme_ros_pip_lines() -> list[str]:
+    """The ``pip install`` commands of the README's section on the ROS 2 node."""
+    text = (REPO / "README.md").read_text()
+    section = text.split("\n## The ROS 2 node", 1)[1].split("\n## ", 1)[0]
+    return [line.strip() for line in section.splitlines() if " pip install " in line]
+
+
+def test_imports_are_known_to_this_test() -> None:
+    imports = third_party_imports()
+    assert {"numpy", "rclpy", "fastdtw", "numba", "rosbags"} <= set(imports)  # the scan works
+    unknown = {name: files for name, files in imports.items()
+               if name not in ROSDEP_KEYS and name not in PIP_ONLY}
+    assert not unknown, f"third-party imports with no declared dependency: {unknown}"
+
+
+def test_package_xml_declares_every_rosdep_key() -> None:
+    declared = exec_depends()
+    missing = {ROSDEP_KEYS[name]: files for name, files in third_party_imports().items()
+               if name in ROSDEP_KEYS and ROSDEP_KEYS[name] not in declared}
+    assert not missing, f"package.xml lacks <exec_depend> for {missing}"
+    unused = declared - set(ROSDEP_KEYS.values()) - {"rmw_implementation"}
+    assert not unused, f"package.xml declares what the code does not import: {unused}"
+
+
+def test_readme_pip_line_installs_what_rosdep_cannot() -> None:
+    lines = readme_ros_pip_lines()
+    assert lines, "README's ROS section has no pip install line"
+    words = {w.strip("'\"") for line in lines for w in line.split()}
+    pinned = pins()
+    for name in third_party_imports():
+        if name in PIP_ONLY:
+            wanted = f"{PIP_ONLY[name]}=={pinned[PIP_ONLY[name]]}"
+            assert wanted in words, f"README's pip lines lack {wanted}"
+    fastdtw_line = next(line for line in lines if "fastdtw==" in line)
+    assert "--no-build-isolation" in fastdtw_line and "CYTHON_FORCE_REGEN=1" in fastdtw_line
+
+
+def test_install_requires_covers_the_imports_with_ranges_holding_the_pins() -> None:
+    requires = {r.name.lower(): r for r in install_requires()}
+    pinned = pins()
+    for name in third_party_imports():
+        if name in ROS:
+            continue  # from the ROS install, or PyPI with the `ros` extra
+        dist = DISTRIBUTIONS[name].lower()
+        assert dist in requires, f"install_requires lacks {dist} (imported as {name})"
+    for dist, req in requires.items():
+        assert str(req.specifier), f"{dist} has no version range"
+        assert req.specifier.contains(pinned[dist]), f"{req} excludes the pin {pinned[dist]}"
+        assert "==" not in str(req.specifier), f"{req}: pins belong in requirements.txt"
+
+
+# ----- installing into a fresh venv
+
+
+def run(cmd: list, timeout: float, **kwargs) -> subprocess.CompletedProcess:
+    result = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
+                            timeout=timeout, **kwargs)
+    assert result.returncode == 0, (f"{cmd} failed ({result.returncode}):\n{result.stdout[-3000:]}"
+                                    f"\n{result.stderr[-3000:]}")
+    return result
+
+
+def clean_env() -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+    return env
+
+
+def require_index(tmp: Path) -> None:
+    """Skip unless pip can fetch from an index: fastdtw's sdist is on no local wheel path."""
+    probe = subprocess.run(
+        [sys.executable, "-m", "pip", "download", "--no-deps", "-q", "-d", str(tmp / "probe"),
+         f"fastdtw=={pins()['fastdtw']}"],
+        capture_output=True, text=True, timeout=300, env=clean_env())
+    if probe.returncode != 0:
+        last = (probe.stderr.strip().splitlines() or ["no output"])[-1]
+        pytest.skip(f"no package index reachable (pip download fastdtw failed: {last})")
+
+
+def fresh_venv(path: Path) -> Path:
+    run([sys.executable, "-m", "venv", path], timeout=300)
+    return path / "bin" / "python"
+
+
+def test_wheel_installs_with_its_dependencies_and_runs(tmp_path: Path) -> None:
+    require_index(tmp_path)
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
+    wheels = tmp_path / "wheels"
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         "-w", wheels, src], timeout=600, cwd=tempfile.gettempdir(), env=clean_env())
+    (wheel,) = wheels.glob("promp_predictor-*.whl")
+    python = fresh_venv(tmp_path / "venv")
+    # The dependencies come from install_requires; requirements.txt only picks the tested versions.
+    run([python, "-m", "pip", "install", "-q", "-c", REPO / "requirements.txt", wheel],
+        timeout=1200, env=clean_env())
+    run([python, "-m", "pip", "check"], timeout=120, env=clean_env())
+    work = tmp_path / "work"
+    work.mkdir()
+    cli = python.parent / "promp-predictor"
+    where = run([python, "-c", "import promp_predictor; print(promp_predictor.__file__)"],
+                timeout=60, cwd=work, env=clean_env()).stdout
+    assert str(tmp_path / "venv") in where  # the installed copy, not the source tree
+    env = clean_env()
+    run([cli, "synth", "data", "--seed", "0"], timeout=600, cwd=work, env=env)
+    run([cli, "train", "data/train200", "-o", "model.npz"], timeout=600, cwd=work, env=env)
+    run([cli, "evaluate", "data/test116", "--model", "model.npz", "--methods", "default",
+         "--fractions", "1.0,0.6", "--json", "results.json"], timeout=600, cwd=work, env=env)
+    bag = tmp_path / "venv" / "share" / "promp_predictor" / "bags" / "demo"  # shipped in the wheel
+    assert (bag / "metadata.yaml").is_file()
+    out = run([cli, "stream", bag, "--model", "model.npz", "--json", "stream.json"],
+              timeout=600, cwd=work, env=env).stdout
+    assert "last prediction" in out
+    for name in ("model.npz", "results.json", "stream.json"):
+        assert (work / name).stat().st_size > 0
+
+
+def test_editable_install_with_the_setuptools_pip_picks(tmp_path: Path) -> None:
+    # Build isolation: pip fetches the newest setuptools, whose develop command has no
+    # script_dir (setup.cfg must not set it).
+    require_index(tmp_path)
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
+    python = fresh_venv(tmp_path / "venv")
+    out = run([python, "-m", "pip", "install", "-v", "--no-deps", "-e", src], timeout=900,
+              env=clean_env())
+    used = re.findall(r"Successfully installed setuptools-([0-9.]+)", out.stdout)
+    where = run([python, "-c", "import importlib.util as u; "
+                 "print(u.find_spec('promp_predictor').submodule_search_locations[0])"],
+                timeout=60, cwd=tmp_path, env=clean_env()).stdout.strip()
+    assert Path(where) == src / "promp_predictor", (where, used)
+    scripts = {p.name for p in (tmp_path / "venv" / "bin").iterdir()}
+    assert "promp-predictor" in scripts and "node" not in scripts
