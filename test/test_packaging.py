@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import ast
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -160,11 +159,12 @@ def clean_env() -> dict:
     return env
 
 
-def require_index(tmp: Path) -> None:
+@pytest.fixture(scope="module")
+def package_index(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Skip unless pip can fetch from an index: fastdtw's sdist is on no local wheel path."""
     probe = subprocess.run(
-        [sys.executable, "-m", "pip", "download", "--no-deps", "-q", "-d", str(tmp / "probe"),
-         f"fastdtw=={pins()['fastdtw']}"],
+        [sys.executable, "-m", "pip", "download", "--no-deps", "-q",
+         "-d", str(tmp_path_factory.mktemp("probe")), f"fastdtw=={pins()['fastdtw']}"],
         capture_output=True, text=True, timeout=300, env=clean_env())
     if probe.returncode != 0:
         last = (probe.stderr.strip().splitlines() or ["no output"])[-1]
@@ -176,8 +176,8 @@ def fresh_venv(path: Path) -> Path:
     return path / "bin" / "python"
 
 
-def test_wheel_installs_with_its_dependencies_and_runs(tmp_path: Path) -> None:
-    require_index(tmp_path)
+def test_wheel_installs_with_its_dependencies_and_runs(package_index: None,
+                                                        tmp_path: Path) -> None:
     src = tmp_path / "src"
     shutil.copytree(REPO, src, ignore=COPY_IGNORE)
     wheels = tmp_path / "wheels"
@@ -209,19 +209,46 @@ def test_wheel_installs_with_its_dependencies_and_runs(tmp_path: Path) -> None:
         assert (work / name).stat().st_size > 0
 
 
-def test_editable_install_with_the_setuptools_pip_picks(tmp_path: Path) -> None:
-    # Build isolation: pip fetches the newest setuptools, whose develop command has no
-    # script_dir (setup.cfg must not set it).
-    require_index(tmp_path)
+@pytest.mark.parametrize("mode", ["isolated", "setup.py develop"])
+def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp_path: Path,
+                                                        mode: str) -> None:
+    # The newest setuptools (what pip picks by default) has a develop command without
+    # script_dir: setup.cfg must not set it. "isolated" is the default PEP 660 path;
+    # "setup.py develop" the legacy path (no build isolation), where the old setup.cfg failed
+    # with "command 'develop' has no such option 'script_dir'".
     src = tmp_path / "src"
     shutil.copytree(REPO, src, ignore=COPY_IGNORE)
     python = fresh_venv(tmp_path / "venv")
-    out = run([python, "-m", "pip", "install", "-v", "--no-deps", "-e", src], timeout=900,
-              env=clean_env())
-    used = re.findall(r"Successfully installed setuptools-([0-9.]+)", out.stdout)
+    run([python, "-m", "pip", "install", "-q", "setuptools", "wheel"], timeout=600,
+        env=clean_env())
+    version = run([python, "-c", "import setuptools; print(setuptools.__version__)"],
+                  timeout=60, env=clean_env()).stdout.strip()
+    assert int(version.split(".")[0]) >= 80, f"pip picked setuptools {version}"
+    flags = [] if mode == "isolated" else ["--no-use-pep517", "--no-build-isolation"]
+    run([python, "-m", "pip", "install", "-q", *flags, "--no-deps", "-e", src], timeout=900,
+        env=clean_env())
     where = run([python, "-c", "import importlib.util as u; "
                  "print(u.find_spec('promp_predictor').submodule_search_locations[0])"],
                 timeout=60, cwd=tmp_path, env=clean_env()).stdout.strip()
-    assert Path(where) == src / "promp_predictor", (where, used)
+    assert Path(where) == src / "promp_predictor"
     scripts = {p.name for p in (tmp_path / "venv" / "bin").iterdir()}
     assert "promp-predictor" in scripts and "node" not in scripts
+
+
+COLCON = Path(sys.executable).parent / "colcon"
+
+
+@pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
+def test_colcon_symlink_install_puts_node_in_lib(tmp_path: Path) -> None:
+    # `setup.py develop` with script_dir from setup.py (setuptools < 80, as colcon-core needs);
+    # test_colcon.py covers the plain `colcon build`.
+    src = tmp_path / "src" / "promp_predictor"
+    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
+    env = clean_env()
+    run([COLCON, "--log-base", tmp_path / "log", "build", "--symlink-install", "--base-paths",
+         tmp_path / "src", "--build-base", tmp_path / "B", "--install-base", tmp_path / "I"],
+        timeout=600, cwd=tmp_path, env=env)
+    prefix = tmp_path / "I" / "promp_predictor"
+    node = prefix / "lib" / "promp_predictor" / "node"
+    assert node.is_file() and os.access(node, os.X_OK)
+    assert not (prefix / "bin" / "node").exists()
