@@ -24,6 +24,10 @@ Where the paper is ambiguous we read it as follows.
 - ``predict_proba``: the per-class probabilities normalised to sum to 1 over the classes.
 - Algorithm 3: starting from the highest-scoring class, every other class b, in decreasing score,
   replaces the best when ``P_b >= P_best - (dist_best - dist_b) / dist_best``.
+
+All of this is computed as written, only fast: the window scan over every offset is one compiled
+loop with per-model prefix sums (``paper_window``), the jump construction a compiled walk of
+fastdtw's path, and fastdtw itself should be its C++ extension (a warning says when it is not).
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ from .paper_window import WindowTables, best_window, jump_indices
 
 PURE_FASTDTW_WARNING = (
     "fastdtw runs in pure Python (its C++ extension was not built), so the paper method is "
-    "about 10x slower; reinstall it with `bash .ci/setup` or, with cython and numpy installed, "
+    "tens of times slower (`promp-predictor bench` times both); rebuild it with `bash .ci/setup` "
+    "or, with cython and numpy installed, "
     "`CYTHON_FORCE_REGEN=1 pip install --no-build-isolation --no-cache-dir --force-reinstall "
     "fastdtw==0.3.4`"
 )
