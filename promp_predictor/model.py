@@ -16,11 +16,17 @@ from .dataset import Movement, atomic_write_bytes, resample
 from .promp import N_DOF, ProMP, fit_weights
 
 FORMAT = "promp_predictor.model"
-VERSION = 1
+VERSION = 2  # 2: the calibration learned at training time (version 1 files load without)
+READABLE_VERSIONS = (1, 2)
 DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
 BASIS_CHOICES = (12, 16, 20, 24)
 FIT_TOLERANCE_M = 0.0015
 DEFAULT_RATE_HZ = 100.0
+# Where a movement starts is only known to a few samples online (the segmenter's onset, the
+# rest before it), and ``default`` reads each sample at a phase counted from the first. Its
+# relative ProMPs therefore learn from every demonstration started this much earlier (rest
+# samples before it) and later (its first samples dropped) too, in seconds.
+ONSET_SHIFTS_S = (-0.02, 0.0, 0.02)
 
 
 class ModelError(ValueError):
@@ -47,6 +53,20 @@ def choose_n_basis(
     return choices[-1]
 
 
+def onset_shifted(x: np.ndarray, rate_hz: float,
+                  shifts_s: Sequence[float] = ONSET_SHIFTS_S) -> list[np.ndarray]:
+    """``x`` as seen from onsets shifted by ``shifts_s``: earlier repeats the first sample,
+    later drops samples (never below 3 left)."""
+    out = []
+    for shift in shifts_s:
+        k = round(shift * rate_hz)
+        if k < 0:
+            out.append(np.concatenate([np.repeat(x[:1], -k, axis=0), x]))
+        else:
+            out.append(x[min(k, len(x) - 3):])
+    return out
+
+
 @dataclass(frozen=True)
 class MovementModel:
     """ProMPs learned per class, on absolute positions and on positions relative to the start.
@@ -63,6 +83,7 @@ class MovementModel:
     end_points: np.ndarray  # (C, 3)
     template_len: int
     metadata: dict = field(default_factory=dict)
+    calibration: dict = field(default_factory=dict)  # e.g. {"temperature": ...}, calibration.py
 
     @property
     def n_basis(self) -> int:
@@ -101,7 +122,8 @@ class MovementModel:
             if len(demos) < 2:
                 raise ModelError(f"class {label!r}: {len(demos)} demonstration(s), need >= 2")
             absolute.append(ProMP.fit(demos, n_basis))
-            relative.append(ProMP.fit([d - d[0] for d in demos], n_basis))
+            relative.append(ProMP.fit([s - s[0] for d in demos
+                                       for s in onset_shifted(d, rate_hz)], n_basis))
             durations.append(np.array([(len(d) - 1) / rate_hz for d in demos]))
             ends.append(np.mean([d[-1] for d in demos], axis=0))
         template_len = round(float(np.median([len(x) for x in trajs])))
@@ -140,6 +162,7 @@ class MovementModel:
             "durations": np.concatenate(self.durations),
             "duration_counts": np.array([len(d) for d in self.durations]),
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
+            "calibration": np.array(json.dumps(self.calibration, sort_keys=True)),
         }
         for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
             arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
@@ -184,8 +207,9 @@ class MovementModel:
         if str(need("format")) != FORMAT:
             raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
         version = int(need("version"))
-        if version != VERSION:
-            raise ModelError(f"{path}: model version {version}, this code reads version {VERSION}")
+        if version not in READABLE_VERSIONS:
+            raise ModelError(f"{path}: model version {version}, this code reads versions "
+                             f"{', '.join(map(str, READABLE_VERSIONS))}")
         classes = tuple(str(c) for c in need("classes"))
         n = len(classes)
         counts = need("duration_counts").astype(int)
@@ -210,6 +234,7 @@ class MovementModel:
             metadata = json.loads(str(need("metadata")))
         except json.JSONDecodeError as exc:
             raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
+        calibration = _calibration(data, path) if version >= 2 else {}
         return cls(
             classes=classes,
             rate_hz=float(need("rate_hz")),
@@ -219,4 +244,22 @@ class MovementModel:
             end_points=end_points,
             template_len=int(need("template_len")),
             metadata=metadata,
+            calibration=calibration,
         )
+
+
+def _calibration(data: dict, path: Path) -> dict:
+    """The ``calibration`` field of a version-2 file: a JSON object of finite positive numbers."""
+    if "calibration" not in data:
+        raise ModelError(f"{path}: field 'calibration' missing")
+    try:
+        calibration = json.loads(str(data["calibration"]))
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: field 'calibration' is not JSON: {exc}") from None
+    if not isinstance(calibration, dict):
+        raise ModelError(f"{path}: field 'calibration' is not a JSON object")
+    tau = calibration.get("temperature")
+    if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
+        raise ModelError(f"{path}: field 'calibration': temperature {tau!r} is not a positive "
+                         "number")
+    return calibration

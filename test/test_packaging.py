@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -45,12 +46,15 @@ PIP_ONLY = {"numba": "numba", "fastdtw": "fastdtw", "rosbags": "rosbags"}
 DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "yaml": "PyYAML",
                  "matplotlib": "matplotlib", **PIP_ONLY}
 ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-")}
+# Optional, benchmark-only imports (inside a function, with a one-line error when missing),
+# pinned in their own requirements file instead.
+OPTIONAL = {"aeon": "requirements-bench.txt"}
 COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__",
                                      "*.egg-info", ".pytest_cache", ".hypothesis", ".ruff_cache",
                                      "out")
 
 
-def third_party_imports() -> dict[str, set[str]]:
+def all_imports() -> dict[str, set[str]]:
     """Top-level module -> the files of promp_predictor/ that import it (at any depth)."""
     found: dict[str, set[str]] = {}
     for path in sorted(PACKAGE.rglob("*.py")):
@@ -66,6 +70,18 @@ def third_party_imports() -> dict[str, set[str]]:
                 if top not in sys.stdlib_module_names and top != "promp_predictor":
                     found.setdefault(top, set()).add(str(path.relative_to(REPO)))
     return found
+
+
+def module_level_imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), str(path))
+    names = {a.name.split(".")[0] for n in tree.body if isinstance(n, ast.Import) for a in n.names}
+    return names | {n.module.split(".")[0] for n in tree.body
+                    if isinstance(n, ast.ImportFrom) and n.level == 0 and n.module}
+
+
+def third_party_imports() -> dict[str, set[str]]:
+    """``all_imports`` without the optional ones."""
+    return {name: files for name, files in all_imports().items() if name not in OPTIONAL}
 
 
 def exec_depends() -> set[str]:
@@ -104,6 +120,15 @@ def test_imports_are_known_to_this_test() -> None:
     unknown = {name: files for name, files in imports.items()
                if name not in ROSDEP_KEYS and name not in PIP_ONLY}
     assert not unknown, f"third-party imports with no declared dependency: {unknown}"
+
+
+def test_optional_imports_are_lazy_and_pinned() -> None:
+    for name, files in all_imports().items():
+        if name in OPTIONAL:
+            for file in files:
+                assert name not in module_level_imports(REPO / file), f"{file} imports {name}"
+            pinned = (REPO / OPTIONAL[name]).read_text()
+            assert re.search(rf"^{name}==", pinned, re.M), f"{OPTIONAL[name]} lacks a {name} pin"
 
 
 def test_package_xml_declares_every_rosdep_key() -> None:
