@@ -1,15 +1,17 @@
 """rosbag2 I/O for wrist recordings with ``rosbags`` (no rclpy).
 
-A bag holds ``/wrist/pose`` (``geometry_msgs/msg/PoseStamped``) and ``/wrist/ground_truth``
-(``std_msgs/msg/String``: the class label at a movement's onset, ``""`` at its end). Bag time is
-the header stamp in ns. Bags are written as rosbag2 version 9 (sqlite3 unless asked for mcap);
-reading accepts either storage.
+A bag holds one pose topic (``geometry_msgs/msg/PoseStamped``; ``/wrist/pose`` in the bags this
+project writes, any name in a user's recording, e.g. ``/vrpn_mocap/wrist/pose``) and optionally
+``/wrist/ground_truth`` (``std_msgs/msg/String``: the class label at a movement's onset, ``""`` at
+its end). Ground-truth bag time is the header stamp of the poses in ns. Bags are written as
+rosbag2 version 9 (sqlite3 unless asked for mcap); reading accepts either storage.
 """
 
 from __future__ import annotations
 
 import shutil
 import tempfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -47,6 +49,7 @@ class PoseRecord:
     frame_id: str
     xyz: np.ndarray  # (3,)
     raw: bytes
+    log_ns: int = 0  # bag (receive) time; 0 when unknown
 
 
 @dataclass
@@ -57,6 +60,8 @@ class BagData:
     poses: list[PoseRecord]
     ground_truth: list[tuple[int, str]] = field(default_factory=list)
     pose_topic: str = POSE_TOPIC
+    storage: str = "sqlite3"
+    has_truth: bool = False  # the bag has a ground-truth topic (possibly empty)
 
     @property
     def stamps_ns(self) -> np.ndarray:
@@ -97,47 +102,109 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
-def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
-              stamp0_ns: int = STAMP0_NS, force: bool = False,
-              storage: str = "sqlite3") -> None:
-    """Write a stream as a rosbag2 (version 9) folder, atomically; refuse to overwrite.
-
-    ``storage`` is ``"sqlite3"`` or ``"mcap"``.
-    """
-    path = Path(path)
-    if stamp0_ns <= 0:
-        raise ValueError(f"stamp0_ns must be a positive epoch in ns, got {stamp0_ns}")
+def _plugin(storage: str) -> StoragePlugin:
     plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}.get(storage)
     if plugin is None:
         raise ValueError(f"unknown storage {storage!r}; use 'sqlite3' or 'mcap'")
+    return plugin
+
+
+def _write_atomic(path: Path, force: bool, storage: str, pose_topic: str,
+                  poses: Iterable[tuple[int, bytes]], events: list[tuple[int, str]] | None
+                  ) -> None:
+    """A bag of the (bag time ns, CDR bytes) ``poses`` on ``pose_topic`` and, unless ``events``
+    is None, the ground-truth events (stamp ns, label), each before the first pose at or after
+    its stamp. Written in a temporary folder and renamed; an existing bag needs ``force``."""
+    plugin = _plugin(storage)
     if (path.exists() or path.is_symlink()) and not force:
         raise FileExistsError(f"{path}: bag exists; pass force=True to overwrite it")
-    stamps = [stamp0_ns + round(t * NS) for t in np.asarray(stream.t, dtype=float)]
-    events = sorted(
-        [(stamp0_ns + round(a * NS), label) for a, _, label in stream.segments]
-        + [(stamp0_ns + round(b * NS), "") for _, b, _ in stream.segments]
-    )
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         tmp_bag = tmp_dir / path.name
         ts = typestore()
         with Writer(tmp_bag, version=9, storage_plugin=plugin) as writer:
-            pose_conn = writer.add_connection(POSE_TOPIC, POSE_TYPE, typestore=ts)
-            truth_conn = writer.add_connection(TRUTH_TOPIC, STRING_TYPE, typestore=ts)
+            pose_conn = writer.add_connection(pose_topic, POSE_TYPE, typestore=ts)
+            truth_conn = (None if events is None
+                          else writer.add_connection(TRUTH_TOPIC, STRING_TYPE, typestore=ts))
+            pending = list(events or [])
             k = 0
-            for stamp, xyz in zip(stamps, stream.xyz):
-                while k < len(events) and events[k][0] <= stamp:
-                    writer.write(truth_conn, events[k][0], _string_bytes(events[k][1]))
+            for stamp, raw in poses:
+                while k < len(pending) and pending[k][0] <= stamp:
+                    writer.write(truth_conn, pending[k][0], _string_bytes(pending[k][1]))
                     k += 1
-                writer.write(pose_conn, stamp, pose_bytes(stamp, xyz, frame_id))
-            for stamp, label in events[k:]:
+                writer.write(pose_conn, stamp, raw)
+            for stamp, label in pending[k:]:
                 writer.write(truth_conn, stamp, _string_bytes(label))
         if path.exists() or path.is_symlink():
             _remove(path)
         tmp_bag.rename(path)
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
+
+
+def _events(segments: Iterable[tuple[int, int, str]]) -> list[tuple[int, str]]:
+    """Ground-truth events of (onset ns, end ns, label) segments: the label, then ``""``."""
+    return sorted([(a, label) for a, _, label in segments] + [(b, "") for _, b, _ in segments])
+
+
+def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
+              stamp0_ns: int = STAMP0_NS, force: bool = False,
+              storage: str = "sqlite3", pose_topic: str = POSE_TOPIC,
+              truth: bool = True) -> None:
+    """Write a stream as a rosbag2 (version 9) folder, atomically; refuse to overwrite.
+
+    ``storage`` is ``"sqlite3"`` or ``"mcap"``; the poses go on ``pose_topic``; ``truth``
+    False leaves out the ground-truth topic (a bag as a user records it).
+    """
+    path = Path(path)
+    if stamp0_ns <= 0:
+        raise ValueError(f"stamp0_ns must be a positive epoch in ns, got {stamp0_ns}")
+    _plugin(storage)
+    stamps = [stamp0_ns + round(t * NS) for t in np.asarray(stream.t, dtype=float)]
+    segments = [(stamp0_ns + round(a * NS), stamp0_ns + round(b * NS), label)
+                for a, b, label in stream.segments]
+    poses = ((stamp, pose_bytes(stamp, xyz, frame_id)) for stamp, xyz in zip(stamps, stream.xyz))
+    _write_atomic(path, force, storage, pose_topic, poses, _events(segments) if truth else None)
+
+
+def write_labelled_bag(path: str | Path, bag: BagData, segments: Sequence[tuple[int, int, str]],
+                       force: bool = False, storage: str | None = None) -> None:
+    """A copy of ``bag``'s poses (same topic, bytes and bag times) plus ``/wrist/ground_truth``
+    for the (onset ns, end ns, label) ``segments`` in header-stamp time; atomic, no overwrite
+    without ``force``. ``storage`` defaults to the input bag's."""
+    path = Path(path)
+    if path.resolve() == Path(bag.path).resolve():
+        raise ValueError(f"{path}: the output bag cannot be the input bag")
+    poses = sorted(((p.log_ns or p.stamp_ns, p.raw) for p in bag.poses), key=lambda r: r[0])
+    _write_atomic(path, force, storage or bag.storage, bag.pose_topic, poses, _events(segments))
+
+
+def _topic_list(reader: Reader) -> str:
+    return ", ".join(sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections})) or "none"
+
+
+def choose_pose_topic(reader: Reader, path: Path, topic: str | None = None) -> str:
+    """``topic`` if it is a PoseStamped topic of the bag; None: the bag's only one. Anything
+    else is a one-line ValueError naming the bag and listing what it holds."""
+    types: dict[str, set[str]] = {}
+    for conn in reader.connections:
+        types.setdefault(conn.topic, set()).add(conn.msgtype)
+    if topic:
+        if topic not in types:
+            raise ValueError(f"{path}: no topic {topic} (topics: {_topic_list(reader)})")
+        wrong = sorted(types[topic] - {POSE_TYPE})
+        if wrong:
+            raise ValueError(f"{path}: topic {topic} has type {', '.join(wrong)}, expected "
+                             f"{POSE_TYPE}")
+        return topic
+    found = sorted(t for t, kinds in types.items() if POSE_TYPE in kinds)
+    if not found:
+        raise ValueError(f"{path}: no {POSE_TYPE} topic (topics: {_topic_list(reader)})")
+    if len(found) > 1:
+        raise ValueError(f"{path}: several {POSE_TYPE} topics ({', '.join(found)}); choose one "
+                         "with --topic")
+    return found[0]
 
 
 def _connections(reader: Reader, path: Path, topic: str, msgtype: str) -> list[Connection]:
@@ -148,9 +215,19 @@ def _connections(reader: Reader, path: Path, topic: str, msgtype: str) -> list[C
     return conns
 
 
-def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
+def bag_storage(path: Path) -> str:
+    """``"mcap"`` or ``"sqlite3"``: the storage of a bag folder (or file)."""
+    if path.suffix == ".mcap" or (path.is_dir() and any(path.glob("*.mcap"))):
+        return "mcap"
+    return "sqlite3"
+
+
+def read_bag(path: str | Path, pose_topic: str | None = None,
              truth_topic: str = TRUTH_TOPIC) -> BagData:
-    """Read the poses and ground truth of a bag (sqlite3 or mcap)."""
+    """Read the poses and ground truth of a bag (sqlite3 or mcap).
+
+    ``pose_topic`` None takes the bag's only PoseStamped topic (see ``choose_pose_topic``).
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such bag")
@@ -159,10 +236,8 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
     truth: list[tuple[int, str]] = []
     try:
         with Reader(path) as reader:
-            pose_conns = _connections(reader, path, pose_topic, POSE_TYPE)
-            if not pose_conns:
-                topics = ", ".join(sorted(reader.topics)) or "none"
-                raise ValueError(f"{path}: no topic {pose_topic} (topics: {topics})")
+            topic = choose_pose_topic(reader, path, pose_topic)
+            pose_conns = _connections(reader, path, topic, POSE_TYPE)
             truth_conns = _connections(reader, path, truth_topic, STRING_TYPE)
             for conn, bag_ns, raw in reader.messages(connections=pose_conns + truth_conns):
                 msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -172,12 +247,27 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
                 stamp = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
                 p = msg.pose.position
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
-                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw)))
+                                        np.array([p.x, p.y, p.z], dtype=float), bytes(raw),
+                                        int(bag_ns)))
     except ReaderError as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
     poses.sort(key=lambda r: r.stamp_ns)
     truth.sort(key=lambda e: e[0])
-    return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=pose_topic)
+    return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=topic,
+                   storage=bag_storage(path), has_truth=bool(truth_conns))
+
+
+def pose_count(path: str | Path, pose_topic: str | None = None) -> int:
+    """How many poses the bag's pose topic holds, from its metadata (for progress bars)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such bag")
+    try:
+        with Reader(path) as reader:
+            topic = choose_pose_topic(reader, path, pose_topic)
+            return sum(c.msgcount for c in reader.connections if c.topic == topic)
+    except ReaderError as exc:
+        raise ValueError(f"{path}: cannot read bag: {exc}") from exc
 
 
 def labelled_segments(bag: BagData) -> list[tuple[int, int, str]]:
@@ -200,43 +290,69 @@ def labelled_segments(bag: BagData) -> list[tuple[int, int, str]]:
     return segments
 
 
-def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
-            person: str | None = None, pose_topic: str = POSE_TOPIC) -> list[Path]:
-    """Cut each labelled movement into ``out_dir/<label>/<person>_<NNN>.csv`` (t from 0).
+def person_name(bag_path: str | Path, person: str | None = None) -> str:
+    """``person``, or the bag's stem, with ``_`` replaced by ``-`` (the dataset layout reads the
+    person as the part of the file name before the first ``_``)."""
+    name = (person if person is not None else Path(bag_path).stem).replace("_", "-")
+    if not name or "/" in name or name.startswith("."):
+        raise ValueError(f"{name!r} is not a usable person name")
+    return name
 
-    ``person`` defaults to the bag's stem, with ``_`` replaced by ``-`` (the dataset layout
-    reads the person as the part of the file name before the first ``_``).
-    """
-    bag_path, out_dir = Path(bag_path), Path(out_dir)
-    person = (person if person is not None else bag_path.stem).replace("_", "-")
-    if not person or "/" in person or person.startswith("."):
-        raise ValueError(f"{person!r} is not a usable person name")
-    if not force and out_dir.exists() and any(out_dir.iterdir()):
-        raise FileExistsError(f"{out_dir}: not empty; pass force=True to write into it")
-    bag = read_bag(bag_path, pose_topic=pose_topic)
-    segments = labelled_segments(bag)
+
+def truth_movements(bag: BagData) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(label, t from 0 in s, xyz) of each movement of the bag's ground truth."""
     stamps, xyz = bag.stamps_ns, bag.xyz
-    counters: dict[str, int] = {}
-    written: list[Path] = []
-    for onset, end, label in segments:
+    out = []
+    for onset, end, label in labelled_segments(bag):
         if "/" in label or label.startswith(".") or label != label.strip():
-            raise ValueError(f"{bag_path}: label {label!r} at bag time {onset} ns cannot be a "
+            raise ValueError(f"{bag.path}: label {label!r} at bag time {onset} ns cannot be a "
                              "class folder name")
         lo, hi = np.searchsorted(stamps, onset, "left"), np.searchsorted(stamps, end, "right")
         if hi - lo < 3:
-            raise ValueError(f"{bag_path}: movement {label!r} at bag time {onset} ns has "
+            raise ValueError(f"{bag.path}: movement {label!r} at bag time {onset} ns has "
                              f"{hi - lo} pose(s), a movement needs at least 3")
-        k = counters.get(label, 0)
-        counters[label] = k + 1
+        out.append((label, (stamps[lo:hi] - stamps[lo]) / NS, xyz[lo:hi]))
+    return out
+
+
+def write_movements(out_dir: Path, person: str,
+                    movements: Iterable[tuple[str, np.ndarray, np.ndarray]],
+                    counters: dict[tuple[str, str], int] | None = None) -> list[Path]:
+    """Write (label, t, xyz) movements as ``out_dir/<label>/<person>_<NNN>.csv``; ``counters``
+    carries the numbering across calls."""
+    counters = {} if counters is None else counters
+    written = []
+    for label, t, xyz in movements:
+        k = counters.get((label, person), 0)
+        counters[(label, person)] = k + 1
         target = out_dir / label / f"{person}_{k:03d}.csv"
-        write_movement(target, (stamps[lo:hi] - stamps[lo]) / NS, xyz[lo:hi])
+        write_movement(target, t, xyz)
         written.append(target)
     return written
 
 
+def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
+            person: str | None = None, pose_topic: str | None = None) -> list[Path]:
+    """Cut each labelled movement into ``out_dir/<label>/<person>_<NNN>.csv`` (t from 0).
+
+    ``person`` defaults to the bag's stem (see ``person_name``).
+    """
+    bag_path, out_dir = Path(bag_path), Path(out_dir)
+    person = person_name(bag_path, person)
+    if not force and out_dir.exists() and any(out_dir.iterdir()):
+        raise FileExistsError(f"{out_dir}: not empty; pass force=True to write into it")
+    bag = read_bag(bag_path, pose_topic=pose_topic)
+    return write_movements(out_dir, person, truth_movements(bag))
+
+
 def synth_bag(path: str | Path, seed: int, movements_per_class: int,
-              force: bool = False) -> Stream:
-    """Write a synthetic continuous wrist bag; return the stream it holds."""
-    stream = continuous_stream(seed, movements_per_class)
-    write_bag(path, stream, force=force)
+              force: bool = False, pose_topic: str = POSE_TOPIC, truth: bool = True,
+              person: str = "anna", storage: str = "sqlite3") -> Stream:
+    """Write a synthetic continuous wrist bag of ``person``; return the stream it holds.
+
+    ``truth`` False and a ``pose_topic`` such as ``/vrpn_mocap/wrist/pose`` give a bag as a user
+    records it with ``ros2 bag record``.
+    """
+    stream = continuous_stream(seed, movements_per_class, person=person)
+    write_bag(path, stream, force=force, pose_topic=pose_topic, truth=truth, storage=storage)
     return stream

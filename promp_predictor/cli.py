@@ -1,5 +1,5 @@
-"""The ``promp-predictor`` command: synth, train, evaluate, plot, extract, stream, replay, bench,
-build-demo-model and demo."""
+"""The ``promp-predictor`` command: synth, train, evaluate, plot, extract, label, stream, replay,
+bench, build-demo-model and demo."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import cli_recordings as rec
 from .dataset import DatasetError, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel
 
@@ -53,12 +54,10 @@ def parse_methods(text: str) -> list[str]:
 
 # ----- subcommands -----
 def cmd_synth(args) -> None:
-    from . import bagfile, synth
+    from . import synth
 
     if args.bag:
-        stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force)
-        print(f"wrote {args.bag}: {len(stream.t)} poses, {len(stream.segments)} movements, "
-              f"{stream.dropped} dropped frames")
+        rec.synth_bag(args)
         return
     if not args.out:
         raise CommandError("synth: give OUT (a folder for the datasets) or --bag BAG")
@@ -123,13 +122,6 @@ def cmd_plot(args) -> None:
         print(f"wrote {path}")
 
 
-def cmd_extract(args) -> None:
-    from .bagfile import extract
-
-    paths = extract(args.bag, args.output, force=args.force, person=args.person)
-    print(f"wrote {len(paths)} movements to {args.output}")
-
-
 def _online_output(report: dict, args) -> None:
     from .report import format_online_report
 
@@ -153,17 +145,32 @@ def _params(args) -> dict:
 
 def cmd_stream(args) -> None:
     from .online import stream_bag
+    from .trace import OnlineTrace
 
-    _online_output(stream_bag(args.bag, args.model, _params(args)), args)
+    params = _params(args)
+    if args.sweep:
+        rec.cmd_sweep(args, params)
+        return
+    trace = OnlineTrace() if args.plot else None
+    report = rec.run_online(args, lambda tr, adv: stream_bag(args.bag, args.model, params,
+                                                             args.topic, tr, adv), trace)
+    _online_output(report, args)
+    if args.plot:
+        rec.online_pictures(args, report, trace)
 
 
 def cmd_replay(args) -> None:
     from .replay import format_replay_summary, replay_bag
+    from .trace import OnlineTrace
 
-    report = replay_bag(args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
-                        method=args.method)
+    trace = OnlineTrace() if args.plot else None
+    report = rec.run_online(args, lambda tr, adv: replay_bag(
+        args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
+        method=args.method, pose_topic=args.topic, trace=tr, advance=adv), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
+    if args.plot:
+        rec.online_pictures(args, report, trace)
 
 
 def cmd_bench(args) -> None:
@@ -211,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--bag", help="write a rosbag2 of continuous wrist motion instead")
     s.add_argument("--movements-per-class", type=int, default=5, help="for --bag (default 5)")
+    rec.add_synth_bag(s)
     s.add_argument("--force", action="store_true", help="overwrite existing output")
     s.set_defaults(func=cmd_synth)
 
@@ -243,12 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=".", help="folder for the PNG files")
     s.set_defaults(func=cmd_plot)
 
-    s = sub.add_parser("extract", help="cut a bag's labelled movements into a dataset")
-    s.add_argument("bag")
-    s.add_argument("--output", "-o", required=True)
-    s.add_argument("--person", help="person name for the files (default: the bag's name)")
-    s.add_argument("--force", action="store_true")
-    s.set_defaults(func=cmd_extract)
+    rec.add_extract(sub)
+    rec.add_label(sub)
 
     for name, func, help_text in (
         ("stream", cmd_stream, "online pipeline on a bag without DDS, deterministic"),
@@ -262,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--json", help="write the online report as JSON")
         if name == "replay":
             s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
+        rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)
 
     s = sub.add_parser("bench", help="per-update classification latency benchmark")

@@ -12,7 +12,7 @@ import math
 import threading
 import time
 from collections import OrderedDict, deque
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
@@ -479,26 +479,39 @@ def load_params(path: str | Path | None, node_name: str = "promp_predictor",
 
 
 def stream_bag(bag_path: str | Path, model_path: str | Path | None,
-               params: dict | None = None) -> dict:
+               params: dict | None = None, pose_topic: str | None = None,
+               trace=None, advance: Callable[[int], None] | None = None) -> dict:
     """Replay a bag through the online path and score it: ``report.online_report`` plus
     ``bag``, ``model``, ``method``, ``threshold`` and the segmenter ``counts``.
 
     ``model_path`` None or "" falls back to ``params["model_path"]``, then to the demo model
     shipped in the package. Latencies are the compute time per prediction on this machine.
+    ``pose_topic`` None reads the bag's only pose topic; a ``trace.OnlineTrace`` given as
+    ``trace`` records every prediction; ``advance(k)`` is told of each k poses done.
     """
     from .bagfile import labelled_segments, read_bag
     from .report import online_report
 
     checked = _check_params(dict(params or {}), "stream_bag parameters")
     path, model = load_model(model_path or checked["model_path"])
-    bag = read_bag(bag_path)
+    bag = read_bag(bag_path, pose_topic)
     segments = labelled_segments(bag)
     method = make_method(checked["method"], model)
     latencies: list[float] = []
-    predictions, segmenter = run_stream(
-        ((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), method,
-        segmenter_config(checked, model.rate_hz), checked["threshold"], latencies)
+
+    def poses() -> Iterable[tuple[int, str, np.ndarray]]:
+        for i, p in enumerate(bag.poses, start=1):
+            yield p.stamp_ns, p.frame_id, p.xyz
+            if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
+                advance(i % 500 or 500)
+
+    predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
+                                        checked["threshold"], latencies)
     report = online_report(model.classes, segments,
                            [(o.stamp_ns, o.prediction.label) for o in predictions], latencies)
+    if trace is not None:
+        trace.record(model.classes, segments, [(o.stamp_ns, o.prediction.proba,
+                                                o.prediction.label) for o in predictions],
+                     checked["threshold"])
     return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
             "threshold": checked["threshold"], "counts": dict(segmenter.counts)}

@@ -27,7 +27,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import promp_predictor
@@ -149,6 +149,9 @@ def replay_bag(
     node_cmd: Sequence[str] | str | None = None,
     startup_timeout: float = 60.0,
     settle_s: float = 1.0,
+    pose_topic: str | None = None,
+    trace=None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict:
     """Replay ``bag_path`` through the node and score it (see the module docstring).
 
@@ -156,7 +159,9 @@ def replay_bag(
     ``ros__parameters`` YAML passed with ``--params-file``; ``method`` overrides its method.
     The result is ``report.online_report`` plus ``bag``, ``method``, ``threshold``, ``counts``
     (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
-    answered, pairing, node exit code and command).
+    answered, pairing, node exit code and command). ``pose_topic`` None reads the bag's only
+    pose topic; a ``trace.OnlineTrace`` given as ``trace`` records every prediction with the
+    probabilities the node published; ``advance(k)`` is told of each k poses published.
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -165,7 +170,7 @@ def replay_bag(
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
-    from std_msgs.msg import String
+    from std_msgs.msg import Float64MultiArray, String
 
     if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be a positive number, got {rate!r}")
@@ -173,7 +178,7 @@ def replay_bag(
         raise FileNotFoundError(f"{model_path}: no such model file")
     if params_path is not None:
         load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early, clearly
-    bag = read_bag(bag_path)
+    bag = read_bag(bag_path, pose_topic)
     if not bag.poses:
         raise ValueError(f"{bag_path}: no poses to replay")
     segments = labelled_segments(bag)
@@ -208,6 +213,7 @@ def replay_bag(
         classes: list[list[str]] = []
         goals: list[tuple[int, float]] = []
         labels: list[tuple[str, float]] = []
+        probas: list[tuple[tuple[float, ...], float]] = []
         diagnostics: list[tuple[float, dict]] = []
 
         def on_goal(msg: PointStamped) -> None:
@@ -216,6 +222,9 @@ def replay_bag(
 
         def on_label(msg: String) -> None:
             labels.append((msg.data, time.monotonic()))
+
+        def on_proba(msg: Float64MultiArray) -> None:
+            probas.append((tuple(msg.data), time.monotonic()))
 
         def on_diag(msg: DiagnosticArray) -> None:
             for status in msg.status:
@@ -228,6 +237,9 @@ def replay_bag(
         goal_sub = node.create_subscription(PointStamped, f"/{NODE_NAME}/goal", on_goal,
                                             reliable)
         label_sub = node.create_subscription(String, f"/{NODE_NAME}/label", on_label, reliable)
+        if trace is not None:
+            node.create_subscription(Float64MultiArray, f"/{NODE_NAME}/probabilities", on_proba,
+                                     reliable)
         node.create_subscription(String, f"/{NODE_NAME}/classes",
                                  lambda m: classes.append(json.loads(m.data)), latched)
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, reliable)
@@ -273,8 +285,12 @@ def replay_bag(
         publisher = threading.Thread(target=publish_all, name="replay_publisher", daemon=True)
         usage_start, wall_start = process_usage(proc.pid), time.monotonic()
         publisher.start()
+        done = 0
         while publisher.is_alive():
             executor.spin_once(timeout_sec=0.05)
+            if advance is not None and len(published) > done:
+                advance(len(published) - done)
+                done = len(published)
             if proc.poll() is not None:
                 raise ReplayError(f"the node exited with code {proc.returncode} during the "
                                   f"replay\n{_tail(err_file)}")
@@ -312,6 +328,11 @@ def replay_bag(
     predictions = [(stamp, None if lab == "None" else lab) for stamp, lab, _ in pairs]
     latencies = [(t - published[s]) * 1e3 for s, _, t in pairs if s in published]
     report = online_report(classes[-1], segments, predictions, latencies)
+    if trace is not None:
+        by_goal = _pair(goals, probas)[0]
+        proba_of = {s: p for s, p, _ in by_goal}
+        trace.record(classes[-1], segments, [(s, proba_of.get(s), lab) for s, lab in predictions],
+                     float(counts_threshold(diagnostics)))
     answered = {s for s, _ in goals}
     stamps = [p.stamp_ns for p in bag.poses]
     in_movement = [s for s in stamps if any(a <= s <= b for a, b, _ in segments)]
@@ -349,6 +370,12 @@ def replay_bag(
             "node_stderr_tail": stderr_tail[-2000:],
         },
     }
+
+
+def counts_threshold(diagnostics: list[tuple[float, dict]]) -> float:
+    """The node's threshold from its last diagnostics (NaN without any)."""
+    counts = diagnostics[-1][1] if diagnostics else {}
+    return float(counts["threshold"]) if "threshold" in counts else math.nan
 
 
 def format_replay_summary(report: dict) -> str:

@@ -1,0 +1,235 @@
+"""The recording side of the ``promp-predictor`` command: ``extract`` and ``label`` of a user's
+bags, ``synth --bag``'s recording options, and ``stream``/``replay``'s pictures, threshold
+sweep and progress. ``cli`` registers these; errors are one-line ValueErrors.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from . import progress as bars
+from .targets import DEFAULT_RADIUS_M
+
+
+def _say(args, message: str) -> None:
+    if not getattr(args, "quiet", False):
+        from .cli import progress
+
+        progress(message)
+
+
+# ----- arguments -----
+def add_topic(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--topic", help="the PoseStamped topic to read (default: the bag's only one)")
+
+
+def add_quiet(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--quiet", "-q", action="store_true",
+                   help="no progress bar or progress messages on stderr")
+
+
+def add_labelling(s: argparse.ArgumentParser, model: bool) -> None:
+    """--targets / --label (or --model), --radius, --params, --rate."""
+    how = s.add_mutually_exclusive_group(required=model)
+    how.add_argument("--targets", help="targets YAML (frame_id, targets: name: [x, y, z]): "
+                                       "label each movement by the nearest target")
+    if model:
+        how.add_argument("--model", help="use the classes' mean end points of this model as "
+                                         "the targets")
+    else:
+        how.add_argument("--label", help="label every forward movement with this class")
+    s.add_argument("--radius", type=float, default=DEFAULT_RADIUS_M,
+                   help=f"a movement must end this close to a target (m, default "
+                        f"{DEFAULT_RADIUS_M})")
+    s.add_argument("--params", help="the node's parameter YAML: the segmenter's parameters")
+    s.add_argument("--rate", type=float, default=100.0,
+                   help="sample rate of the movements in Hz (default 100; --model: the model's)")
+    add_topic(s)
+    add_quiet(s)
+
+
+def add_extract(sub) -> None:
+    s = sub.add_parser("extract", help="cut bags into a dataset: by ground truth, targets or "
+                                       "one label")
+    s.add_argument("bag", nargs="+", help="one or more bags")
+    s.add_argument("--output", "-o", required=True, help="dataset folder to write")
+    s.add_argument("--person", action="append",
+                   help="person name for the files, once per bag (default: each bag's name)")
+    s.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    add_labelling(s, model=False)
+    s.set_defaults(func=cmd_extract)
+
+
+def add_label(sub) -> None:
+    s = sub.add_parser("label", help="write a copy of a recording with /wrist/ground_truth")
+    s.add_argument("bag")
+    s.add_argument("--output", "-o", required=True, help="the labelled bag to write")
+    s.add_argument("--storage", choices=("sqlite3", "mcap"),
+                   help="storage of the new bag (default: the input's)")
+    s.add_argument("--force", action="store_true", help="overwrite an existing output bag")
+    add_labelling(s, model=True)
+    s.set_defaults(func=cmd_label)
+
+
+def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
+    """stream/replay: --topic, --plot, --plot-movements, --quiet (and stream's sweep)."""
+    from .online_plots import DEFAULT_MOVEMENTS
+
+    add_topic(s)
+    s.add_argument("--plot", metavar="DIR",
+                   help="write confusion.png and timeline.png (and threshold.png) into DIR")
+    s.add_argument("--plot-movements", type=int, default=DEFAULT_MOVEMENTS, metavar="N",
+                   help=f"movements shown in timeline.png (default {DEFAULT_MOVEMENTS})")
+    add_quiet(s)
+    if sweep:
+        from .sweep import DEFAULT_MIN_PRECISION, parse_sweep
+
+        s.add_argument("--sweep", type=parse_sweep, metavar="START:STOP:STEP",
+                       help="score every threshold of the range from one pass, e.g. "
+                            "0.5:0.95:0.05")
+        s.add_argument("--min-precision", type=float, default=DEFAULT_MIN_PRECISION,
+                       help="--sweep proposes the lowest threshold with at least this "
+                            f"precision (default {DEFAULT_MIN_PRECISION})")
+        s.add_argument("--write-params", metavar="PARAMS_YAML",
+                       help="--sweep: write the proposed threshold into this parameter file")
+
+
+def add_synth_bag(s: argparse.ArgumentParser) -> None:
+    from .bagfile import POSE_TOPIC
+    from .synth import PERSON_NAMES
+
+    s.add_argument("--topic", default=POSE_TOPIC, help=f"--bag: pose topic (default "
+                                                       f"{POSE_TOPIC})")
+    s.add_argument("--no-truth", action="store_true",
+                   help="--bag: no ground-truth topic (a bag as ros2 bag record writes it)")
+    s.add_argument("--targets-out", metavar="YAML", help="--bag: write the targets file too")
+    s.add_argument("--person", default="anna", choices=PERSON_NAMES,
+                   help="--bag: whose movement style (default anna)")
+    s.add_argument("--storage", default="sqlite3", choices=("sqlite3", "mcap"))
+
+
+# ----- commands -----
+def synth_bag(args) -> None:
+    from . import bagfile, synth
+    from .dataset import atomic_write_text
+    from .targets import targets_text
+
+    if args.targets_out and Path(args.targets_out).exists() and not args.force:
+        raise FileExistsError(f"{args.targets_out}: exists; pass --force to overwrite it")
+    stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force,
+                               pose_topic=args.topic, truth=not args.no_truth,
+                               person=args.person, storage=args.storage)
+    print(f"wrote {args.bag}: {len(stream.t)} poses on {args.topic}, {len(stream.segments)} "
+          f"movements{' (no ground truth)' if args.no_truth else ''}, {stream.dropped} "
+          "dropped frames")
+    if args.targets_out:
+        atomic_write_text(args.targets_out, targets_text("world", synth.TARGETS))
+        print(f"wrote {args.targets_out}: {len(synth.TARGETS)} targets")
+
+
+def _labelling(args, model=None):
+    from .recordings import Labelling, model_targets
+    from .targets import load_targets
+
+    if getattr(args, "model", None):
+        return Labelling(targets=model_targets(model, args.model), radius=args.radius)
+    if args.targets:
+        return Labelling(targets=load_targets(args.targets, args.radius), radius=args.radius)
+    if getattr(args, "label", None):
+        return Labelling(label=args.label, radius=args.radius)
+    return None
+
+
+def _segmenter(args, rate_hz: float):
+    from .online import load_params, segmenter_config
+
+    return segmenter_config(load_params(args.params), rate_hz)
+
+
+def cmd_extract(args) -> None:
+    from .bagfile import read_bag
+    from .recordings import extract_bags
+
+    how = _labelling(args)
+    config = _segmenter(args, args.rate)
+    bags = [read_bag(path, args.topic) for path in args.bag]
+    with bars.bar(sum(len(b.poses) for b in bags), "extract", quiet=args.quiet) as advance:
+        paths, lines = extract_bags(bags, args.output, config, how, args.person, args.force,
+                                    advance)
+    for line in lines:
+        print(line)
+    print(f"wrote {len(paths)} movements to {args.output}")
+
+
+def cmd_label(args) -> None:
+    from .bagfile import read_bag
+    from .model import MovementModel
+    from .recordings import label_bag
+
+    model = MovementModel.load(args.model) if args.model else None
+    how = _labelling(args, model)
+    config = _segmenter(args, model.rate_hz if model else args.rate)
+    bag = read_bag(args.bag, args.topic)
+    with bars.bar(len(bag.poses), "label", quiet=args.quiet) as advance:
+        line = label_bag(bag, args.output, config, how, args.force, args.storage, advance)
+    print(line)
+    print(f"wrote {args.output}")
+
+
+def run_online(args, run, trace=None) -> dict:
+    """``run(trace, advance)`` under a progress bar over the bag's poses."""
+    from .bagfile import pose_count
+
+    with bars.bar(pose_count(args.bag, args.topic), args.command, quiet=args.quiet) as advance:
+        return run(trace, advance)
+
+
+def online_pictures(args, report: dict, trace) -> None:
+    from .online_plots import plot_online
+
+    title = f"{args.command} {Path(args.bag).name}, {report.get('method')}"
+    for path in plot_online(report, trace, args.plot, args.plot_movements, title):
+        _say(args, f"wrote {path}")
+
+
+def cmd_sweep(args, params: dict) -> None:
+    """stream --sweep: one pass at threshold 0, every threshold applied afterwards."""
+    from .dataset import atomic_write_json
+    from .online import stream_bag
+    from .online_plots import plot_threshold
+    from .sweep import SWEEPABLE, choose, format_sweep, labels_at, sweep, write_threshold
+    from .trace import OnlineTrace
+
+    method = params.get("method", "default")
+    if method not in SWEEPABLE:
+        raise ValueError(f"--sweep needs a method that thresholds its probabilities "
+                           f"({', '.join(SWEEPABLE)}), not {method}")
+    trace = OnlineTrace()
+    report = run_online(args, lambda tr, adv: stream_bag(
+        args.bag, args.model, {**params, "threshold": 0.0}, args.topic, tr, adv), trace)
+    if not trace.segments:
+        raise ValueError(f"{args.bag}: no labelled movements to score; write a labelled copy "
+                           "with promp-predictor label first")
+    rows = sweep(trace, args.sweep)
+    chosen = choose(rows, args.min_precision)
+    print(f"{report['movements']} labelled movements, {report['predictions']} predictions during "
+          f"them, method {method}\n" + format_sweep(rows, chosen, args.min_precision))
+    if args.json:
+        atomic_write_json(args.json, {"bag": str(args.bag), "method": method, "rows": rows,
+                                      "proposed": chosen and chosen["threshold"],
+                                      "min_precision": args.min_precision})
+    if args.plot:
+        path = plot_threshold(rows, Path(args.plot) / "threshold.png", chosen,
+                              args.min_precision, f"Threshold sweep, {Path(args.bag).name}")
+        _say(args, f"wrote {path}")
+        at = chosen["threshold"] if chosen else params.get("threshold", 0.8)
+        shown = replace(trace, labels=labels_at(trace, at), threshold=at)
+        online_pictures(args, {**shown.report(), "method": method}, shown)
+    if args.write_params:
+        if chosen is None:
+            raise ValueError(f"no threshold to write: none reaches precision "
+                               f"{args.min_precision:g}; {args.write_params} left unchanged")
+        write_threshold(args.write_params, chosen["threshold"])
+        print(f"wrote threshold {chosen['threshold']:g} into {args.write_params}")

@@ -1,0 +1,119 @@
+"""A user's recordings to a dataset (``extract``) or to a bag with ground truth (``label``).
+
+Both cut the recording with the node's segmenter and label its forward reaches
+(``labelling``); a bag that already has ground truth is cut by it instead (``extract``). All
+checks (the bags, the targets, their frame) run before anything is written.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .bagfile import (
+    TRUTH_TOPIC,
+    BagData,
+    person_name,
+    truth_movements,
+    write_labelled_bag,
+    write_movements,
+)
+from .labelling import Cut, cut_poses, format_counts, label_cuts, main_frame
+from .model import MovementModel
+from .online import SegmenterConfig
+from .targets import DEFAULT_RADIUS_M, Targets, check_class_name
+
+Advance = Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class Labelling:
+    """How to label a recording's forward reaches: by ``targets`` or all as ``label``."""
+
+    targets: Targets | None = None
+    label: str | None = None
+    radius: float = DEFAULT_RADIUS_M
+
+    def __post_init__(self) -> None:
+        if (self.targets is None) == (self.label is None):
+            raise ValueError("give exactly one of targets and label")
+        if self.label is not None:
+            check_class_name(self.label, "--label")
+        if self.targets is not None:
+            self.targets.check_spacing(self.radius)
+
+
+def model_targets(model: MovementModel, source: str) -> Targets:
+    """The classes' mean end points as targets, in the frame of whatever bag they label."""
+    return Targets("", tuple(model.classes), np.asarray(model.end_points, dtype=float), source)
+
+
+def label_recording(bag: BagData, config: SegmenterConfig, how: Labelling,
+                    advance: Advance | None = None) -> tuple[list[tuple[Cut, str]], Counter]:
+    """The labelled forward reaches of ``bag`` and the counts of the dropped, by reason."""
+    if not bag.poses:
+        raise ValueError(f"{bag.path}: no poses on {bag.pose_topic}")
+    poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
+    frame = main_frame(poses)
+    if how.targets is not None and how.targets.frame_id and how.targets.frame_id != frame:
+        raise ValueError(f"{how.targets.source}: frame_id {how.targets.frame_id!r} differs from "
+                         f"the frame of {bag.path} ({frame!r})")
+    cuts = cut_poses(poses, config, advance)
+    return label_cuts(cuts, frame, how.radius, how.targets, how.label)
+
+
+def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,
+                  advance: Advance | None) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], str]:
+    if how is None:
+        if not bag.has_truth:
+            raise ValueError(f"{bag.path}: no {TRUTH_TOPIC} topic; label the movements with "
+                             "--targets FILE or --label NAME")
+        movements = truth_movements(bag)
+        if advance is not None:
+            advance(len(bag.poses))
+        per = Counter(label for label, _, _ in movements)
+        labels = ", ".join(f"{k} {v}" for k, v in sorted(per.items())) or "none"
+        return movements, f"{bag.path}: {len(movements)} labelled movements ({labels})"
+    kept, dropped = label_recording(bag, config, how, advance)
+    return [(label, cut.t, cut.points) for cut, label in kept], format_counts(
+        str(bag.path), kept, dropped)
+
+
+def extract_bags(bags: Sequence[BagData], out_dir: str | Path, config: SegmenterConfig,
+                 how: Labelling | None = None, persons: Sequence[str] | None = None,
+                 force: bool = False, advance: Advance | None = None
+                 ) -> tuple[list[Path], list[str]]:
+    """Write the movements of every bag into the dataset ``out_dir`` (``<label>/<person>_<NNN>
+    .csv``); return the files and one line of counts per bag. ``persons`` (one per bag) default
+    to the bags' names. ``how`` None cuts by the bags' ground truth."""
+    out_dir = Path(out_dir)
+    if persons and len(persons) != len(bags):
+        raise ValueError(f"--person given {len(persons)} time(s) for {len(bags)} bag(s); give "
+                         "one per bag or none")
+    names = [person_name(b.path, persons[i] if persons else None) for i, b in enumerate(bags)]
+    if not force and out_dir.exists() and any(out_dir.iterdir()):
+        raise FileExistsError(f"{out_dir}: not empty; pass --force to write into it")
+    results = [_movements_of(bag, config, how, advance) for bag in bags]
+    counters: dict[tuple[str, str], int] = {}
+    written: list[Path] = []
+    for name, (movements, _) in zip(names, results):
+        written += write_movements(out_dir, name, movements, counters)
+    return written, [line for _, line in results]
+
+
+def label_bag(bag: BagData, out_path: str | Path, config: SegmenterConfig, how: Labelling,
+              force: bool = False, storage: str | None = None,
+              advance: Advance | None = None) -> str:
+    """Write ``out_path``: ``bag``'s poses plus ground truth for its labelled forward reaches.
+    Returns the line of counts."""
+    out_path = Path(out_path)
+    if (out_path.exists() or out_path.is_symlink()) and not force:
+        raise FileExistsError(f"{out_path}: bag exists; pass --force to overwrite it")
+    kept, dropped = label_recording(bag, config, how, advance)
+    write_labelled_bag(out_path, bag, [(c.onset_ns, c.end_ns, lab) for c, lab in kept],
+                       force=force, storage=storage)
+    return format_counts(str(bag.path), kept, dropped)
