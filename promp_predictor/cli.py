@@ -87,17 +87,22 @@ def cmd_evaluate(args) -> None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
     movements = load_dataset(args.dataset)
+    say = (lambda _m: None) if args.quiet else progress
+    total = len(movements) * len(args.methods)
     if args.lopo:
-        progress(f"leave-one-person-out over {len(movements)} movements")
-        results = evaluate.leave_one_person_out(movements, args.methods, args.fractions, params,
-                                                jobs=args.jobs, progress=progress)
+        say(f"leave-one-person-out over {len(movements)} movements")
+        with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
+            results = evaluate.leave_one_person_out(movements, args.methods, args.fractions,
+                                                    params, jobs=args.jobs, progress=say,
+                                                    advance=advance)
         title = f"{args.dataset}: leave-one-person-out"
     else:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
-        results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
-                                    jobs=args.jobs, progress=progress)
+        with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
+            results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
+                                        jobs=args.jobs, progress=say, advance=advance)
         title = f"{args.dataset} with model {args.model}"
     print(tables.report(results, title))
     if args.json:
@@ -244,6 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
     s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG)")
+    rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("plot", help="draw the learned ProMPs and a DTW rescaling example")

@@ -105,18 +105,27 @@ def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
 
 
 def run_online(out: Path, progress: Callable[[str], None]) -> None:
-    """The shipped bag through the deterministic stream and through the node over DDS."""
+    """The shipped bag through the deterministic stream and through the node over DDS; the
+    confusion matrix and the timeline of each in ``out/plots/online_{stream,replay}``."""
     from .online import stream_bag
+    from .online_plots import plot_online
     from .replay import replay_bag
     from .report import format_online_report
+    from .trace import OnlineTrace
 
     bag = demo_bag_path()
     model = demo_model_path()
+    traces = {"online_stream": OnlineTrace(), "online_replay": OnlineTrace()}
     progress(f"online: stream {bag} (no DDS)")
-    streamed = stream_bag(bag, model, {"method": "default"})
+    streamed = stream_bag(bag, model, {"method": "default"}, trace=traces["online_stream"])
     print(f"Online, stream (deterministic), {bag.name}:\n{format_online_report(streamed)}\n")
     progress(f"online: replay {bag} through the node over DDS on loopback")
-    replayed = replay_bag(bag, model_path=model, rate=1.0, method="default")
+    replayed = replay_bag(bag, model_path=model, rate=1.0, method="default",
+                          trace=traces["online_replay"])
     print(f"Online, replay through the node, {bag.name}:\n{format_online_report(replayed)}\n")
     for name, report in (("online_stream", streamed), ("online_replay", replayed)):
         atomic_write_json(out / "results" / f"{name}.json", report)
+        plot_online(report, traces[name], out / "plots" / name,
+                    title=f"{name.replace('_', ' ')}, {bag.name}, default")
+    progress(f"online pictures -> {out / 'plots' / 'online_stream'}, "
+             f"{out / 'plots' / 'online_replay'}")

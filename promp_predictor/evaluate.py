@@ -38,17 +38,27 @@ def predict_fractions(
     fractions: Sequence[float],
     params: dict | None = None,
     jobs: int = 1,
+    advance: Callable[[int], None] | None = None,
 ) -> list[list[str | None]]:
-    """Labels [movement][fraction] of method ``name``, over ``jobs`` processes."""
+    """Labels [movement][fraction] of method ``name``, over ``jobs`` processes; ``advance(k)``
+    is told of each k movements done."""
     params = params or {}
-    if jobs <= 1 or len(trajs) < 2 * jobs:
-        return _worker((model, name, params, list(trajs), fractions))
-    chunks = [list(trajs[i::jobs]) for i in range(jobs)]
-    with ProcessPoolExecutor(jobs) as pool:
-        parts = list(pool.map(_worker, [(model, name, params, c, fractions) for c in chunks]))
+    n_chunks = 1 if jobs <= 1 or len(trajs) < 2 * jobs else min(4 * jobs, len(trajs) // 2)
+    chunks = [list(trajs[i::n_chunks]) for i in range(n_chunks)]
     out: list = [None] * len(trajs)
+    if n_chunks == 1:
+        parts = (_worker((model, name, params, c, fractions)) for c in chunks)
+        return _gather(out, parts, n_chunks, advance)
+    with ProcessPoolExecutor(jobs) as pool:
+        parts = pool.map(_worker, [(model, name, params, c, fractions) for c in chunks])
+        return _gather(out, parts, n_chunks, advance)
+
+
+def _gather(out: list, parts, n_chunks: int, advance: Callable[[int], None] | None) -> list:
     for i, part in enumerate(parts):
-        out[i::jobs] = part
+        out[i::n_chunks] = part
+        if advance is not None:
+            advance(len(part))
     return out
 
 
@@ -82,8 +92,10 @@ def evaluate(
     params: dict[str, dict] | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict[str, dict]:
-    """Results per method and fraction for a model and a test set."""
+    """Results per method and fraction for a model and a test set; ``advance(k)``: k more
+    (movement, method) pairs done."""
     trajs = [resample(m.t, m.xyz, model.rate_hz) for m in test]
     truth = [m.label for m in test]
     classes = sorted(set(model.classes) | set(truth))
@@ -91,7 +103,8 @@ def evaluate(
     for name in methods:
         if progress:
             progress(f"{name}: {len(trajs)} movements x {len(fractions)} fractions")
-        labels = predict_fractions(model, name, trajs, fractions, (params or {}).get(name), jobs)
+        labels = predict_fractions(model, name, trajs, fractions, (params or {}).get(name), jobs,
+                                   advance)
         results[name] = score(truth, labels, fractions, classes)
     return results
 
@@ -104,6 +117,7 @@ def leave_one_person_out(
     n_basis: int | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict[str, dict]:
     """Train on all persons but one, test on that one, for each person; counts are summed."""
     persons = sorted({m.person for m in movements})
@@ -117,7 +131,7 @@ def leave_one_person_out(
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
         kwargs = {"n_basis": n_basis} if n_basis else {}
         model = MovementModel.from_movements(train, **kwargs)
-        fold = evaluate(model, test, methods, fractions, params, jobs)
+        fold = evaluate(model, test, methods, fractions, params, jobs, advance=advance)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})
             for f, res in per_fraction.items():

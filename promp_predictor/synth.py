@@ -9,6 +9,7 @@ length, so the hand starts and ends at rest. Everything is drawn from
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -266,14 +267,15 @@ def _drop_mask(rng: np.random.Generator, n: int, drop_prob: float) -> np.ndarray
 
 def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.0,
                       drop_prob: float = 0.01, noise_m: float = 0.001,
-                      person: str = "anna") -> Stream:
-    """Rest, outbound movement (labelled), hold, return, rest ... at ``rate_hz``, shuffled classes.
+                      person: str = "anna", classes: Sequence[str] = TABLE_LABELS) -> Stream:
+    """Rest, outbound movement (labelled), hold, return, rest ... at ``rate_hz``, shuffled classes
+    (``movements_per_class`` of each of ``classes``).
 
     Onset/end samples of the outbound movements are never dropped.
     """
     rng = np.random.default_rng(seed)
     style = _person(person)
-    labels = [str(x) for x in rng.permutation(np.repeat(TABLE_LABELS, movements_per_class))]
+    labels = [str(x) for x in rng.permutation(np.repeat(list(classes), movements_per_class))]
     start = np.add(START, style.start_offset)
 
     def still(at: np.ndarray, low: float, high: float) -> np.ndarray:

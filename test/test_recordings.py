@@ -1,0 +1,291 @@
+"""A user's own recordings, end to end: recorded as ``ros2 bag record`` writes them (any pose
+topic, no ground truth), extracted by target positions with the node's segmenter, trained on,
+labelled for scoring, streamed, pictured, and the threshold tuned."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from promp_predictor import bagfile, synth
+from promp_predictor.bagfile import NS, STAMP0_NS
+from promp_predictor.cli import main
+from promp_predictor.dataset import load_dataset
+from promp_predictor.labelling import cut_poses, label_cuts
+from promp_predictor.online import SegmenterConfig
+from promp_predictor.targets import load_targets
+
+TOPIC = "/vrpn_mocap/wrist/pose"
+TRAIN = {"anna": 1, "ben": 2, "carla": 3}  # person: seed
+TRAIN_PER_CLASS = 8
+TEST_PERSON, TEST_SEED, TEST_PER_CLASS = "dmitri", 4, 10
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def synth_recording(folder: Path, person: str, seed: int, per_class: int,
+                    truth: bool = False, name: str | None = None) -> Path:
+    """``synth --bag`` as a user's recording (``--no-truth``), with ``targets.yaml`` beside."""
+    bag = folder / (name or f"{person}.bag")
+    argv = ["synth", "--bag", str(bag), "--seed", str(seed), "--movements-per-class",
+            str(per_class), "--person", person, "--topic", TOPIC,
+            "--targets-out", str(folder / "targets.yaml"), "--force"]
+    assert main(argv + ([] if truth else ["--no-truth"])) == 0
+    return bag
+
+
+def tree_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(path.rglob("*")):
+        if f.is_file():
+            h.update(f.name.encode() + f.read_bytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("recordings")
+    for person, seed in TRAIN.items():
+        synth_recording(folder, person, seed, TRAIN_PER_CLASS)
+    synth_recording(folder, TEST_PERSON, TEST_SEED, TEST_PER_CLASS)
+    synth_recording(folder, TEST_PERSON, TEST_SEED, TEST_PER_CLASS, truth=True,
+                    name="truth.bag")
+    return folder
+
+
+def test_synth_writes_a_recording_as_a_user_records_it(recordings: Path) -> None:
+    bag = bagfile.read_bag(recordings / "anna.bag")
+    assert bag.pose_topic == TOPIC and not bag.has_truth and bag.ground_truth == []
+    targets = load_targets(recordings / "targets.yaml")
+    assert targets.frame_id == "world" and targets.names == synth.TABLE_LABELS
+    np.testing.assert_allclose(targets.positions, list(synth.TARGETS.values()))
+    truth = bagfile.read_bag(recordings / "truth.bag")
+    plain = bagfile.read_bag(recordings / f"{TEST_PERSON}.bag")
+    assert [p.raw for p in truth.poses] == [p.raw for p in plain.poses]
+    assert len(bagfile.labelled_segments(truth)) == 4 * TEST_PER_CLASS
+
+
+def test_cut_and_label_find_every_forward_reach_and_no_return(recordings: Path) -> None:
+    """>= 98% of the forward reaches found with their true label; no return kept."""
+    targets = load_targets(recordings / "targets.yaml")
+    found = total = 0
+    for person, seed in TRAIN.items():
+        stream = synth.continuous_stream(seed, TRAIN_PER_CLASS, person=person)
+        bag = bagfile.read_bag(recordings / f"{person}.bag")
+        cuts = cut_poses([(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses], SegmenterConfig())
+        kept, dropped = label_cuts(cuts, "world", 0.08, targets=targets)
+        truth = [(STAMP0_NS + round(a * NS), STAMP0_NS + round(b * NS), label)
+                 for a, b, label in stream.segments]
+        for cut, _ in kept:  # each kept movement overlaps exactly one forward reach
+            overlapping = [s for s in truth if cut.onset_ns < s[1] and cut.end_ns > s[0]]
+            assert len(overlapping) == 1, "a kept movement is not a forward reach"
+        for a, b, label in truth:
+            match = [lab for c, lab in kept if c.onset_ns < b and c.end_ns > a]
+            found += match == [label]
+            total += 1
+        assert dropped["return"] >= len(truth) - 1
+    assert found / total >= 0.98, f"{found}/{total}"
+
+
+@pytest.fixture(scope="module")
+def dataset(recordings: Path) -> tuple[Path, str]:
+    out = recordings / "dataset"
+    bags = [str(recordings / f"{p}.bag") for p in TRAIN]
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(io.StringIO()):
+        assert main(["extract", *bags, "--targets", str(recordings / "targets.yaml"),
+                     "-o", str(out)]) == 0
+    return out, buffer.getvalue()
+
+
+def test_extract_by_targets(dataset: tuple[Path, str]) -> None:
+    out, stdout = dataset
+    movements = load_dataset(out)
+    expected = Counter({label: TRAIN_PER_CLASS * len(TRAIN) for label in synth.TABLE_LABELS})
+    assert Counter(m.label for m in movements) == expected
+    assert Counter(m.person for m in movements) == dict.fromkeys(TRAIN, 4 * TRAIN_PER_CLASS)
+    lines = [line for line in stdout.splitlines() if line.endswith("other frame")]
+    assert len(lines) == len(TRAIN)  # one line of counts per bag
+    assert all(f"kept {4 * TRAIN_PER_CLASS} " in line and "0 no target" in line
+               for line in lines)
+    for m in movements:  # starts at rest, ends at its own target
+        assert np.linalg.norm(m.xyz[-1] - synth.TARGETS[m.label]) < 0.03
+        assert 0.5 < m.t[-1] < 2.5
+
+
+def test_label_and_stream_score_like_the_true_labels(
+        recordings: Path, dataset: tuple[Path, str], capsys: pytest.CaptureFixture[str]) -> None:
+    """Train on three persons, label the fourth's recording, stream it: first and last correct
+    within 3 points of the same recording scored with its true labels."""
+    model = recordings / "model.npz"
+    assert run(["train", str(dataset[0]), "-o", str(model)], capsys)[0] == 0
+    plain = recordings / f"{TEST_PERSON}.bag"
+    before = tree_digest(plain)
+    reports = {}
+    for how in (["--targets", str(recordings / "targets.yaml")], ["--model", str(model)]):
+        labelled = recordings / f"labelled_{how[0][2:]}.bag"
+        rc, out, err = run(["label", str(plain), *how, "-o", str(labelled)], capsys)
+        assert rc == 0, err
+        assert f"kept {4 * TEST_PER_CLASS} " in out
+        rc, _, err = run(["stream", str(labelled), "--model", str(model), "--json",
+                          str(recordings / f"{how[0][2:]}.json")], capsys)
+        assert rc == 0, err
+        reports[how[0]] = json.loads((recordings / f"{how[0][2:]}.json").read_text())
+    assert tree_digest(plain) == before  # the input is never changed
+    assert run(["stream", str(recordings / "truth.bag"), "--model", str(model), "--json",
+                str(recordings / "truth.json")], capsys)[0] == 0
+    truth = json.loads((recordings / "truth.json").read_text())
+    assert truth["movements"] == 4 * TEST_PER_CLASS
+    for report in reports.values():
+        assert report["movements"] == truth["movements"]
+        for key in ("first_correct", "last_correct"):
+            assert abs(report[key]["all"] - truth[key]["all"]) <= 0.03, (key, report[key])
+    assert truth["last_correct"]["all"] >= 0.9
+
+
+def test_label_writes_a_copy_with_ground_truth(recordings: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    source = recordings / f"{TEST_PERSON}.bag"
+    mcap = tmp_path / "mcap_in"
+    bag = bagfile.read_bag(source)
+    bagfile.write_labelled_bag(mcap, bag, [], storage="mcap")  # a recording in mcap
+    out = tmp_path / "labelled"
+    targets = str(recordings / "targets.yaml")
+    rc, _, err = run(["label", str(mcap), "--targets", targets, "-o", str(out)], capsys)
+    assert rc == 0, err
+    assert any(out.glob("*.mcap"))  # the input's storage
+    labelled = bagfile.read_bag(out)
+    assert labelled.pose_topic == TOPIC and labelled.has_truth
+    assert [p.raw for p in labelled.poses] == [p.raw for p in bag.poses]
+    assert len(bagfile.labelled_segments(labelled)) == 4 * TEST_PER_CLASS
+    rc, _, err = run(["label", str(mcap), "--targets", targets, "-o", str(out)], capsys)
+    assert rc == 1 and "--force" in err and len(err.strip().splitlines()) == 1
+    rc, _, err = run(["label", str(mcap), "--targets", targets, "-o", str(out), "--force",
+                      "--storage", "sqlite3"], capsys)
+    assert rc == 0 and any(out.glob("*.db3")) and not any(out.glob("*.mcap"))
+
+
+def test_extract_one_label_per_bag_drops_the_returns(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """One class per bag: forward and return movements are as many; the returns are the ones
+    that end where the recording's movements start."""
+    stream = synth.continuous_stream(5, 6, person="ben", classes=("LT",))
+    bagfile.write_bag(tmp_path / "lt", stream, pose_topic=TOPIC, truth=False, storage="mcap")
+    rc, out, err = run(["extract", str(tmp_path / "lt"), "--label", "left_top", "-o",
+                        str(tmp_path / "ds"), "--person", "ben"], capsys)
+    assert rc == 0, err
+    movements = load_dataset(tmp_path / "ds")
+    assert len(movements) == 6 and {m.label for m in movements} == {"left_top"}
+    assert {m.person for m in movements} == {"ben"}
+    assert "6 return" in out
+    for m in movements:
+        assert np.linalg.norm(m.xyz[-1] - synth.TARGETS["LT"]) < 0.03
+
+
+def test_extract_of_a_ground_truth_bag_works_as_before(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    bagfile.synth_bag(tmp_path / "g", 3, 2)
+    rc, out, err = run(["extract", str(tmp_path / "g"), "-o", str(tmp_path / "ds")], capsys)
+    assert rc == 0, err
+    assert len(load_dataset(tmp_path / "ds")) == 8 and "8 labelled movements" in out
+    bagfile.synth_bag(tmp_path / "plain", 3, 1, truth=False)
+    rc, _, err = run(["extract", str(tmp_path / "plain"), "-o", str(tmp_path / "ds2")], capsys)
+    assert rc == 1 and "--targets" in err and not (tmp_path / "ds2").exists()
+
+
+def _targets(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "targets.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("frame_id: world\ntargets: {box: [0.1, 0.2\n", r"targets.yaml:\d+: not valid YAML"),
+    ("frame_id: world\ntargets:\n  box: [0.1, abc, 0.0]\n", r"targets.box: coordinate y"),
+    ("frame_id: world\ntargets:\n  box: [0.1, 0.2]\n", "three coordinates"),
+    ("frame_id: world\ntargets:\n  a: [0.0, 0.0, 0.0]\n  b: [0.1, 0.0, 0.0]\n",
+     "a and b are 0.100 m apart, closer than 2 x radius"),
+    ("frame_id: map\ntargets:\n  a: [0.0, 0.0, 0.0]\n", "frame_id 'map' differs .*'world'"),
+    ("targets:\n  a: [0.0, 0.0, 0.0]\n", "frame_id must be"),
+])
+def test_bad_targets_are_one_line_and_write_nothing(
+        recordings: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str,
+        message: str) -> None:
+    targets = _targets(tmp_path, text)
+    bag = str(recordings / "anna.bag")
+    for argv in (["extract", bag, "-o", str(tmp_path / "ds")],
+                 ["label", bag, "-o", str(tmp_path / "out.bag")]):
+        rc, _, err = run([*argv, "--targets", targets], capsys)
+        assert rc == 1
+        assert len(err.strip().splitlines()) == 1, err
+        assert re.search(message, err), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["targets.yaml"]
+
+
+def _two_topic_bag(path: Path) -> Path:
+    from rosbags.rosbag2 import Writer
+
+    ts = bagfile.typestore()
+    with Writer(path, version=9) as writer:
+        for topic in ("/a/pose", "/b/pose"):
+            conn = writer.add_connection(topic, bagfile.POSE_TYPE, typestore=ts)
+            writer.write(conn, STAMP0_NS, bagfile.pose_bytes(STAMP0_NS, np.zeros(3)))
+        conn = writer.add_connection("/note", bagfile.STRING_TYPE, typestore=ts)
+        writer.write(conn, STAMP0_NS, bagfile._string_bytes("x"))
+    return path
+
+
+@pytest.mark.parametrize("command", ["extract", "label", "stream", "replay"])
+def test_pose_topic_errors(tmp_path: Path, recordings: Path, capsys: pytest.CaptureFixture[str],
+                           command: str) -> None:
+    two = str(_two_topic_bag(tmp_path / "two"))
+    extra = {"extract": ["-o", str(tmp_path / "ds"), "--label", "x"],
+             "label": ["-o", str(tmp_path / "o"), "--targets", str(recordings / "targets.yaml")],
+             "stream": [], "replay": []}[command]
+    cases = [([two], r"several geometry_msgs/msg/PoseStamped topics \(/a/pose, /b/pose\); "
+                     "choose one with --topic"),
+             ([two, "--topic", "/note"], "topic /note has type std_msgs/msg/String"),
+             ([two, "--topic", "/c/pose"], "no topic /c/pose"),
+             ([str(recordings / "anna.bag"), "--topic", "/wrist/pose"], "no topic /wrist/pose")]
+    for args, message in cases:
+        rc, _, err = run([command, *args, *extra], capsys)
+        assert rc == 1 and len(err.strip().splitlines()) == 1, err
+        assert re.search(message, err), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two"]
+
+
+def test_a_bag_without_pose_topic(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import Writer
+
+    ts = bagfile.typestore()
+    with Writer(tmp_path / "none", version=9) as writer:
+        conn = writer.add_connection("/note", bagfile.STRING_TYPE, typestore=ts)
+        writer.write(conn, STAMP0_NS, bagfile._string_bytes("x"))
+    with pytest.raises(ValueError, match=r"none: no geometry_msgs/msg/PoseStamped topic "
+                                         r"\(topics: /note \(std_msgs/msg/String\)\)"):
+        bagfile.read_bag(tmp_path / "none")
+
+
+def test_stream_of_a_user_topic_with_pictures(recordings: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = run(["stream", str(recordings / "truth.bag"), "--plot", str(tmp_path),
+                        "--plot-movements", "3", "--quiet"], capsys)
+    assert rc == 0, err
+    assert f"{4 * TEST_PER_CLASS} labelled movements" in out
+    assert err == ""  # --quiet
+    for name in ("confusion.png", "timeline.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and 10_000 < len(data) < 400_000
