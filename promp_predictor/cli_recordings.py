@@ -6,7 +6,6 @@ sweep and progress. ``cli`` registers these; errors are one-line ValueErrors.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 from . import progress as bars
@@ -79,7 +78,7 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
 
     add_topic(s)
     s.add_argument("--plot", metavar="DIR",
-                   help="write confusion.png and timeline.png (and threshold.png) into DIR")
+                   help="write confusion.png and timeline.png into DIR (--sweep: threshold.png)")
     s.add_argument("--plot-movements", type=int, default=DEFAULT_MOVEMENTS, metavar="N",
                    help=f"movements shown in timeline.png (default {DEFAULT_MOVEMENTS})")
     add_quiet(s)
@@ -199,7 +198,7 @@ def cmd_sweep(args, params: dict) -> None:
     from .dataset import atomic_write_json
     from .online import stream_bag
     from .online_plots import plot_threshold
-    from .sweep import SWEEPABLE, choose, format_sweep, labels_at, sweep, write_threshold
+    from .sweep import SWEEPABLE, choose, format_sweep, sweep, write_threshold
     from .trace import OnlineTrace
 
     method = params.get("method", "default")
@@ -224,9 +223,6 @@ def cmd_sweep(args, params: dict) -> None:
         path = plot_threshold(rows, Path(args.plot) / "threshold.png", chosen,
                               args.min_precision, f"Threshold sweep, {Path(args.bag).name}")
         _say(args, f"wrote {path}")
-        at = chosen["threshold"] if chosen else params.get("threshold", 0.8)
-        shown = replace(trace, labels=labels_at(trace, at), threshold=at)
-        online_pictures(args, {**shown.report(), "method": method}, shown)
     if args.write_params:
         if chosen is None:
             raise ValueError(f"no threshold to write: none reaches precision "

@@ -121,7 +121,10 @@ def plot_timeline(trace: OnlineTrace, path: str | Path, movements: int = DEFAULT
     ax.set_ylim(-0.02, 1.02)
     ax.set_ylabel("class probability")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
+    handles, _ = ax.get_legend_handles_labels()
+    handles.append(Patch(color="black", alpha=0.15, lw=0, label="shaded: labelled\nmovement"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8,
+              frameon=False)
     for a, b, label in segments:
         strip.broken_barh([((a - lo) / NS, (b - a) / NS)], (1.1, 0.8),
                           color=colours.get(label, NONE_COLOUR))

@@ -20,8 +20,10 @@ from promp_predictor.bagfile import NS, STAMP0_NS
 from promp_predictor.cli import main
 from promp_predictor.dataset import load_dataset
 from promp_predictor.labelling import cut_poses, label_cuts
-from promp_predictor.online import SegmenterConfig
+from promp_predictor.online import SegmenterConfig, stream_bag
+from promp_predictor.sweep import parse_sweep, sweep
 from promp_predictor.targets import load_targets
+from promp_predictor.trace import OnlineTrace
 
 TOPIC = "/vrpn_mocap/wrist/pose"
 TRAIN = {"anna": 1, "ben": 2, "carla": 3}  # person: seed
@@ -154,6 +156,15 @@ def test_label_and_stream_score_like_the_true_labels(
         for key in ("first_correct", "last_correct"):
             assert abs(report[key]["all"] - truth[key]["all"]) <= 0.03, (key, report[key])
     assert truth["last_correct"]["all"] >= 0.9
+    # and at every threshold, where the first correct ranges from about 50% to 100%
+    rows = {}
+    for name in ("truth.bag", "labelled_targets.bag"):
+        trace = OnlineTrace()
+        stream_bag(recordings / name, model, {"threshold": 0.0}, trace=trace)
+        rows[name] = sweep(trace, parse_sweep("0.5:0.95:0.05"))
+    for truth_row, row in zip(rows["truth.bag"], rows["labelled_targets.bag"], strict=True):
+        for key in ("first_correct", "last_correct"):
+            assert abs(row[key] - truth_row[key]) <= 0.03, (row, truth_row)
 
 
 def test_label_writes_a_copy_with_ground_truth(recordings: Path, tmp_path: Path,

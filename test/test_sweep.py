@@ -87,8 +87,8 @@ def test_stream_sweep_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     chosen = next(r for r in result["rows"] if r["threshold"] == proposed)
     assert chosen["precision"] >= 0.775
     assert all(r["precision"] < 0.775 for r in result["rows"] if r["threshold"] < proposed)
-    for name in ("threshold.png", "confusion.png", "timeline.png"):
-        assert (tmp_path / "plots" / name).read_bytes().startswith(PNG_MAGIC)
+    assert [p.name for p in (tmp_path / "plots").iterdir()] == ["threshold.png"]
+    assert (tmp_path / "plots" / "threshold.png").read_bytes().startswith(PNG_MAGIC)
     before = params.read_text()
     rc = main(["stream", str(demo_bag_path()), "--sweep", "0.5:0.6:0.05", "--write-params",
                str(params), "--min-precision", "1.0", "--quiet"])
