@@ -26,7 +26,7 @@ def _replay_error() -> type[Exception]:
 
 
 def progress(message: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+    rec.bars.message(f"[{time.strftime('%H:%M:%S')}] {message}")
 
 
 def parse_fractions(text: str) -> list[float]:

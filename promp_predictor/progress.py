@@ -23,11 +23,23 @@ def enabled(quiet: bool = False, stream=None) -> bool:
     return not quiet and bool(isatty and isatty())
 
 
+_active: list = []  # the bars being drawn, so that messages go above them
+
+
+def message(text: str) -> None:
+    """Print ``text`` on stderr, above the bar being drawn if there is one."""
+    if _active:
+        _active[-1].write(text, file=sys.stderr)
+    else:
+        print(text, file=sys.stderr, flush=True)
+
+
 @contextmanager
 def bar(total: int, desc: str, unit: str = "poses", quiet: bool = False,
         stream=None) -> Iterator[Callable[[int], None]]:
     """A context giving ``advance(k)``: k more of ``total`` done. Draws nothing unless
-    ``enabled(quiet, stream)``."""
+    ``enabled(quiet, stream)``. The clock starts at the first ``advance`` (a replay's node
+    takes seconds to come up; that is not what the ETA should extrapolate)."""
     if not enabled(quiet, stream):
         yield lambda _k: None
         return
@@ -35,5 +47,18 @@ def bar(total: int, desc: str, unit: str = "poses", quiet: bool = False,
 
     with tqdm(total=total, desc=desc, unit=unit, file=sys.stderr if stream is None else stream,
               mininterval=MIN_INTERVAL_S, maxinterval=MIN_INTERVAL_S, bar_format=BAR_FORMAT,
-              dynamic_ncols=True, leave=False) as t:
-        yield t.update
+              leave=False) as t:
+        started = False
+
+        def advance(k: int) -> None:
+            nonlocal started
+            if not started:
+                t.reset(total=total)
+                started = True
+            t.update(k)
+
+        _active.append(t)
+        try:
+            yield advance
+        finally:
+            _active.remove(t)
