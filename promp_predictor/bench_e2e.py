@@ -47,21 +47,44 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
             write_bag(bag, stream_for(duration_s, rate_hz))
             say(f"end to end: {duration_s:g} s at {rate_hz:g} Hz through the node ({method})")
             report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method)
-            replay, counts = report["replay"], report["counts"]
-            out["runs"][str(int(rate_hz))] = {
-                "poses": replay["poses_published"],
-                "received": int(counts.get("received", -1)),  # by the node (best effort)
-                "latency_ms": report["latency_ms"],
-                "predictions_per_s": replay["labels_received"] / replay["duration_s"],
-                "never_classified": int(counts.get("slot_overwrites", -1)),
-                "node_cpu_percent": replay["node_cpu_percent"],
-                "node_rss_mb_start": replay["node_rss_mb_start"],
-                "node_rss_mb_end": replay["node_rss_mb_end"],
-                "last_correct": report["last_correct"]["all"],
-                "rejected": {k: counts.get(k, 0) for k in ("nonfinite", "stamp_duplicate",
-                                                           "stamp_backwards", "jump")},
-            }
+            out["runs"][str(int(rate_hz))] = run_row(report)
     return out
+
+
+def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
+                pose_topic: str | None = None, method: str = "default",
+                progress: Callable[[str], None] | None = None) -> dict:
+    """One replay of a recorded bag (its own rate and length) through the node."""
+    from .bagfile import read_bag
+
+    recorded = read_bag(bag, pose_topic)
+    stamps = recorded.stamps_ns
+    duration = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else 0.0
+    rate_hz = (len(stamps) - 1) / duration if duration > 0 else 0.0
+    (progress or (lambda _m: None))(f"end to end: {bag} ({duration:.0f} s, {rate_hz:.0f} Hz) "
+                                    f"through the node ({method})")
+    report = replay_bag(bag, model_path=model_path or demo_model_path(), rate=1.0,
+                        method=method, pose_topic=pose_topic)
+    return {"duration_s": duration, "method": method, "bag": str(bag),
+            "runs": {f"{rate_hz:.0f}": run_row(report)}}
+
+
+def run_row(report: dict) -> dict:
+    """The benchmark's numbers of one replay report."""
+    replay, counts = report["replay"], report["counts"]
+    return {
+        "poses": replay["poses_published"],
+        "received": int(counts.get("received", -1)),  # by the node (best effort)
+        "latency_ms": report["latency_ms"],
+        "predictions_per_s": replay["labels_received"] / replay["duration_s"],
+        "never_classified": int(counts.get("slot_overwrites", -1)),
+        "node_cpu_percent": replay["node_cpu_percent"],
+        "node_rss_mb_start": replay["node_rss_mb_start"],
+        "node_rss_mb_end": replay["node_rss_mb_end"],
+        "last_correct": report["last_correct"]["all"],
+        "rejected": {k: counts.get(k, 0) for k in ("nonfinite", "stamp_duplicate",
+                                                   "stamp_backwards", "jump")},
+    }
 
 
 def format_e2e(results: dict) -> str:
@@ -73,5 +96,6 @@ def format_e2e(results: dict) -> str:
                      f"{lat['p99']:.2f}", f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
                      str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
                      f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
-    return f"end to end over DDS, {results['method']}, {results['duration_s']:g} s\n" + \
-        format_rows(rows)
+    source = f", {results['bag']}" if results.get("bag") else ""
+    return (f"end to end over DDS, {results['method']}{source}, {results['duration_s']:g} s\n"
+            + format_rows(rows))

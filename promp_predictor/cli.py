@@ -182,10 +182,14 @@ def cmd_bench(args) -> None:
     from . import bench
 
     if args.e2e:
-        from .bench_e2e import format_e2e, run_e2e
+        from .bench_e2e import format_e2e, run_e2e, run_e2e_bag
 
-        duration = 15.0 if args.quick else 60.0
-        results = run_e2e(duration, method=args.method or "default", progress=progress)
+        if args.bag:
+            results = run_e2e_bag(args.bag, args.model, pose_topic=args.topic,
+                                  method=args.method or "default", progress=progress)
+        else:
+            duration = 15.0 if args.quick else 60.0
+            results = run_e2e(duration, method=args.method or "default", progress=progress)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -280,6 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--e2e", action="store_true",
                    help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz")
     s.add_argument("--method", help="method for --e2e (default: default)")
+    s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
+    s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
+    rec.add_topic(s)
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 

@@ -300,3 +300,37 @@ def test_stream_of_a_user_topic_with_pictures(recordings: Path, tmp_path: Path,
     for name in ("confusion.png", "timeline.png"):
         data = (tmp_path / name).read_bytes()
         assert data.startswith(PNG_MAGIC) and 10_000 < len(data) < 400_000
+
+
+def test_replay_of_a_user_topic_with_pictures(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """The node gets the poses of any topic; the timeline shows the probabilities it sent."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_STATIC_PEERS", "")
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=4, movements_per_class=1, pose_topic=TOPIC)
+    rc, _, err = run(["replay", str(bag), "--rate", "4", "--plot", str(tmp_path / "p"),
+                        "--json", str(tmp_path / "r.json")], capsys)
+    assert rc == 0, err
+    assert json.loads((tmp_path / "r.json").read_text())["movements"] == 4
+    for name in ("confusion.png", "timeline.png"):
+        assert (tmp_path / "p" / name).read_bytes().startswith(PNG_MAGIC)
+
+
+def test_replay_trace_holds_the_published_probabilities(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    from promp_predictor.replay import replay_bag
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=5, movements_per_class=1, pose_topic=TOPIC, storage="mcap")
+    trace, done = OnlineTrace(), []
+    report = replay_bag(bag, rate=4.0, trace=trace, advance=done.append)
+    assert sum(done) == report["replay"]["poses_published"] == len(bagfile.read_bag(bag).poses)
+    assert trace.classes == report["classes"][:len(trace.classes)]
+    assert len(trace.labels) == report["replay"]["labels_received"] > 0
+    assert trace.threshold == report["threshold"]
+    rows = trace.proba[~np.isnan(trace.proba).any(axis=1)]
+    assert len(rows) >= 0.95 * len(trace.labels)
+    np.testing.assert_allclose(rows.sum(axis=1), 1.0, atol=1e-9)
+    assert trace.report()["confusion"] == report["confusion"]
