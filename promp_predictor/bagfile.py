@@ -54,7 +54,7 @@ class PoseRecord:
 
 @dataclass
 class BagData:
-    """The wrist poses (sorted by stamp) and ground-truth events (bag time ns, label) of a bag."""
+    """The wrist poses (in recorded order) and ground-truth events (bag time ns, label) of a bag."""
 
     path: Path
     poses: list[PoseRecord]
@@ -251,7 +251,9 @@ def read_bag(path: str | Path, pose_topic: str | None = None,
                                         int(bag_ns)))
     except ReaderError as exc:
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
-    poses.sort(key=lambda r: r.stamp_ns)
+    # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
+    # stamps that go back in time, and the segmenter must see them as they came (a time reset).
+    poses.sort(key=lambda r: r.log_ns)  # stable: equal bag times keep their order
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=topic,
                    storage=bag_storage(path), has_truth=bool(truth_conns))
@@ -301,7 +303,8 @@ def person_name(bag_path: str | Path, person: str | None = None) -> str:
 
 def truth_movements(bag: BagData) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(label, t from 0 in s, xyz) of each movement of the bag's ground truth."""
-    stamps, xyz = bag.stamps_ns, bag.xyz
+    order = np.argsort(bag.stamps_ns, kind="stable")  # poses come in recorded order
+    stamps, xyz = bag.stamps_ns[order], bag.xyz[order]
     out = []
     for onset, end, label in labelled_segments(bag):
         if "/" in label or label.startswith(".") or label != label.strip():

@@ -142,7 +142,8 @@ def _labelling(args, model=None):
 
 
 def _segmenter(args, rate_hz: float):
-    from .online import load_params, segmenter_config
+    from .param_file import load_params
+    from .segmenter import segmenter_config
 
     return segmenter_config(load_params(args.params), rate_hz)
 
@@ -196,8 +197,8 @@ def online_pictures(args, report: dict, trace) -> None:
 def cmd_sweep(args, params: dict) -> None:
     """stream --sweep: one pass at threshold 0, every threshold applied afterwards."""
     from .dataset import atomic_write_json
-    from .online import stream_bag
     from .online_plots import plot_threshold
+    from .pipeline import stream_bag
     from .sweep import SWEEPABLE, choose, format_sweep, sweep, write_threshold
     from .trace import OnlineTrace
 

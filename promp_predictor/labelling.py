@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .online import ONSET_REFINE, Segmenter, SegmenterConfig
+from .segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from .targets import Targets
 
 NS = 10**9

@@ -14,8 +14,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Patch
 
+from .constants import NONE_LABEL as NONE
 from .dataset import atomic_write_bytes
-from .report import NONE
 from .trace import OnlineTrace
 
 NS = 10**9

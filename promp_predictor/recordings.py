@@ -24,7 +24,7 @@ from .bagfile import (
 )
 from .labelling import Cut, cut_poses, format_counts, label_cuts, main_frame
 from .model import MovementModel
-from .online import SegmenterConfig
+from .segmenter import SegmenterConfig
 from .targets import DEFAULT_RADIUS_M, Targets, check_class_name
 
 Advance = Callable[[int], None]

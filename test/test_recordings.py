@@ -20,7 +20,8 @@ from promp_predictor.bagfile import NS, STAMP0_NS
 from promp_predictor.cli import main
 from promp_predictor.dataset import load_dataset
 from promp_predictor.labelling import cut_poses, label_cuts
-from promp_predictor.online import SegmenterConfig, stream_bag
+from promp_predictor.pipeline import stream_bag
+from promp_predictor.segmenter import SegmenterConfig
 from promp_predictor.sweep import parse_sweep, sweep
 from promp_predictor.targets import load_targets
 from promp_predictor.trace import OnlineTrace

@@ -11,7 +11,8 @@ import pytest
 from promp_predictor import sweep
 from promp_predictor.cli import main
 from promp_predictor.demo import REPO, demo_bag_path, demo_model_path
-from promp_predictor.online import load_params, stream_bag
+from promp_predictor.param_file import load_params
+from promp_predictor.pipeline import stream_bag
 from promp_predictor.trace import OnlineTrace
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
