@@ -61,6 +61,7 @@ def cmd_synth(args) -> None:
         return
     if not args.out:
         raise CommandError("synth: give OUT (a folder for the datasets) or --bag BAG")
+    rec.check_synth_sets(args)
     progress(f"generating synthetic sets (seed {args.seed}) into {args.out}")
     folders = synth.write_sets(args.out, args.seed, force=args.force)
     for name, folder in folders.items():

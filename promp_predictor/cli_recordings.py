@@ -110,6 +110,18 @@ def add_synth_bag(s: argparse.ArgumentParser) -> None:
 
 
 # ----- commands -----
+def check_synth_sets(args) -> None:
+    """The recording options mean nothing for the datasets: say so rather than ignore them."""
+    from .bagfile import POSE_TOPIC
+
+    given = [name for name, on in (("--topic", args.topic != POSE_TOPIC),
+                                   ("--no-truth", args.no_truth),
+                                   ("--targets-out", bool(args.targets_out)),
+                                   ("--storage", args.storage != "sqlite3")) if on]
+    if given:
+        raise ValueError(f"{', '.join(given)} only go with --bag BAG")
+
+
 def synth_bag(args) -> None:
     from . import bagfile, synth
     from .dataset import atomic_write_text

@@ -112,8 +112,9 @@ def _counted(items: Sequence[tuple[int, np.ndarray]], advance: Callable[[int], N
 
 def cut_poses(poses: Iterable[tuple[int, str, np.ndarray]], config: SegmenterConfig,
               advance: Callable[[int], None] | None = None) -> list[Cut]:
-    """The movements the node's segmenter finds in (stamp ns, frame, xyz) poses sorted by
-    stamp, one segmenter per frame, in time order. ``advance(k)`` is told of each k poses done."""
+    """The movements the node's segmenter finds in (stamp ns, frame, xyz) poses in recorded
+    order, one segmenter per frame, sorted by onset. ``advance(k)`` is told of each k poses
+    done."""
     by_frame: dict[str, list[tuple[int, np.ndarray]]] = {}
     for stamp, frame, xyz in poses:
         by_frame.setdefault(frame, []).append((stamp, xyz))

@@ -335,3 +335,41 @@ def test_replay_trace_holds_the_published_probabilities(tmp_path: Path,
     assert len(rows) >= 0.95 * len(trace.labels)
     np.testing.assert_allclose(rows.sum(axis=1), 1.0, atol=1e-9)
     assert trace.report()["confusion"] == report["confusion"]
+
+
+def test_movements_in_another_frame_are_dropped() -> None:
+    from promp_predictor.bagfile import BagData, PoseRecord
+    from promp_predictor.recordings import Labelling, label_recording
+    from promp_predictor.targets import Targets
+
+    world = synth.continuous_stream(6, 3, person="anna")
+    other = synth.continuous_stream(7, 1, person="anna")
+    offset = world.t[-1] + 2.0
+    poses = [PoseRecord(STAMP0_NS + round(t * NS), "world", x, b"") for t, x in
+             zip(world.t, world.xyz)]
+    poses += [PoseRecord(STAMP0_NS + round((offset + t) * NS), "map", x, b"") for t, x in
+              zip(other.t, other.xyz)]
+    targets = Targets("world", tuple(synth.TARGETS), np.array(list(synth.TARGETS.values())))
+    how = Labelling(targets=targets)
+    kept, dropped = label_recording(BagData(Path("b"), poses), SegmenterConfig(), how)
+    assert Counter(label for _, label in kept) == dict.fromkeys(synth.TABLE_LABELS, 3)
+    assert dropped["other_frame"] >= 8  # the other frame's 4 reaches and 4 returns at least
+    assert dropped["return"] == 12
+    with pytest.raises(ValueError, match="frame_id 'map' differs from the frame of b"):
+        label_recording(BagData(Path("b"), poses), SegmenterConfig(),
+                        Labelling(targets=Targets("map", targets.names, targets.positions, "t")))
+
+
+def test_extract_takes_the_node_parameters(recordings: Path, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    params = tmp_path / "params.yaml"
+    params.write_text("promp_predictor:\n  ros__parameters:\n    reset_time: 0.25\n")
+    bag, targets = str(recordings / "anna.bag"), str(recordings / "targets.yaml")
+    rc, out, err = run(["extract", bag, "--targets", targets, "--params", str(params), "-o",
+                        str(tmp_path / "ds"), "-q"], capsys)
+    assert rc == 0 and err == ""
+    assert f"kept {4 * TRAIN_PER_CLASS} " in out
+    params.write_text("promp_predictor:\n  ros__parameters:\n    reset_tim: 0.25\n")
+    rc, _, err = run(["extract", bag, "--targets", targets, "--params", str(params), "-o",
+                      str(tmp_path / "ds2")], capsys)
+    assert rc == 1 and "unknown parameter(s) reset_tim" in err and not (tmp_path / "ds2").exists()
