@@ -54,11 +54,12 @@ def model_targets(model: MovementModel, source: str) -> Targets:
 
 def label_recording(bag: BagData, config: SegmenterConfig, how: Labelling,
                     advance: Advance | None = None) -> tuple[list[tuple[Cut, str]], Counter]:
-    """The labelled forward reaches of ``bag`` and the counts of the dropped, by reason."""
+    """The labelled forward reaches of ``bag`` and the counts of the dropped, by reason. The
+    recording's frame is the segmenter's ``frame_id`` if set, else the frame of most poses."""
     if not bag.poses:
         raise ValueError(f"{bag.path}: no poses on {bag.pose_topic}")
     poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
-    frame = main_frame(poses)
+    frame = config.frame_id or main_frame(poses)  # the node's frame_id parameter, if set
     if how.targets is not None and how.targets.frame_id and how.targets.frame_id != frame:
         raise ValueError(f"{how.targets.source}: frame_id {how.targets.frame_id!r} differs from "
                          f"the frame of {bag.path} ({frame!r})")

@@ -39,3 +39,16 @@ def test_evaluate_reports_every_movement(table_model: MovementModel, table_test)
                                  (1.0, 0.5), jobs=2, advance=done.append)
     assert sum(done) == 2 * len(table_test) and len(done) > 2
     assert parallel == serial
+
+
+def test_evaluate_quiet_prints_nothing_on_stderr(tmp_path, table_model: MovementModel,
+                                                 table_test, capsys) -> None:
+    from promp_predictor.cli import main
+    from promp_predictor.dataset import write_dataset
+
+    write_dataset(tmp_path / "test", table_test)
+    table_model.save(tmp_path / "model.npz")
+    assert main(["evaluate", str(tmp_path / "test"), "--model", str(tmp_path / "model.npz"),
+                 "--methods", "euclidean", "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert "euclidean" in out and err == ""

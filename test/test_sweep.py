@@ -97,3 +97,14 @@ def test_stream_sweep_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert rc == 1 and "left unchanged" in err and params.read_text() == before
     rc = main(["stream", str(demo_bag_path()), "--sweep", "0.5:0.6:0.05", "--method", "paper"])
     assert rc == 1 and "--sweep needs" in capsys.readouterr().err
+
+
+def test_sweep_needs_ground_truth(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from promp_predictor import bagfile
+
+    bagfile.synth_bag(tmp_path / "plain", 3, 1, truth=False)
+    rc = main(["stream", str(tmp_path / "plain"), "--sweep", "0.5:0.9:0.1", "--plot",
+               str(tmp_path / "p"), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "promp-predictor label" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "p").exists()
