@@ -6,6 +6,9 @@ person reaches for objects in any order, with rests and returns. ``cut_poses`` f
 node will see, and keeps each movement the segmenter showed (became ready to predict), from its
 onset to where the hand came to rest. ``label_cuts`` then keeps the forward reaches:
 
+- a "movement" in which the hand never gets ``still_m`` (the segmenter's ``reset_distance``)
+  away from where it started is the tremor at rest, counted apart (``at_rest``): the segmenter
+  cuts a still hand into many of these;
 - a movement in another frame than the recording's is dropped (``other_frame``);
 - one with fewer than ``min_samples`` samples, or whose end is within ``radius`` of its start,
   is too short to learn from (``too_short``);
@@ -28,6 +31,7 @@ from .targets import Targets
 
 NS = 10**9
 REASONS = ("return", "no_target", "too_short", "other_frame")
+AT_REST = "at_rest"
 MIN_DURATION_S = 0.2  # a movement shorter than this is too short to learn from
 _HISTORY = 8192  # accepted poses kept to find a movement's onset stamp
 
@@ -142,15 +146,18 @@ def rest_position(cuts: Sequence[Cut], radius: float) -> np.ndarray | None:
 
 
 def label_cuts(cuts: Sequence[Cut], frame: str, radius: float, targets: Targets | None = None,
-               label: str | None = None) -> tuple[list[tuple[Cut, str]], Counter]:
+               label: str | None = None, still_m: float = 0.05
+               ) -> tuple[list[tuple[Cut, str]], Counter]:
     """The forward reaches of ``cuts`` with their labels, and the counts of what was dropped by
-    reason (``REASONS``); give exactly one of ``targets`` and ``label``."""
+    reason (``REASONS`` and ``AT_REST``); give exactly one of ``targets`` and ``label``."""
     if (targets is None) == (label is None):
         raise ValueError("label_cuts needs exactly one of targets and label")
-    dropped: Counter = Counter(dict.fromkeys(REASONS, 0))
+    dropped: Counter = Counter(dict.fromkeys((*REASONS, AT_REST), 0))
     candidates = []
     for cut in cuts:
-        if cut.frame_id != frame:
+        if np.max(np.linalg.norm(cut.points - cut.points[0], axis=1)) < still_m:
+            dropped[AT_REST] += 1
+        elif cut.frame_id != frame:
             dropped["other_frame"] += 1
         elif (len(cut.points) < MIN_DURATION_S * cut.rate_hz
               or np.linalg.norm(cut.points[-1] - cut.points[0]) < radius):
@@ -180,5 +187,6 @@ def format_counts(name: str, kept: Sequence[tuple[Cut, str]], dropped: Counter) 
     per = Counter(label for _, label in kept)
     labels = ", ".join(f"{k} {v}" for k, v in sorted(per.items())) or "none"
     reasons = ", ".join(f"{dropped[r]} {r.replace('_', ' ')}" for r in REASONS)
-    return (f"{name}: {sum(per.values()) + sum(dropped.values())} movements, kept "
-            f"{sum(per.values())} ({labels}); dropped {reasons}")
+    moving = sum(per.values()) + sum(dropped[r] for r in REASONS)
+    return (f"{name}: {moving} movements, kept {sum(per.values())} ({labels}); dropped "
+            f"{reasons} (and {dropped[AT_REST]} stirrings at rest)")

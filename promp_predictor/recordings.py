@@ -64,7 +64,7 @@ def label_recording(bag: BagData, config: SegmenterConfig, how: Labelling,
         raise ValueError(f"{how.targets.source}: frame_id {how.targets.frame_id!r} differs from "
                          f"the frame of {bag.path} ({frame!r})")
     cuts = cut_poses(poses, config, advance)
-    return label_cuts(cuts, frame, how.radius, how.targets, how.label)
+    return label_cuts(cuts, frame, how.radius, how.targets, how.label, config.reset_distance)
 
 
 def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,

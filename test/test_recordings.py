@@ -120,10 +120,11 @@ def test_extract_by_targets(dataset: tuple[Path, str]) -> None:
     expected = Counter({label: TRAIN_PER_CLASS * len(TRAIN) for label in synth.TABLE_LABELS})
     assert Counter(m.label for m in movements) == expected
     assert Counter(m.person for m in movements) == dict.fromkeys(TRAIN, 4 * TRAIN_PER_CLASS)
-    lines = [line for line in stdout.splitlines() if line.endswith("other frame")]
+    lines = [line for line in stdout.splitlines() if "other frame" in line]
     assert len(lines) == len(TRAIN)  # one line of counts per bag
-    assert all(f"kept {4 * TRAIN_PER_CLASS} " in line and "0 no target" in line
-               for line in lines)
+    assert all(f"{8 * TRAIN_PER_CLASS} movements, kept {4 * TRAIN_PER_CLASS} " in line
+               and f"dropped {4 * TRAIN_PER_CLASS} return, 0 no target, 0 too short, 0 other "
+               "frame (and " in line for line in lines), lines
     for m in movements:  # starts at rest, ends at its own target
         assert np.linalg.norm(m.xyz[-1] - synth.TARGETS[m.label]) < 0.03
         assert 0.5 < m.t[-1] < 2.5
