@@ -374,3 +374,20 @@ def test_extract_takes_the_node_parameters(recordings: Path, tmp_path: Path,
     rc, _, err = run(["extract", bag, "--targets", targets, "--params", str(params), "-o",
                       str(tmp_path / "ds2")], capsys)
     assert rc == 1 and "unknown parameter(s) reset_tim" in err and not (tmp_path / "ds2").exists()
+
+
+def test_bench_e2e_over_a_recording(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    full = synth.continuous_stream(8, 1, drop_prob=0.0)
+    keep = full.t < 3.0
+    short = synth.Stream(t=full.t[keep], xyz=full.xyz[keep],
+                         segments=[s for s in full.segments if s[1] < 3.0])
+    bagfile.write_bag(tmp_path / "rec", short, pose_topic=TOPIC, truth=False)
+    rc, out, err = run(["bench", "--e2e", "--bag", str(tmp_path / "rec"), "--json",
+                        str(tmp_path / "e2e.json")], capsys)
+    assert rc == 0, err
+    result = json.loads((tmp_path / "e2e.json").read_text())
+    assert result["bag"] == str(tmp_path / "rec") and list(result["runs"]) == ["100"]
+    assert result["runs"]["100"]["poses"] == int(keep.sum())
+    assert "end to end over DDS, default, " in out
