@@ -74,7 +74,7 @@ def add_label(sub) -> None:
 
 def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
     """stream/replay: --topic, --plot, --plot-movements, --quiet (and stream's sweep)."""
-    from .online_plots import DEFAULT_MOVEMENTS
+    from .trace import DEFAULT_MOVEMENTS
 
     add_topic(s)
     s.add_argument("--plot", metavar="DIR",
@@ -96,25 +96,19 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
 
 
 def add_synth_bag(s: argparse.ArgumentParser) -> None:
-    from .bagfile import POSE_TOPIC
-    from .synth import PERSON_NAMES
-
-    s.add_argument("--topic", default=POSE_TOPIC, help=f"--bag: pose topic (default "
-                                                       f"{POSE_TOPIC})")
+    s.add_argument("--topic", help="--bag: pose topic (default /wrist/pose)")
     s.add_argument("--no-truth", action="store_true",
                    help="--bag: no ground-truth topic (a bag as ros2 bag record writes it)")
     s.add_argument("--targets-out", metavar="YAML", help="--bag: write the targets file too")
-    s.add_argument("--person", default="anna", choices=PERSON_NAMES,
-                   help="--bag: whose movement style (default anna)")
+    s.add_argument("--person", default="anna",
+                   help="--bag: whose movement style: anna, ben, carla or dmitri (default anna)")
     s.add_argument("--storage", default="sqlite3", choices=("sqlite3", "mcap"))
 
 
 # ----- commands -----
 def check_synth_sets(args) -> None:
     """The recording options mean nothing for the datasets: say so rather than ignore them."""
-    from .bagfile import POSE_TOPIC
-
-    given = [name for name, on in (("--topic", args.topic != POSE_TOPIC),
+    given = [name for name, on in (("--topic", args.topic is not None),
                                    ("--no-truth", args.no_truth),
                                    ("--targets-out", bool(args.targets_out)),
                                    ("--storage", args.storage != "sqlite3")) if on]
@@ -129,10 +123,11 @@ def synth_bag(args) -> None:
 
     if args.targets_out and Path(args.targets_out).exists() and not args.force:
         raise FileExistsError(f"{args.targets_out}: exists; pass --force to overwrite it")
+    topic = args.topic or bagfile.POSE_TOPIC
     stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force,
-                               pose_topic=args.topic, truth=not args.no_truth,
-                               person=args.person, storage=args.storage)
-    print(f"wrote {args.bag}: {len(stream.t)} poses on {args.topic}, {len(stream.segments)} "
+                               pose_topic=topic, truth=not args.no_truth, person=args.person,
+                               storage=args.storage)
+    print(f"wrote {args.bag}: {len(stream.t)} poses on {topic}, {len(stream.segments)} "
           f"movements{' (no ground truth)' if args.no_truth else ''}, {stream.dropped} "
           "dropped frames")
     if args.targets_out:

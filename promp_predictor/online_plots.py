@@ -16,12 +16,11 @@ from matplotlib.patches import Patch
 
 from .constants import NONE_LABEL as NONE
 from .dataset import atomic_write_bytes
-from .trace import OnlineTrace
+from .trace import DEFAULT_MOVEMENTS, OnlineTrace
 
 NS = 10**9
 NONE_COLOUR = "#c8c8c8"
 GAP_S = 0.1  # predictions further apart than this are not joined by a line
-DEFAULT_MOVEMENTS = 8
 
 
 def save_png(fig, path: str | Path, dpi: int = 100) -> Path:

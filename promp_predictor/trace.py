@@ -10,6 +10,8 @@ import numpy as np
 
 from .report import online_report
 
+DEFAULT_MOVEMENTS = 8  # movements shown in a timeline
+
 
 @dataclass
 class OnlineTrace:
