@@ -21,6 +21,8 @@ from .trace import DEFAULT_MOVEMENTS, OnlineTrace
 NS = 10**9
 NONE_COLOUR = "#c8c8c8"
 GAP_S = 0.1  # predictions further apart than this are not joined by a line
+UNLABELLED_S_PER_MOVEMENT = 5  # timeline window per movement of a bag without ground truth
+NO_TRUTH = "no ground truth: score a labelled copy (promp-predictor label)"
 
 
 def save_png(fig, path: str | Path, dpi: int = 100) -> Path:
@@ -61,7 +63,7 @@ def plot_confusion(report: dict, path: str | Path, title: str = "") -> Path:
     ax.set_ylabel("actual movement (predictions)")
     first, last = report["first_correct"]["all"], report["last_correct"]["all"]
     summary = (f"{report['movements']} movements; first correct {_pct(first)}, last correct "
-               f"{_pct(last)}")
+               f"{_pct(last)}" if report["movements"] else NO_TRUTH)
     ax.set_title(f"{title}\n{summary}" if title else f"Online confusion matrix\n{summary}",
                  fontsize=10)
     fig.colorbar(image, ax=ax, label="share of the row's predictions", fraction=0.05)
@@ -89,8 +91,10 @@ def _window(trace: OnlineTrace, movements: int) -> tuple[int, int, list[tuple[in
     segments = sorted(trace.segments)[:max(1, movements)]
     if segments:
         return segments[0][0] - NS // 2, segments[-1][1] + NS // 2, segments
-    if len(trace.stamps_ns):
-        return int(trace.stamps_ns[0]), int(trace.stamps_ns[-1]), []
+    if len(trace.stamps_ns):  # no ground truth: about as long as ``movements`` would take
+        lo = int(trace.stamps_ns[0])
+        span = UNLABELLED_S_PER_MOVEMENT * max(1, movements) * NS
+        return lo, min(int(trace.stamps_ns[-1]), lo + span), []
     return 0, NS, []
 
 
@@ -136,7 +140,8 @@ def plot_timeline(trace: OnlineTrace, path: str | Path, movements: int = DEFAULT
     strip.set_xlabel("time (s)")
     strip.legend(handles=[Patch(color=NONE_COLOUR, label="None")], loc="upper left",
                  bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
-    shown = f"{len(segments)} of {len(trace.segments)} labelled movements"
+    shown = (f"{len(segments)} of {len(trace.segments)} labelled movements" if segments
+             else f"the first {(hi - lo) / NS:.0f} s, {NO_TRUTH}")
     ax.set_title(f"{title}: {shown}" if title else shown, fontsize=10)
     return save_png(fig, path)
 

@@ -302,6 +302,11 @@ def test_stream_of_a_user_topic_with_pictures(recordings: Path, tmp_path: Path,
     for name in ("confusion.png", "timeline.png"):
         data = (tmp_path / name).read_bytes()
         assert data.startswith(PNG_MAGIC) and 10_000 < len(data) < 400_000
+    rc, out, err = run(["stream", str(recordings / f"{TEST_PERSON}.bag"), "--plot",
+                        str(tmp_path / "unlabelled"), "--quiet"], capsys)  # no ground truth
+    assert rc == 0 and "0 labelled movements" in out, err
+    for name in ("confusion.png", "timeline.png"):
+        assert (tmp_path / "unlabelled" / name).read_bytes().startswith(PNG_MAGIC)
 
 
 def test_replay_of_a_user_topic_with_pictures(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
