@@ -80,6 +80,7 @@ def _cuts_of_frame(poses: Iterable[tuple[int, np.ndarray]], frame: str,
     history: deque[tuple[int, np.ndarray]] = deque(maxlen=_HISTORY)
     cuts: list[Cut] = []
     current: tuple[int, int, np.ndarray] | None = None  # movement id, onset, points
+    reset_ns = round(config.reset_time * NS)  # how far back a restart can move an onset
 
     def finish() -> None:
         if current is not None:
@@ -96,7 +97,7 @@ def _cuts_of_frame(poses: Iterable[tuple[int, np.ndarray]], frame: str,
             points = segmenter.points()
             onset = next((s for s, p in reversed(history) if np.array_equal(p, points[0])),
                          segmenter.last_stamp_ns)
-            if current is not None and onset <= current[1]:
+            if current is not None and current[1] - reset_ns <= onset <= current[1]:
                 current = None  # the same movement, restarted at an earlier onset
             finish()
             current = (segmenter.movement_id, onset, points)

@@ -23,7 +23,7 @@ from promp_predictor.labelling import cut_poses, label_cuts
 from promp_predictor.pipeline import stream_bag
 from promp_predictor.segmenter import SegmenterConfig
 from promp_predictor.sweep import parse_sweep, sweep
-from promp_predictor.targets import load_targets
+from promp_predictor.targets import Targets, load_targets
 from promp_predictor.trace import OnlineTrace
 
 TOPIC = "/vrpn_mocap/wrist/pose"
@@ -346,7 +346,6 @@ def test_replay_trace_holds_the_published_probabilities(tmp_path: Path,
 def test_movements_in_another_frame_are_dropped() -> None:
     from promp_predictor.bagfile import BagData, PoseRecord
     from promp_predictor.recordings import Labelling, label_recording
-    from promp_predictor.targets import Targets
 
     world = synth.continuous_stream(6, 3, person="anna")
     other = synth.continuous_stream(7, 1, person="anna")
@@ -396,3 +395,15 @@ def test_bench_e2e_over_a_recording(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     assert result["bag"] == str(tmp_path / "rec") and list(result["runs"]) == ["100"]
     assert result["runs"]["100"]["poses"] == int(keep.sum())
     assert "end to end over DDS, default, " in out
+
+
+def test_a_recording_played_twice_gives_its_movements_twice() -> None:
+    """Stamps that go back in time (a bag of a replay played twice) start over, as in the node."""
+    stream = synth.continuous_stream(9, 2, person="ben")
+    once = [(STAMP0_NS + round(t * NS), "world", x) for t, x in zip(stream.t, stream.xyz)]
+    targets = Targets("world", tuple(synth.TARGETS), np.array(list(synth.TARGETS.values())))
+    single, _ = label_cuts(cut_poses(once, SegmenterConfig()), "world", 0.08, targets=targets)
+    twice, _ = label_cuts(cut_poses(once + once, SegmenterConfig()), "world", 0.08,
+                          targets=targets)
+    assert len(single) == 8
+    assert Counter(lab for _, lab in twice) == Counter(2 * [lab for _, lab in single])
