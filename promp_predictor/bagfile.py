@@ -25,7 +25,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .dataset import write_movement
-from .synth import Stream, continuous_stream
+from .synth import Recording, continuous_stream
 
 POSE_TOPIC = "/wrist/pose"
 TRUTH_TOPIC = "/wrist/ground_truth"
@@ -43,13 +43,14 @@ def typestore() -> Typestore:
 
 @dataclass
 class PoseRecord:
-    """One pose message: header stamp (ns), frame, position (m) and the CDR bytes as stored."""
+    """One pose message: header stamp (ns), frame, position (m), the CDR bytes as stored and
+    the bag time (ns) it was recorded at."""
 
     stamp_ns: int
     frame_id: str
     xyz: np.ndarray  # (3,)
     raw: bytes
-    log_ns: int = 0  # bag (receive) time; 0 when unknown
+    bag_ns: int = 0  # bag (receive) time; 0 when unknown
 
 
 @dataclass
@@ -148,7 +149,7 @@ def _events(segments: Iterable[tuple[int, int, str]]) -> list[tuple[int, str]]:
     return sorted([(a, label) for a, _, label in segments] + [(b, "") for _, b, _ in segments])
 
 
-def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
+def write_bag(path: str | Path, stream: Recording, frame_id: str = "world",
               stamp0_ns: int = STAMP0_NS, force: bool = False,
               storage: str = "sqlite3", pose_topic: str = POSE_TOPIC,
               truth: bool = True) -> None:
@@ -176,7 +177,7 @@ def write_labelled_bag(path: str | Path, bag: BagData, segments: Sequence[tuple[
     path = Path(path)
     if path.resolve() == Path(bag.path).resolve():
         raise ValueError(f"{path}: the output bag cannot be the input bag")
-    poses = sorted(((p.log_ns or p.stamp_ns, p.raw) for p in bag.poses), key=lambda r: r[0])
+    poses = sorted(((p.bag_ns or p.stamp_ns, p.raw) for p in bag.poses), key=lambda r: r[0])
     _write_atomic(path, force, storage or bag.storage, bag.pose_topic, poses, _events(segments))
 
 
@@ -253,7 +254,7 @@ def read_bag(path: str | Path, pose_topic: str | None = None,
         raise ValueError(f"{path}: cannot read bag: {exc}") from exc
     # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
     # stamps that go back in time, and the segmenter must see them as they came (a time reset).
-    poses.sort(key=lambda r: r.log_ns)  # stable: equal bag times keep their order
+    poses.sort(key=lambda r: r.bag_ns)  # stable: equal bag times keep their order
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=topic,
                    storage=bag_storage(path), has_truth=bool(truth_conns))
@@ -350,7 +351,7 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
 
 def synth_bag(path: str | Path, seed: int, movements_per_class: int,
               force: bool = False, pose_topic: str = POSE_TOPIC, truth: bool = True,
-              person: str = "anna", storage: str = "sqlite3") -> Stream:
+              person: str = "anna", storage: str = "sqlite3") -> Recording:
     """Write a synthetic continuous wrist bag of ``person``; return the stream it holds.
 
     ``truth`` False and a ``pose_topic`` such as ``/vrpn_mocap/wrist/pose`` give a bag as a user

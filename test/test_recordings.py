@@ -385,7 +385,7 @@ def test_bench_e2e_over_a_recording(tmp_path: Path, monkeypatch: pytest.MonkeyPa
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     full = synth.continuous_stream(8, 1, drop_prob=0.0)
     keep = full.t < 3.0
-    short = synth.Stream(t=full.t[keep], xyz=full.xyz[keep],
+    short = synth.Recording(t=full.t[keep], xyz=full.xyz[keep],
                          segments=[s for s in full.segments if s[1] < 3.0])
     bagfile.write_bag(tmp_path / "rec", short, pose_topic=TOPIC, truth=False)
     rc, out, err = run(["bench", "--e2e", "--bag", str(tmp_path / "rec"), "--json",
