@@ -18,6 +18,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
   <!-- numba, fastdtw and rosbags have no rosdep key that resolves on Ubuntu 24.04 (Jazzy):
        rosdistro's python3-numba lists bionic and focal only, and there is no key for fastdtw or
        rosbags. README.md ("The ROS 2 node") gives the pip line that installs them;

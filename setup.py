@@ -46,6 +46,8 @@ INSTALL_REQUIRES = [
     "rosbags>=0.10,<0.12",
     "matplotlib>=3.8,<4",
     "PyYAML>=6,<7",
+    "ruamel.yaml>=0.17,<0.20",
+    "tqdm>=4.60,<5",
 ]
 ROS_FROM_PYPI = [
     "ros-jazzy-rclpy>=7.1,<8",

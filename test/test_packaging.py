@@ -30,6 +30,8 @@ ROSDEP_KEYS = {
     "scipy": "python3-scipy",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
+    "tqdm": "python3-tqdm",
+    "ruamel": "python3-ruamel.yaml",
     "rclpy": "rclpy",
     "rcl_interfaces": "rcl_interfaces",
     "ament_index_python": "ament_index_python",
@@ -44,7 +46,7 @@ ROSDEP_KEYS = {
 PIP_ONLY = {"numba": "numba", "fastdtw": "fastdtw", "rosbags": "rosbags"}
 # Import name -> PyPI distribution of everything the pure core needs (setup.py install_requires).
 DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "yaml": "PyYAML",
-                 "matplotlib": "matplotlib", **PIP_ONLY}
+                 "matplotlib": "matplotlib", "tqdm": "tqdm", "ruamel": "ruamel.yaml", **PIP_ONLY}
 ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-")}
 # Optional, benchmark-only imports (inside a function, with a one-line error when missing),
 # pinned in their own requirements file instead.
