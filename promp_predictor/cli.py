@@ -1,5 +1,5 @@
-"""The ``promp-predictor`` command: synth, train, evaluate, plot, extract, stream, replay, bench,
-build-demo-model and demo."""
+"""The ``promp-predictor`` command: synth, train, evaluate, plot, extract, label, stream, replay,
+bench, build-demo-model and demo."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import cli_recordings as rec
 from .calibration import train_model
 from .dataset import DatasetError, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel
@@ -26,7 +27,7 @@ def _replay_error() -> type[Exception]:
 
 
 def progress(message: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+    rec.bars.message(f"[{time.strftime('%H:%M:%S')}] {message}")
 
 
 def parse_fractions(text: str) -> list[float]:
@@ -56,15 +57,14 @@ def parse_methods(text: str) -> list[str]:
 
 # ----- subcommands -----
 def cmd_synth(args) -> None:
-    from . import bagfile, synth
+    from . import synth
 
     if args.bag:
-        stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force)
-        print(f"wrote {args.bag}: {len(stream.t)} poses, {len(stream.segments)} movements, "
-              f"{stream.dropped} dropped frames")
+        rec.synth_bag(args)
         return
     if not args.out:
         raise CommandError("synth: give OUT (a folder for the datasets) or --bag BAG")
+    rec.check_synth_sets(args)
     progress(f"generating synthetic sets (seed {args.seed}) into {args.out}")
     folders = synth.write_sets(args.out, args.seed, force=args.force)
     for name, folder in folders.items():
@@ -94,18 +94,24 @@ def cmd_evaluate(args) -> None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
     movements = load_dataset(args.dataset)
+    say = (lambda _m: None) if args.quiet else progress
+    total = len(movements) * len(args.methods)
     if args.lopo:
-        progress(f"leave-one-person-out over {len(movements)} movements")
-        results = evaluate.leave_one_person_out(movements, args.methods, args.fractions, params,
-                                                jobs=args.jobs, progress=progress)
+        say(f"leave-one-person-out over {len(movements)} movements")
+        with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
+            results = evaluate.leave_one_person_out(movements, args.methods, args.fractions,
+                                                    params, jobs=args.jobs, progress=say,
+                                                    advance=advance)
         title = f"{args.dataset}: leave-one-person-out"
     else:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
         train = load_dataset(args.train) if args.train else None
-        results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
-                                    jobs=args.jobs, progress=progress, train=train)
+        with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
+            results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
+                                        jobs=args.jobs, progress=say, train=train,
+                                        advance=advance)
         title = f"{args.dataset} with model {args.model}"
     calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
@@ -114,13 +120,13 @@ def cmd_evaluate(args) -> None:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
                                       "calibration": calibration, "results": results})
-        progress(f"wrote {args.json}")
+        say(f"wrote {args.json}")
     if args.plot:
         from .plots import plot_accuracy, plot_reliability, reliability_path
 
         plot_accuracy(results, args.plot, title)
         plot_reliability(results, reliability_path(args.plot), title)
-        progress(f"wrote {args.plot} and {reliability_path(args.plot)}")
+        say(f"wrote {args.plot} and {reliability_path(args.plot)}")
 
 
 def cmd_plot(args) -> None:
@@ -131,13 +137,6 @@ def cmd_plot(args) -> None:
     for path in (plot_promps(model, out / "promps.png"),
                  plot_dtw_rescaling(model, out / "dtw_rescaling.png")):
         print(f"wrote {path}")
-
-
-def cmd_extract(args) -> None:
-    from .bagfile import extract
-
-    paths = extract(args.bag, args.output, force=args.force, person=args.person)
-    print(f"wrote {len(paths)} movements to {args.output}")
 
 
 def _online_output(report: dict, args) -> None:
@@ -163,27 +162,46 @@ def _params(args) -> dict:
 
 def cmd_stream(args) -> None:
     from .pipeline import stream_bag
+    from .trace import OnlineTrace
 
-    _online_output(stream_bag(args.bag, args.model, _params(args)), args)
+    params = _params(args)
+    if args.sweep:
+        rec.cmd_sweep(args, params)
+        return
+    trace = OnlineTrace() if args.plot else None
+    report = rec.run_online(args, lambda tr, adv: stream_bag(args.bag, args.model, params,
+                                                             args.topic, tr, adv), trace)
+    _online_output(report, args)
+    if args.plot:
+        rec.online_pictures(args, report, trace)
 
 
 def cmd_replay(args) -> None:
     from .replay import format_replay_summary, replay_bag
+    from .trace import OnlineTrace
 
-    report = replay_bag(args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
-                        method=args.method)
+    trace = OnlineTrace() if args.plot else None
+    report = rec.run_online(args, lambda tr, adv: replay_bag(
+        args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
+        method=args.method, pose_topic=args.topic, trace=tr, advance=adv), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
+    if args.plot:
+        rec.online_pictures(args, report, trace)
 
 
 def cmd_bench(args) -> None:
     from . import bench
 
     if args.e2e:
-        from .bench_e2e import format_e2e, run_e2e
+        from .bench_e2e import format_e2e, run_e2e, run_e2e_bag
 
-        duration = 15.0 if args.quick else 60.0
-        results = run_e2e(duration, method=args.method or "default", progress=progress)
+        if args.bag:
+            results = run_e2e_bag(args.bag, args.model, pose_topic=args.topic,
+                                  method=args.method or "default", progress=progress)
+        else:
+            duration = 15.0 if args.quick else 60.0
+            results = run_e2e(duration, method=args.method or "default", progress=progress)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -222,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--bag", help="write a rosbag2 of continuous wrist motion instead")
     s.add_argument("--movements-per-class", type=int, default=5, help="for --bag (default 5)")
+    rec.add_synth_bag(s)
     s.add_argument("--force", action="store_true", help="overwrite existing output")
     s.set_defaults(func=cmd_synth)
 
@@ -250,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
                                   "the reliability diagram (NAME_reliability.png)")
     s.add_argument("--train", help="the training dataset, for the reference methods "
                                    "(aeon_knn_dtw) when not --lopo")
+    rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("plot", help="draw the learned ProMPs and a DTW rescaling example")
@@ -257,12 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=".", help="folder for the PNG files")
     s.set_defaults(func=cmd_plot)
 
-    s = sub.add_parser("extract", help="cut a bag's labelled movements into a dataset")
-    s.add_argument("bag")
-    s.add_argument("--output", "-o", required=True)
-    s.add_argument("--person", help="person name for the files (default: the bag's name)")
-    s.add_argument("--force", action="store_true")
-    s.set_defaults(func=cmd_extract)
+    rec.add_extract(sub)
+    rec.add_label(sub)
 
     for name, func, help_text in (
         ("stream", cmd_stream, "online pipeline on a bag without DDS, deterministic"),
@@ -276,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--json", help="write the online report as JSON")
         if name == "replay":
             s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
+        rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)
 
     s = sub.add_parser("bench", help="per-update classification latency benchmark")
@@ -283,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--e2e", action="store_true",
                    help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz")
     s.add_argument("--method", help="method for --e2e (default: default)")
+    s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
+    s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
+    rec.add_topic(s)
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 

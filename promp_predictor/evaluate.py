@@ -54,20 +54,29 @@ def predict_fractions(
     params: dict | None = None,
     jobs: int = 1,
     classes: Sequence[str] | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> list[list[Answer]]:
     """(label, probabilities) [movement][fraction] of method ``name``, over ``jobs`` processes.
-    Probabilities are in the order of ``classes`` (the model's by default)."""
+    Probabilities are in the order of ``classes`` (the model's by default); ``advance(k)`` is
+    told of each k movements done."""
     params = params or {}
     classes = list(model.classes if classes is None else classes)
-    if jobs <= 1 or len(trajs) < 2 * jobs:
-        return _worker((model, name, params, list(trajs), fractions, classes))
-    chunks = [list(trajs[i::jobs]) for i in range(jobs)]
-    with ProcessPoolExecutor(jobs) as pool:
-        parts = list(pool.map(_worker, [(model, name, params, c, fractions, classes)
-                                        for c in chunks]))
+    n_chunks = 1 if jobs <= 1 or len(trajs) < 2 * jobs else min(4 * jobs, len(trajs) // 2)
+    args = [(model, name, params, list(trajs[i::n_chunks]), fractions, classes)
+            for i in range(n_chunks)]
     out: list = [None] * len(trajs)
+    if n_chunks == 1:
+        return _gather(out, map(_worker, args), n_chunks, advance)
+    with ProcessPoolExecutor(jobs) as pool:
+        return _gather(out, pool.map(_worker, args), n_chunks, advance)
+
+
+def _gather(out: list, parts, n_chunks: int, advance: Callable[[int], None] | None) -> list:
+    """``out`` with the i-th of ``parts`` (as they come) in ``out[i::n_chunks]``."""
     for i, part in enumerate(parts):
-        out[i::jobs] = part
+        out[i::n_chunks] = part
+        if advance is not None:
+            advance(len(part))
     return out
 
 
@@ -143,9 +152,11 @@ def evaluate(
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
     train: Sequence[Movement] | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict[str, dict]:
     """Results per method and fraction for a model and a test set. The reference methods
-    (``reference.py``) learn from ``train``, the movements the model was learned from."""
+    (``reference.py``) learn from ``train``, the movements the model was learned from.
+    ``advance(k)``: k more (movement, method) pairs done."""
     trajs = [resample(m.t, m.xyz, model.rate_hz) for m in test]
     truth = [m.label for m in test]
     classes = sorted(set(model.classes) | set(truth))
@@ -159,9 +170,11 @@ def evaluate(
                                  "leave-one-person-out (--lopo) or give them (--train)")
             answers = knn_dtw_answers([resample(m.t, m.xyz, model.rate_hz) for m in train],
                                       [m.label for m in train], trajs, fractions, classes)
+            if advance is not None:
+                advance(len(trajs))
         else:
             answers = predict_fractions(model, name, trajs, fractions,
-                                        (params or {}).get(name), jobs, classes)
+                                        (params or {}).get(name), jobs, classes, advance)
         results[name] = score(truth, answers, fractions, classes)
     return results
 
@@ -173,6 +186,7 @@ def leave_one_person_out(
     params: dict[str, dict] | None = None,
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict[str, dict]:
     """Train on all persons but one, test on that one, for each person; counts are summed."""
     persons = sorted({m.person for m in movements})
@@ -186,7 +200,8 @@ def leave_one_person_out(
             progress(f"fold {person}: train {len(train)}, test {len(test)}")
         # Everything learned, the calibration included, sees the training persons only.
         model = train_model(train, params=(params or {}).get("default"))
-        fold = evaluate(model, test, methods, fractions, params, jobs, train=train)
+        fold = evaluate(model, test, methods, fractions, params, jobs, train=train,
+                        advance=advance)
         for name, per_fraction in fold.items():
             acc = total.setdefault(name, {})
             for f, res in per_fraction.items():

@@ -19,7 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import promp_predictor
@@ -27,7 +27,7 @@ import promp_predictor
 from .bagfile import BagData, labelled_segments, read_bag
 from .constants import NODE_NAME
 from .param_file import load_params
-from .replay_scoring import ReplayCapture, format_replay_summary, score
+from .replay_scoring import ReplayCapture, format_replay_summary, score, traced
 from .ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
 
 __all__ = ["ReplayError", "format_replay_summary", "node_command", "replay_bag"]
@@ -78,7 +78,8 @@ def process_usage(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
-def _check_args(bag_path, model_path, params_path, rate: float, domain: int) -> BagData:
+def _check_args(bag_path, model_path, params_path, rate: float, domain: int,
+                pose_topic: str | None = None) -> BagData:
     """The bag to replay, once every argument is known to be usable."""
     if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be a positive number, got {rate!r}")
@@ -88,7 +89,7 @@ def _check_args(bag_path, model_path, params_path, rate: float, domain: int) -> 
         load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early, clearly
     if not 0 <= domain <= 232:
         raise ValueError(f"domain_id must be in [0, 232], got {domain}")
-    bag = read_bag(bag_path)
+    bag = read_bag(bag_path, pose_topic)
     if not bag.poses:
         raise ValueError(f"{bag_path}: no poses to replay")
     return bag
@@ -125,16 +126,25 @@ def _collection_paused() -> Iterator[None]:
 
 
 def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: float,
-           startup_timeout: float, settle_s: float) -> tuple[ReplayCapture, dict]:
+           startup_timeout: float, settle_s: float, probabilities: bool = False,
+           advance: Callable[[int], None] | None = None) -> tuple[ReplayCapture, dict]:
     """Wait for the node, publish the bag, collect the answers; the capture and the node's
-    CPU and memory use while the poses went out."""
+    CPU and memory use while the poses went out. ``advance(k)``: k more poses published."""
     from .replay_client import ReplayClient  # rclpy: only for a replay
+
+    done = [0]
+
+    def published() -> None:
+        if advance is not None and len(client.capture.published) > done[0]:
+            advance(len(client.capture.published) - done[0])
+            done[0] = len(client.capture.published)
 
     def node_alive() -> None:
         if proc.poll() is not None:
             raise ReplayError(f"the node exited with code {proc.returncode}\n{_tail(err_file)}")
+        published()
 
-    client = ReplayClient(domain)
+    client = ReplayClient(domain, probabilities)
     try:
         deadline = time.monotonic() + startup_timeout
         client.spin_while(lambda: not client.connected(), node_alive, until=deadline)
@@ -144,6 +154,7 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
         with _collection_paused():
             usage_start, wall_start = process_usage(proc.pid), time.monotonic()
             client.publish([(p.bag_ns, p.stamp_ns, p.raw) for p in bag.poses], rate, node_alive)
+            published()
             usage_end, wall_end = process_usage(proc.pid), time.monotonic()
         last_pose = time.monotonic()
         client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers
@@ -168,6 +179,9 @@ def replay_bag(
     node_cmd: Sequence[str] | str | None = None,
     startup_timeout: float = 60.0,
     settle_s: float = 1.0,
+    pose_topic: str | None = None,
+    trace=None,
+    advance: Callable[[int], None] | None = None,
 ) -> dict:
     """Replay ``bag_path`` through the node and score it (see the module docstring).
 
@@ -175,10 +189,11 @@ def replay_bag(
     ``ros__parameters`` YAML passed with ``--params-file``; ``method`` overrides its method.
     The result is ``report.online_report`` plus ``bag``, ``method``, ``threshold``, ``counts``
     (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
-    answered, pairing, node exit code and command).
-    """
+    answered, pairing, node exit code and command). ``pose_topic`` None: the bag's only one;
+    ``trace`` (an ``OnlineTrace``) records every prediction with the probabilities the node
+    published; ``advance(k)``: k more poses published."""
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    bag = _check_args(bag_path, model_path, params_path, rate, domain)
+    bag = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic)
     segments = labelled_segments(bag)
     cmd = node_command(node_cmd, params_path, model_path, method)
     env = ros_env(domain)
@@ -189,7 +204,8 @@ def replay_bag(
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
                                 stderr=err_file)
         try:
-            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s)
+            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s,
+                                    trace is not None, advance)
         except ReplayError as exc:
             raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
         except RuntimeError as exc:  # the publisher thread failed
@@ -199,6 +215,9 @@ def replay_bag(
         stderr_tail = _tail(err_file)
     report, figures = score(capture, [p.stamp_ns for p in bag.poses], segments)
     counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
+    if trace is not None:
+        trace.record(capture.classes[-1], segments, traced(capture),
+                     float(counts.get("threshold", math.nan)))
     return {
         **report,
         "bag": str(bag_path),

@@ -16,7 +16,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 
 from .constants import (
     CLASSES_TOPIC,
@@ -26,6 +26,7 @@ from .constants import (
     NODE_NAME,
     NS,
     POSE_TOPIC,
+    PROBABILITIES_TOPIC,
     node_topic,
 )
 from .replay_scoring import ReplayCapture
@@ -62,9 +63,10 @@ class OwnContext:
 
 
 class ReplayClient(OwnContext):
-    """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back."""
+    """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back
+    (``~/probabilities`` too if asked: a subscription more for the client to serve)."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
         self.capture = ReplayCapture()
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -80,6 +82,10 @@ class ReplayClient(OwnContext):
         n.create_subscription(String, node_topic(CLASSES_TOPIC),
                               lambda m: c.classes.append(json.loads(m.data)), latched)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, reliable)
+        if probabilities:
+            n.create_subscription(
+                Float64MultiArray, node_topic(PROBABILITIES_TOPIC),
+                lambda m: c.probabilities.append((tuple(m.data), time.monotonic())), reliable)
         self._pose_pub = n.create_publisher(PoseStamped, node_topic(POSE_TOPIC),
                                             QoSProfile(depth=100,
                                                        reliability=ReliabilityPolicy.RELIABLE))

@@ -26,6 +26,8 @@ class ReplayCapture:
     labels: list[tuple[str, float]] = field(default_factory=list)  # (text, received)
     diagnostics: list[tuple[float, dict]] = field(default_factory=list)  # (received, values)
     published: dict[int, float] = field(default_factory=dict)  # stamp ns -> first published
+    probabilities: list[tuple[tuple[float, ...], float]] = field(default_factory=list)
+    """(values, received) of each ~/probabilities, when the replay asked for them"""
 
 
 def pair(goals: Sequence[tuple[int, float]], labels: Sequence[tuple[str, float]]
@@ -67,6 +69,14 @@ def score(capture: ReplayCapture, stamps: Sequence[int],
         "movements_without_predictions": len(silent),
     }
     return report, figures
+
+
+def traced(capture: ReplayCapture) -> list[tuple[int, tuple[float, ...] | None, str | None]]:
+    """(stamp ns, probabilities or None, label or None) of each label that came back, for a
+    ``trace.OnlineTrace``: the probabilities are paired with the goals as the labels are."""
+    proba_of = {s: p for s, p, _ in pair(capture.goals, capture.probabilities)[0]}
+    return [(s, proba_of.get(s), None if lab == NONE_LABEL else lab)
+            for s, lab, _ in pair(capture.goals, capture.labels)[0]]
 
 
 def format_replay_summary(report: dict) -> str:
