@@ -183,6 +183,19 @@ def cmd_bench(args) -> None:
         progress(f"wrote {args.json}")
 
 
+def cmd_soak(args) -> None:
+    from .soak import format_soak, run_soak
+
+    results = run_soak(args.minutes, model_path=args.model, progress=progress)
+    print(format_soak(results))
+    if args.json:
+        atomic_write_json(args.json, results)
+        progress(f"wrote {args.json}")
+    failed = [k for k, ok in results["checks"].items() if not ok]
+    if failed:
+        raise CommandError(f"soak checks failed: {', '.join(failed)}")
+
+
 def cmd_build_demo_model(args) -> None:
     from .demo import build_demo_model, demo_model_path
 
@@ -272,6 +285,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 
+    s = sub.add_parser("soak", help="the node over DDS for N minutes with model reloads and "
+                       "threshold changes; checks that nothing degrades")
+    s.add_argument("--minutes", type=float, default=2.0, help="duration (default 2)")
+    s.add_argument("--model", help="model file to reload (default: the shipped demo model)")
+    s.add_argument("--json", help="write the figures as JSON")
+    s.set_defaults(func=cmd_soak)
+
     s = sub.add_parser("build-demo-model", help="rebuild the demo model shipped with the node")
     s.add_argument("--output", help="where to write it (default: the package's data folder)")
     s.add_argument("--force", action="store_true")
@@ -291,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
-            ValueError, _replay_error()) as exc:
+            ValueError, RuntimeError, _replay_error()) as exc:
         print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -71,8 +71,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_msgs.msg import Header as HeaderMsg
 
 from . import online
+from .fault_log import FaultLog
 from .methods import METHODS, Method, Prediction, make_method
 from .model import ModelError, MovementModel
+from .model_loader import BackgroundBuilder
 
 NODE_NAME = "promp_predictor"
 NS = 10**9
@@ -277,7 +279,7 @@ class PredictorNode(Node):
         self._segmenter = online.Segmenter(config)
         self._id_base = 0  # movement ids stay unique across segmenter rebuilds
         self._counts_base: dict[str, int] = {}
-        self._predictor = online.Predictor()
+        self._predictor = online.Predictor(max_methods=1)  # only the active model's stream
         self._outputs = Outputs()
         self._slot = online.LatestSlot(depth=PENDING_SNAPSHOTS)
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
@@ -307,10 +309,18 @@ class PredictorNode(Node):
         self._log_model("using")
         self._publish_classes()
 
-        self._prepared: Active | None = None
+        self._prepared: tuple[str, str, MovementModel] | None = None
+        self._ready: tuple[str, Active | None, Exception | None] | None = None
+        self._model_swaps = 0
+        self._model_errors = 0
+        self._swap_guard = self.create_guard_condition(self._swap_in)
+        self._builder = BackgroundBuilder(
+            lambda job: Active(job[0], job[1], job[2], warm_up(make_method(job[1], job[2]))),
+            self._built)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, "~/pose", self._on_pose, POSE_QOS)
+        self._fault_log = FaultLog(self._sub.topic_name)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="promp_predictor_worker",
                                         daemon=True)
@@ -379,7 +389,8 @@ class PredictorNode(Node):
     def _work(self) -> None:
         while not self._stop.is_set():
             snap = self._slot.take(timeout=0.5)
-            if snap is None:
+            if snap is None:  # idle: let a swapped-out model go
+                self._predictor.retain(self._active.method)
                 continue
             try:
                 prediction = self._predictor.predict(snap)
@@ -436,24 +447,23 @@ class PredictorNode(Node):
             self.get_logger().warning(f"parameter change refused: {reason}")
             return SetParametersResult(successful=False, reason=reason)
         names = {p.name for p in params}
-        # setting model_path, even to the same value, (re)loads the file (e.g. after retraining)
+        # setting model_path, even to the same value, (re)loads the file (e.g. after retraining);
+        # the file is read and checked here, the method is built off this thread (_swap_in)
         if "model_path" in names or values["method"] != self._values["method"]:
             try:
-                if "model_path" not in names:
-                    model = self._active.model  # only the method changes
-                    active = Active(self._active.path, values["method"], model,
-                                    warm_up(make_method(values["method"], model)))
+                if "model_path" not in names:  # only the method changes
+                    path, model = self._active.path, self._active.model
                 else:
-                    active = load_active(values["model_path"], values["method"])
+                    path, model = online.load_model(values["model_path"])
             except (ModelError, ValueError, OSError) as exc:
                 reason = f"model not changed: {exc}"
                 self.get_logger().error(f"parameter change refused: {reason}")
                 return SetParametersResult(successful=False, reason=reason)
-            self._prepared = active
+            self._prepared = (path, values["method"], model)
         else:
-            active = self._active
+            model = self._active.model
         try:
-            online.segmenter_config(values, active.model.rate_hz)
+            online.segmenter_config(values, model.rate_hz)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=f"segmenter: {exc}")
         return SetParametersResult(successful=True)
@@ -467,16 +477,38 @@ class PredictorNode(Node):
         self._values = values = self._proposed(params)
         self._threshold = float(values["threshold"])
         if self._prepared is not None:
-            rate_changed = self._prepared.model.rate_hz != self._active.model.rate_hz
-            self._active, self._prepared = self._prepared, None  # next snapshot uses it
-            self._log_model("switched to")
-            self._publish_classes()
-        else:
-            rate_changed = False
-        if rate_changed or any(values[n] != old[n] for n in SEGMENTER_PARAMS):
+            self._builder.request(self._prepared)  # swapped in by _swap_in once built
+            self._prepared = None
+        if any(values[n] != old[n] for n in SEGMENTER_PARAMS):
             self._rebuild_segmenter()
         if values["threshold"] != old["threshold"]:
             self.get_logger().info(f"threshold {self._threshold}")
+
+    def _built(self, job: tuple, active: Active | None, error: Exception | None) -> None:
+        """Builder thread: hand the built model to the executor thread (``_swap_in``)."""
+        with self._lock:
+            self._ready = (job[0], active, error)
+        self._swap_guard.trigger()
+
+    def _swap_in(self) -> None:
+        """Executor thread: the newly built model replaces the active one for the next pose."""
+        with self._lock:
+            ready, self._ready = self._ready, None
+        if ready is None:
+            return
+        path, active, error = ready
+        if active is None:
+            self._model_errors += 1
+            self.get_logger().error(f"model {path} not swapped in, still using "
+                                    f"{self._active.path}: {error}")
+            return
+        rate_changed = active.model.rate_hz != self._active.model.rate_hz
+        self._active = active  # the next snapshot uses it; the old one is freed
+        self._model_swaps += 1
+        self._log_model("switched to")
+        self._publish_classes()
+        if rate_changed:
+            self._rebuild_segmenter()
 
     def _rebuild_segmenter(self) -> None:
         old = self._segmenter
@@ -496,12 +528,14 @@ class PredictorNode(Node):
             totals = {"predictions": self._predictions,
                       "prediction_errors": self._prediction_errors,
                       "publish_errors": self._publish_errors}
+        totals["model_errors"] = self._model_errors
         n_in, self._window_received = self._window_received, 0
         now = time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
         counts = self.counts()
-        status = DiagnosticStatus(name=f"{NODE_NAME}: prediction", hardware_id=NODE_NAME)
-        errors = sum(totals[k] for k in ("prediction_errors", "publish_errors"))
+        me = self.get_fully_qualified_name().lstrip("/")  # one status per node: /left, /right
+        status = DiagnosticStatus(name=f"{me}: prediction", hardware_id=me)
+        errors = sum(totals[k] for k in ("prediction_errors", "publish_errors", "model_errors"))
         errors += self._callback_errors
         new_errors, self._diag_errors = errors - self._diag_errors, errors
         rejected = sum(counts.get(k, 0) for k in online.REJECTIONS)
@@ -526,6 +560,7 @@ class PredictorNode(Node):
             **{k: counts.get(k, 0) for k in online.REJECTIONS},
             **{k: v for k, v in counts.items() if k not in online.REJECTIONS},
             "slot_overwrites": self._slot.overwritten,
+            "model_swaps": self._model_swaps,
             "callback_errors": self._callback_errors,
             **totals,
             "movement_id": self._id_base + self._segmenter.movement_id,
@@ -534,6 +569,8 @@ class PredictorNode(Node):
             "classes": ",".join(a.classes),
             "threshold": self._threshold,
         }
+        for line in self._fault_log.update(now, values):
+            self.get_logger().warning(line)
         status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
                          for k, v in values.items()]
         array = DiagnosticArray(status=[status])
@@ -544,6 +581,8 @@ class PredictorNode(Node):
     def stop(self) -> None:
         """Close the slot and join the worker (idempotent)."""
         self._stop.set()
+        if getattr(self, "_builder", None) is not None:
+            self._builder.close()
         if self._slot is not None:
             self._slot.close()
         if self._worker is not None:

@@ -285,6 +285,12 @@ class Predictor:
         self._entries: OrderedDict[Method, _Entry] = OrderedDict()
         self._max_methods = max_methods
 
+    def retain(self, method: Method) -> None:
+        """Drop the streams of every method but ``method`` (e.g. after a model swap), so that
+        nothing keeps a swapped-out model alive."""
+        for other in [m for m in self._entries if m is not method]:
+            del self._entries[other]
+
     def predict(self, snap: Snapshot) -> Prediction:
         """The prediction for ``snap.points`` with ``snap.method``; sets the method's threshold
         to ``snap.threshold``. A snapshot whose points do not extend what its movement's stream
