@@ -78,7 +78,7 @@ class Record:
 
     published: dict[int, float] = field(default_factory=dict)  # stamp -> publish time
     goals: list[tuple[int, float]] = field(default_factory=list)  # stamp, receive time
-    labels: list[float] = field(default_factory=list)  # receive times
+    labels: list[tuple[str, float]] = field(default_factory=list)  # label, receive time
     diagnostics: list[dict[str, str]] = field(default_factory=list)
     rss: list[tuple[float, float]] = field(default_factory=list)  # time, MB
     reloads: list[tuple[float, float, bool, str]] = field(default_factory=list)
@@ -89,7 +89,8 @@ class Record:
 
 class Driver:
     """The client side: an rclpy context of its own that publishes poses to the node, listens to
-    its goal, label and diagnostics, and sets its parameters."""
+    its goal, label and diagnostics, and sets its parameters. ``node_name`` is the node's fully
+    qualified name without the leading slash (``left/promp_predictor`` under ``__ns:=/left``)."""
 
     def __init__(self, domain_id: int, node_name: str = NODE_NAME) -> None:
         import rclpy
@@ -120,12 +121,13 @@ class Driver:
                                                        + m.header.stamp.nanosec,
                                                        time.monotonic())), reliable)
         self.label_sub = n.create_subscription(String, f"{base}/label", lambda m: rec.labels
-                                               .append(time.monotonic()), reliable)
+                                               .append((m.data, time.monotonic())), reliable)
         n.create_subscription(String, f"{base}/classes", self._on_classes, latched)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
         self.pose_pub = n.create_publisher(PoseStamped, f"{base}/pose", reliable)
-        self.params = AsyncParameterClient(n, node_name)
+        self.params = AsyncParameterClient(n, f"/{node_name}")
         self._pose_type = PoseStamped
+        self._status_name = f"{node_name}: "
 
     def _on_classes(self, msg) -> None:
         import json
@@ -134,7 +136,7 @@ class Driver:
 
     def _on_diag(self, msg) -> None:
         for status in msg.status:
-            if status.name.startswith(f"{NODE_NAME}:"):
+            if status.name.startswith(self._status_name):
                 values = {kv.key: kv.value for kv in status.values}
                 values["_level"] = str(int.from_bytes(status.level, "little")
                                        if isinstance(status.level, bytes) else status.level)
@@ -266,7 +268,7 @@ def latency_by_tenth(rec: Record) -> dict[str, dict]:
     k-th label answers the k-th goal (both reliable, in publication order); if a message was
     lost the goal's own arrival is used instead."""
     paired = len(rec.labels) == len(rec.goals)
-    times = rec.labels if paired else [t for _, t in rec.goals]
+    times = [t for _, t in (rec.labels if paired else rec.goals)]
     span = max(rec.end - rec.start, 1e-9)
     first, last = [], []
     for (stamp, _), received in zip(rec.goals, times):
