@@ -18,7 +18,6 @@ import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
-from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -140,6 +139,27 @@ def write_bag(path: str | Path, stream: Stream, frame_id: str = "world",
         shutil.rmtree(tmp_dir, ignore_errors=True)
 
 
+class BagReadError(ValueError):
+    """A bag that cannot be read: one line naming it and the reason."""
+
+
+def _one_line(path: Path, exc: Exception) -> str:
+    """``path: cannot read bag: reason`` on one line (rosbags' YAML errors span several)."""
+    reason = " ".join(str(exc).split()) or type(exc).__name__
+    if len(reason) > 200:
+        reason = reason[:197] + "..."
+    kind = "" if type(exc).__name__ == "ReaderError" else f" ({type(exc).__name__})"
+    return f"{path}: cannot read bag{kind}: {reason}"
+
+
+def _no_pose_topic(reader: Reader, path: Path, pose_topic: str) -> str:
+    poses = sorted(c.topic for c in reader.connections if c.msgtype == POSE_TYPE)
+    if not poses:
+        topics = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
+        return f"{path}: no {POSE_TYPE} topic in the bag (topics: {topics})"
+    return f"{path}: no topic {pose_topic} (PoseStamped topics: {', '.join(poses)})"
+
+
 def _connections(reader: Reader, path: Path, topic: str, msgtype: str) -> list[Connection]:
     conns = [c for c in reader.connections if c.topic == topic]
     wrong = sorted({c.msgtype for c in conns if c.msgtype != msgtype})
@@ -154,6 +174,8 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such bag")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise ValueError(f"{path}: not a rosbag2 folder: no metadata.yaml in it")
     ts = typestore()
     poses: list[PoseRecord] = []
     truth: list[tuple[int, str]] = []
@@ -161,8 +183,7 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
         with Reader(path) as reader:
             pose_conns = _connections(reader, path, pose_topic, POSE_TYPE)
             if not pose_conns:
-                topics = ", ".join(sorted(reader.topics)) or "none"
-                raise ValueError(f"{path}: no topic {pose_topic} (topics: {topics})")
+                raise ValueError(_no_pose_topic(reader, path, pose_topic))
             truth_conns = _connections(reader, path, truth_topic, STRING_TYPE)
             for conn, bag_ns, raw in reader.messages(connections=pose_conns + truth_conns):
                 msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -173,8 +194,14 @@ def read_bag(path: str | Path, pose_topic: str = POSE_TOPIC,
                 p = msg.pose.position
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
                                         np.array([p.x, p.y, p.z], dtype=float), bytes(raw)))
-    except ReaderError as exc:
-        raise ValueError(f"{path}: cannot read bag: {exc}") from exc
+    except BagReadError:
+        raise
+    except ValueError as exc:
+        if str(exc).startswith(f"{path}: "):  # ours, already one line naming the bag
+            raise
+        raise BagReadError(_one_line(path, exc)) from None
+    except Exception as exc:  # rosbags, sqlite3, YAML, a truncated or garbage file
+        raise BagReadError(_one_line(path, exc)) from None
     poses.sort(key=lambda r: r.stamp_ns)
     truth.sort(key=lambda e: e[0])
     return BagData(path=path, poses=poses, ground_truth=truth, pose_topic=pose_topic)

@@ -1,5 +1,5 @@
 """The ``promp-predictor`` command: synth, train, evaluate, plot, extract, stream, replay, bench,
-build-demo-model and demo."""
+soak, build-demo-model and demo."""
 
 from __future__ import annotations
 
@@ -311,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
-            ValueError, RuntimeError, _replay_error()) as exc:
+            ValueError, RuntimeError, OSError, _replay_error()) as exc:
         print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -22,7 +22,7 @@ SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 100
              "five_test": 200}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SUBCOMMANDS = ("synth", "train", "evaluate", "plot", "extract", "stream", "replay", "bench",
-               "build-demo-model", "demo")
+               "soak", "build-demo-model", "demo")
 
 
 def assert_same_model(a: MovementModel, b: MovementModel) -> None:
