@@ -1,11 +1,14 @@
-"""End-to-end benchmark: the node fed over DDS on loopback for a minute, at 100 Hz and at 1000 Hz.
+"""End-to-end benchmark: the node fed over DDS on loopback for a minute, at 100 Hz and at 1000 Hz
+(or the rates asked for, e.g. 100, 360 and 1000 Hz).
 
 A synthetic continuous wrist stream (rest, reach, hold, return) is written as a bag and replayed
 in real time through the node (``replay.replay_bag``). Reported: the poses the node received (its
 subscription is best effort and keeps the newest 100), pose-published to label-received latency,
 predictions per second, poses whose snapshot the latest-wins slot replaced before the worker took
 it (never classified on their own), the node's CPU use and its resident memory at the start and
-the end of the stream.
+the end of the stream. Each run is checked against the deterministic online path
+(``online.run_stream`` on the same poses): the poses the node answered against the predictions
+``stream`` makes, and poses in against poses received.
 """
 
 from __future__ import annotations
@@ -35,6 +38,21 @@ def stream_for(duration_s: float, rate_hz: float) -> synth.Stream:
     return synth.Stream(t=t, xyz=xyz, segments=segments, person=base.person)
 
 
+def stream_predictions(bag: Path, method: str) -> int:
+    """How many predictions the deterministic online path makes on the bag's poses (node
+    defaults, the demo model): what the node should answer."""
+    from .bagfile import read_bag
+    from .methods import make_method
+    from .online import DEFAULT_PARAMS, load_model, run_stream, segmenter_config
+
+    _, model = load_model("")
+    out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in read_bag(bag).poses),
+                        make_method(method, model), segmenter_config(DEFAULT_PARAMS,
+                                                                     model.rate_hz),
+                        DEFAULT_PARAMS["threshold"])
+    return len(out)
+
+
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
             method: str = "default",
             progress: Callable[[str], None] | None = None) -> dict:
@@ -48,12 +66,16 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
             say(f"end to end: {duration_s:g} s at {rate_hz:g} Hz through the node ({method})")
             report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method)
             replay, counts = report["replay"], report["counts"]
+            expected = stream_predictions(bag, method)
             out["runs"][str(int(rate_hz))] = {
                 "poses": replay["poses_published"],
                 "received": int(counts.get("received", -1)),  # by the node (best effort)
                 "latency_ms": report["latency_ms"],
                 "predictions_per_s": replay["labels_received"] / replay["duration_s"],
                 "never_classified": int(counts.get("slot_overwrites", -1)),
+                "stream_predictions": expected,
+                "answered_poses": replay["answered_poses"],
+                "missed": expected - replay["answered_poses"],
                 "node_cpu_percent": replay["node_cpu_percent"],
                 "node_rss_mb_start": replay["node_rss_mb_start"],
                 "node_rss_mb_end": replay["node_rss_mb_end"],
@@ -66,11 +88,12 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
 
 def format_e2e(results: dict) -> str:
     rows = [["input Hz", "poses", "received", "p50 ms", "p99 ms", "max ms", "pred/s",
-             "never classified", "CPU %", "RSS start MB", "RSS end MB"]]
+             "answered/stream", "never classified", "CPU %", "RSS start MB", "RSS end MB"]]
     for rate, r in results["runs"].items():
         lat = r["latency_ms"]
         rows.append([rate, str(r["poses"]), str(r["received"]), f"{lat['p50']:.2f}",
                      f"{lat['p99']:.2f}", f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
+                     f"{r['answered_poses']}/{r['stream_predictions']}",
                      str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
                      f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
     return f"end to end over DDS, {results['method']}, {results['duration_s']:g} s\n" + \

@@ -51,6 +51,16 @@ def parse_methods(text: str) -> list[str]:
     return names
 
 
+def parse_rates(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--rate-hz: {text!r} is not a comma list") from None
+    if not values or any(not 0.0 < v <= 10000.0 for v in values):
+        raise argparse.ArgumentTypeError(f"--rate-hz: rates must be in (0, 10000], got {text!r}")
+    return values
+
+
 # ----- subcommands -----
 def cmd_synth(args) -> None:
     from . import bagfile, synth
@@ -172,8 +182,9 @@ def cmd_bench(args) -> None:
     if args.e2e:
         from .bench_e2e import format_e2e, run_e2e
 
-        duration = 15.0 if args.quick else 60.0
-        results = run_e2e(duration, method=args.method or "default", progress=progress)
+        duration = args.duration or (15.0 if args.quick else 60.0)
+        results = run_e2e(duration, rates_hz=tuple(args.rate_hz), method=args.method or "default",
+                          progress=progress)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -186,7 +197,8 @@ def cmd_bench(args) -> None:
 def cmd_soak(args) -> None:
     from .soak import format_soak, run_soak
 
-    results = run_soak(args.minutes, model_path=args.model, progress=progress)
+    results = run_soak(args.minutes, model_path=args.model, domain_id=args.domain_id,
+                       progress=progress)
     print(format_soak(results))
     if args.json:
         atomic_write_json(args.json, results)
@@ -282,6 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--e2e", action="store_true",
                    help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz")
     s.add_argument("--method", help="method for --e2e (default: default)")
+    s.add_argument("--rate-hz", type=parse_rates, default=[100.0, 1000.0],
+                   help="input rates for --e2e, comma-separated (default 100,1000)")
+    s.add_argument("--duration", type=float, help="seconds per --e2e run (default 60)")
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 
@@ -289,6 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "threshold changes; checks that nothing degrades")
     s.add_argument("--minutes", type=float, default=2.0, help="duration (default 2)")
     s.add_argument("--model", help="model file to reload (default: the shipped demo model)")
+    s.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: 100 + pid %% 100)")
     s.add_argument("--json", help="write the figures as JSON")
     s.set_defaults(func=cmd_soak)
 

@@ -74,7 +74,7 @@ from . import online
 from .fault_log import FaultLog
 from .methods import METHODS, Method, Prediction, make_method
 from .model import ModelError, MovementModel
-from .model_loader import BackgroundBuilder
+from .model_loader import BackgroundBuilder, pin_mmap_threshold
 
 NODE_NAME = "promp_predictor"
 NS = 10**9
@@ -599,6 +599,7 @@ def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
     code = 0
     node: PredictorNode | None = None
+    pin_mmap_threshold()  # a swapped-out model goes back to the system (model_loader)
     try:
         rclpy.init(args=args)
         try:
