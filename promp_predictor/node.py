@@ -4,8 +4,9 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``online.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two: it never
-waits for a classification, and nothing queues without bound. The worker runs
+the buffer to a worker thread through a latest-wins slot that keeps the newest two, and older ones
+for up to 25 ms (a burst after a stall): it never waits for a classification, and nothing queues
+without bound. The worker runs
 ``online.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
@@ -90,6 +91,9 @@ SEGMENTER_PARAMS = online.SEGMENTER_PARAMS
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
+# Beyond those, snapshots younger than this wait for the worker: a burst after a stall of the
+# process (a busy machine) is classified in full, and at 1000 Hz staleness stays bounded.
+SNAPSHOT_MAX_WAIT_S = 0.025
 
 
 @dataclass(frozen=True)
@@ -281,7 +285,7 @@ class PredictorNode(Node):
         self._counts_base: dict[str, int] = {}
         self._predictor = online.Predictor(max_methods=1)  # only the active model's stream
         self._outputs = Outputs()
-        self._slot = online.LatestSlot(depth=PENDING_SNAPSHOTS)
+        self._slot = online.LatestSlot(depth=PENDING_SNAPSHOTS, max_wait_s=SNAPSHOT_MAX_WAIT_S)
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
         self._received = 0
         self._callback_errors = 0

@@ -322,35 +322,52 @@ class LatestSlot:
     worker is never more than ``depth`` snapshots behind and nothing queues without bound. With
     ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
     each; with 1 the worker always takes the very newest.
+
+    With ``max_wait_s``, snapshots beyond ``depth`` are kept too, as long as they have waited
+    less than that (up to ``capacity``): a burst after a stall of the process (poses queued in
+    DDS while the machine was busy, arriving at once) is classified in full when the worker
+    drains it within ``max_wait_s``, while a worker that cannot keep up at all (too high an input
+    rate, too slow a method) still sees snapshots at most ``max_wait_s`` old beyond the newest
+    ``depth``.
     """
 
-    def __init__(self, depth: int = 1) -> None:
+    def __init__(self, depth: int = 1, max_wait_s: float | None = None,
+                 capacity: int = 256) -> None:
         if depth < 1:
             raise ValueError(f"depth must be >= 1, got {depth}")
+        if max_wait_s is not None and not max_wait_s > 0:
+            raise ValueError(f"max_wait_s must be > 0, got {max_wait_s}")
         self._cond = threading.Condition()
-        self._pending: deque[Snapshot] = deque()
+        self._pending: deque[tuple[float, Snapshot]] = deque()
         self._depth = depth
+        self._max_wait = max_wait_s
+        self._capacity = depth if max_wait_s is None else max(depth, capacity)
         self._closed = False
         self.overwritten = 0
 
     def put(self, snap: Snapshot) -> None:
-        """Offer ``snap``; beyond ``depth`` untaken ones the oldest is dropped (counted in
-        ``overwritten``)."""
+        """Offer ``snap``; beyond ``depth`` untaken ones (``capacity`` with ``max_wait_s``) the
+        oldest is dropped (counted in ``overwritten``)."""
         with self._cond:
-            self._pending.append(snap)
-            if len(self._pending) > self._depth:
+            self._pending.append((time.monotonic(), snap))
+            if len(self._pending) > self._capacity:
                 self._pending.popleft()
                 self.overwritten += 1
             self._cond.notify()
 
     def take(self, timeout: float | None = None) -> Snapshot | None:
-        """The oldest untaken snapshot, waiting up to ``timeout`` s; None on timeout or once
-        closed."""
+        """The oldest untaken snapshot still worth taking, waiting up to ``timeout`` s; None on
+        timeout or once closed."""
         with self._cond:
             self._cond.wait_for(lambda: self._pending or self._closed, timeout)
             if self._closed or not self._pending:
                 return None
-            return self._pending.popleft()
+            if self._max_wait is not None:
+                stale = time.monotonic() - self._max_wait
+                while len(self._pending) > self._depth and self._pending[0][0] < stale:
+                    self._pending.popleft()
+                    self.overwritten += 1
+            return self._pending.popleft()[1]
 
     def close(self) -> None:
         """Wake every waiting ``take``; from now on it returns None."""

@@ -335,6 +335,7 @@ def summarize(rec: Record, expected: set[int], minutes: float) -> dict:
         "rss_mb_minute_1": rss_1,
         "rss_mb_end": rss_end,
         "rss_growth": (rss_end - rss_1) / rss_1 if rss_1 else None,
+        "rss_mb_every_10s": [round(mb, 1) for t, mb in rec.rss[::10]],
         "latency_ms": lat,
         "p99_spread": spread,
         "diagnostics_errors": errors,
