@@ -7,7 +7,7 @@ subscription is best effort and keeps the newest 100), pose-published to label-r
 predictions per second, poses whose snapshot the latest-wins slot replaced before the worker took
 it (never classified on their own), the node's CPU use and its resident memory at the start and
 the end of the stream. Each run is checked against the deterministic online path
-(``online.run_stream`` on the same poses): the poses the node answered against the predictions
+(``pipeline.run_stream`` on the same poses): the poses the node answered against the predictions
 ``stream`` makes, and poses in against poses received.
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 
 from . import synth
 from .bagfile import write_bag
-from .demo import demo_model_path
+from .model_loading import demo_model_path
 from .replay import replay_bag
 from .tables import format_rows
 
@@ -43,7 +43,10 @@ def stream_predictions(bag: Path, method: str) -> int:
     defaults, the demo model): what the node should answer."""
     from .bagfile import read_bag
     from .methods import make_method
-    from .online import DEFAULT_PARAMS, load_model, run_stream, segmenter_config
+    from .model_loading import load_model
+    from .params import DEFAULT_PARAMS
+    from .pipeline import run_stream
+    from .segmenter import segmenter_config
 
     _, model = load_model("")
     out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in read_bag(bag).poses),

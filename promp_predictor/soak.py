@@ -6,7 +6,7 @@ publisher thread sends synthetic continuous wrist motion (rest, reach, hold, ret
 ``PoseStamped`` at ``rate_hz`` on a monotonic schedule, with synthetic header stamps; every
 ``reload_every_s`` the same model file is reloaded through the parameter service (setting
 ``model_path`` to its value), every ``threshold_every_s`` the threshold changes. The poses the node
-must classify are those the deterministic ``online.run_stream`` classifies on the same input;
+must classify are those the deterministic ``pipeline.run_stream`` classifies on the same input;
 a pose counts as classified when the node's ``~/goal`` carries its stamp.
 
 Reported, and checked (``checks``): poses sent = received by the node; every expected pose
@@ -62,7 +62,10 @@ def motion(duration_s: float, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
 def expected_stamps(stamps: np.ndarray, xyz: np.ndarray, model_path: str | None) -> set[int]:
     """The stamps the deterministic online path (``run_stream``) predicts for, default params."""
     from .methods import make_method
-    from .online import DEFAULT_PARAMS, load_model, run_stream, segmenter_config
+    from .model_loading import load_model
+    from .params import DEFAULT_PARAMS
+    from .pipeline import run_stream
+    from .segmenter import segmenter_config
 
     _, model = load_model(model_path or "")
     method = make_method(DEFAULT_PARAMS["method"], model)
@@ -308,7 +311,7 @@ def summarize(rec: Record, expected: set[int], minutes: float) -> dict:
     """The soak's figures and its checks."""
     last = rec.diagnostics[-1] if rec.diagnostics else {}
     answered = {s for s, _ in rec.goals}
-    from .online import REJECTIONS
+    from .segmenter import REJECTIONS
 
     errors = {k: int(last.get(k, -1)) for k in ERROR_KEYS}
     rejected = {k: int(last.get(k, -1)) for k in REJECTIONS}
@@ -364,7 +367,7 @@ def run_soak(minutes: float, model_path: str | Path | None = None, rate_hz: floa
     the demo model, copied to a temporary file so that it can be reloaded by path."""
     import shutil
 
-    from .demo import demo_model_path
+    from .model_loading import demo_model_path
     from .replay import default_domain_id, node_command, ros_env, stop_process
 
     say = progress or (lambda _m: None)

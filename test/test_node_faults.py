@@ -24,7 +24,7 @@ from test_node import FIVE, NODE, NS, STEP_NS, TABLE, Client, NodeProcess, movem
 from promp_predictor import synth
 from promp_predictor.dataset import atomic_write_bytes
 from promp_predictor.model import MovementModel
-from promp_predictor.online import REJECTIONS
+from promp_predictor.segmenter import REJECTIONS
 from promp_predictor.soak import Driver, vm_rss_mb
 
 domain_id = test_node.domain_id  # the fixtures of test_node.py, shared
