@@ -32,6 +32,7 @@ def test_end_to_end_stream_is_sampled_at_the_asked_rate() -> None:
     assert stream.segments and all(end <= stream.t[-1] for _, end, _ in stream.segments)
     run = {"poses": 10, "received": 9, "latency_ms": {"p50": 1.0, "p99": 2.0, "max": 3.0},
            "predictions_per_s": 50.0, "never_classified": 0, "node_cpu_percent": 10.0,
-           "node_rss_mb_start": 100.0, "node_rss_mb_end": 101.0}
+           "node_rss_mb_start": 100.0, "node_rss_mb_end": 101.0, "answered_poses": 7,
+           "stream_predictions": 7, "missed": 0}
     text = format_e2e({"method": "default", "duration_s": 6.0, "runs": {"100": run}})
-    assert "never classified" in text and "100" in text
+    assert "never classified" in text and "100" in text and "7/7" in text
