@@ -4,8 +4,8 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two, and older ones
-for up to 25 ms (a burst after a stall): it never waits for a classification, and nothing queues
+the buffer to a worker thread through a latest-wins slot that keeps the newest two, and up to ten
+for 0.1 s (a burst after a stall): it never waits for a classification, and nothing queues
 without bound. The worker runs
 ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
@@ -91,9 +91,11 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
-# Beyond those, snapshots younger than this wait for the worker: a burst after a stall of the
-# process (a busy machine) is classified in full, and at 1000 Hz staleness stays bounded.
-SNAPSHOT_MAX_WAIT_S = 0.025
+# Beyond those, up to SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S wait for the
+# worker: a burst after a stall of the process (a busy machine: 100 ms of poses at 100 Hz) is
+# classified in full, while at 1000 Hz, or with a slow method, staleness stays bounded.
+SNAPSHOT_MAX_WAIT_S = 0.1
+SNAPSHOT_CAPACITY = 10
 
 
 class StartupError(Exception):
@@ -232,7 +234,8 @@ class PredictorNode(Node):
         self._counts_base: dict[str, int] = {}
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._outputs = Outputs()
-        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS, max_wait_s=SNAPSHOT_MAX_WAIT_S)
+        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS, max_wait_s=SNAPSHOT_MAX_WAIT_S,
+                                capacity=SNAPSHOT_CAPACITY)
         self._receipts: dict[int, tuple[float, str]] = {}  # stamp -> (monotonic s, frame_id)
         self._received = 0
         self._callback_errors = 0
