@@ -32,6 +32,9 @@ def stream_for(duration_s: float, rate_hz: float) -> synth.Stream:
     """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops)."""
     per_class = max(1, int(np.ceil(duration_s / 4.0 / len(synth.TABLE_LABELS))) + 1)
     base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
+    while base.t[-1] < duration_s:  # long runs: movements average under 4 s
+        per_class = int(np.ceil(per_class * duration_s / base.t[-1])) + 1
+        base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
     t = np.arange(0.0, min(duration_s, base.t[-1]), 1.0 / rate_hz)
     xyz = np.column_stack([np.interp(t, base.t, base.xyz[:, k]) for k in range(3)])
     segments = [s for s in base.segments if s[1] <= t[-1]]
