@@ -42,7 +42,7 @@ class FaultLog:
         lines = self._input(now_s, int(counts.get("received", 0)))
         for key, text in _MESSAGES.items():
             total = int(counts.get(key, 0))
-            self._logged.setdefault(key, total)
+            self._logged.setdefault(key, 0)  # totals since start
             if total == self._logged[key]:
                 continue
             last = self._last_log.get(key)

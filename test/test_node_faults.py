@@ -195,7 +195,8 @@ def test_a_burst_of_1000_poses_in_a_tenth_of_a_second(client: Client, start_node
     assert 0 < int(counts["received"]) <= client.sent
     no_errors(counts)
     if int(counts["slot_overwrites"]):
-        assert 1 <= lines(node, "left unclassified") <= max_throttled(elapsed, 10.0)
+        assert 1 <= lines(node, "left unclassified") <= max_throttled(elapsed, 10.0), (
+            counts, node.stderr())
     assert "Traceback" not in node.stderr()
     assert node.stop() == 0, node.stderr()
 

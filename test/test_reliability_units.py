@@ -86,6 +86,9 @@ def test_fault_log_one_line_per_outage_and_throttled_counters() -> None:
     assert log.update(6.0, {"received": 350, "slot_overwrites": 9, "overlong_resets": 1}) == []
     lines = log.update(15.5, {"received": 450, "slot_overwrites": 12, "overlong_resets": 1})
     assert len(lines) == 1 and "5 pose(s)" in lines[0] and "12 so far" in lines[0]
+    late = FaultLog("/x")  # a burst before the first diagnostics tick is still logged
+    assert "3 pose(s) left unclassified" in late.update(1.0, {"received": 9,
+                                                               "slot_overwrites": 3})[0]
 
 
 def test_predictor_retain_lets_a_swapped_out_model_go(table_model) -> None:
