@@ -18,14 +18,17 @@ without bound. The worker runs
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
 (transient local) and republished when the model changes. ``/diagnostics`` reports rates,
-latency and every counter once a second.
+latency and every counter once a second, as the status ``<namespace/>promp_predictor:
+prediction``; trouble (the input gone, snapshots left unclassified, movements cut at
+``max_points``) is also logged, one throttled line per kind (``fault_log``).
 
 Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` takes effect at the
-next prediction; a new ``model_path`` or ``method`` is loaded and swapped in atomically, for the
-next pose (setting ``model_path`` to its current value reloads the file; a model that fails to
-load is refused with the reason and the old one keeps running); a change of a segmentation
-parameter rebuilds the segmenter at once: the movement under way is dropped and the next onset
-starts a movement under the new settings (the counters carry on).
+next prediction; a new ``model_path`` or ``method`` is read and checked in the parameter call,
+built off the executor thread while the old model keeps predicting (``model_swap``), and swapped
+in whole, for the next pose (setting ``model_path`` to its current value reloads the file; a
+model that fails to load is refused with the reason and the old one keeps running); a change of
+a segmentation parameter rebuilds the segmenter at once: the movement under way is dropped and
+the next onset starts a movement under the new settings (the counters carry on).
 
 Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
 install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
