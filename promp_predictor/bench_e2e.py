@@ -61,7 +61,8 @@ def stream_predictions(bag: Path, method: str) -> int:
 
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
             method: str = "default",
-            progress: Callable[[str], None] | None = None) -> dict:
+            progress: Callable[[str], None] | None = None,
+            domain_id: int | None = None) -> dict:
     """One replay per input rate; the numbers of each."""
     say = progress or (lambda _m: None)
     out = {"duration_s": duration_s, "method": method, "runs": {}}
@@ -70,7 +71,8 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
             bag = Path(tmp) / f"stream_{int(rate_hz)}hz"
             write_bag(bag, stream_for(duration_s, rate_hz))
             say(f"end to end: {duration_s:g} s at {rate_hz:g} Hz through the node ({method})")
-            report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method)
+            report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method,
+                                domain_id=domain_id)
             replay, counts = report["replay"], report["counts"]
             expected = stream_predictions(bag, method)
             out["runs"][str(int(rate_hz))] = {
@@ -82,6 +84,7 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
                 "stream_predictions": expected,
                 "answered_poses": replay["answered_poses"],
                 "missed": expected - replay["answered_poses"],
+                "node_returncode": replay["node_returncode"],
                 "node_cpu_percent": replay["node_cpu_percent"],
                 "node_rss_mb_start": replay["node_rss_mb_start"],
                 "node_rss_mb_end": replay["node_rss_mb_end"],

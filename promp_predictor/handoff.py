@@ -80,16 +80,16 @@ class LatestSlot:
     ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
     each; with 1 the worker always takes the very newest.
 
-    With ``max_wait_s``, snapshots beyond ``depth`` are kept too, as long as they have waited
-    less than that (up to ``capacity``): a burst after a stall of the process (poses queued in
-    DDS while the machine was busy, arriving at once) is classified in full when the worker
-    drains it within ``max_wait_s``, while a worker that cannot keep up at all (too high an input
-    rate, too slow a method) still sees snapshots at most ``max_wait_s`` old beyond the newest
-    ``depth``.
+    With ``max_wait_s``, a burst is kept whole (up to ``capacity`` snapshots younger than
+    ``max_wait_s``) unless the worker is saturated: a stall of the process on a busy machine
+    queues poses in DDS and they arrive at once, and each still gets its prediction. Saturated
+    means that the worker has not caught up (found the slot empty) for ``window_s``: an input
+    rate or a method it cannot keep up with for good (1000 Hz, the ``paper`` method). Then it is
+    latest-wins again, ``depth`` deep, until it catches up, and staleness stays bounded.
     """
 
     def __init__(self, depth: int = 1, max_wait_s: float | None = None,
-                 capacity: int = 256) -> None:
+                 capacity: int = 256, window_s: float = 1.0) -> None:
         if depth < 1:
             raise ValueError(f"depth must be >= 1, got {depth}")
         if max_wait_s is not None and not max_wait_s > 0:
@@ -99,6 +99,8 @@ class LatestSlot:
         self._depth = depth
         self._max_wait = max_wait_s
         self._capacity = depth if max_wait_s is None else max(depth, capacity)
+        self._window = window_s
+        self._caught_up = time.monotonic()  # the worker last found the slot empty
         self._closed = False
         self.overwritten = 0
 
@@ -112,16 +114,26 @@ class LatestSlot:
                 self.overwritten += 1
             self._cond.notify()
 
+    @property
+    def saturated(self) -> bool:
+        """The worker has been behind for longer than ``window_s`` (with ``max_wait_s``)."""
+        return time.monotonic() - self._caught_up > self._window
+
     def take(self, timeout: float | None = None) -> Snapshot | None:
         """The oldest untaken snapshot still worth taking, waiting up to ``timeout`` s; None on
         timeout or once closed."""
         with self._cond:
+            if not self._pending:
+                self._caught_up = time.monotonic()
             self._cond.wait_for(lambda: self._pending or self._closed, timeout)
             if self._closed or not self._pending:
                 return None
             if self._max_wait is not None:
-                stale = time.monotonic() - self._max_wait
-                while len(self._pending) > self._depth and self._pending[0][0] < stale:
+                now = time.monotonic()
+                latest_wins = now - self._caught_up > self._window
+                stale = now - self._max_wait
+                while len(self._pending) > self._depth and (
+                        latest_wins or self._pending[0][0] < stale):
                     self._pending.popleft()
                     self.overwritten += 1
             return self._pending.popleft()[1]

@@ -4,9 +4,9 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two, and up to ten
-for 0.1 s (a burst after a stall): it never waits for a classification, and nothing queues
-without bound. The worker runs
+the buffer to a worker thread through a latest-wins slot that keeps the newest two (and a burst
+after a stall, for up to 0.5 s, unless the worker is saturated): it never waits for a
+classification, and nothing queues without bound. The worker runs
 ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
@@ -94,11 +94,11 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
-# Beyond those, up to SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S wait for the
-# worker: a burst after a stall of the process (a busy machine: 100 ms of poses at 100 Hz) is
-# classified in full, while at 1000 Hz, or with a slow method, staleness stays bounded.
-SNAPSHOT_MAX_WAIT_S = 0.1
-SNAPSHOT_CAPACITY = 10
+# Beyond those, unless the worker is saturated (1000 Hz, a slow method), a burst of up to
+# SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S waits for the worker: poses queued
+# in DDS while the process was stalled on a busy machine still get a prediction each.
+SNAPSHOT_MAX_WAIT_S = 0.5
+SNAPSHOT_CAPACITY = 256
 
 
 class StartupError(Exception):

@@ -41,6 +41,20 @@ def test_slot_with_max_wait_keeps_a_fresh_burst_and_drops_stale_snapshots() -> N
         LatestSlot(depth=1, max_wait_s=0.0)
 
 
+def test_slot_turns_latest_wins_when_the_worker_is_saturated() -> None:
+    slot = LatestSlot(depth=2, max_wait_s=10.0, capacity=1000, window_s=0.05)
+    assert slot.take(timeout=0) is None  # caught up
+    for i in range(100):
+        slot.put(snap(i))
+    assert slot.take(timeout=0).movement_id == 0 and not slot.saturated
+    time.sleep(0.06)  # behind for longer than window_s: saturated
+    assert slot.saturated
+    assert slot.take(timeout=0).movement_id == 98  # the newest two only
+    assert slot.overwritten == 97
+    assert slot.take(timeout=0).movement_id == 99
+    assert slot.take(timeout=0) is None and not slot.saturated  # caught up again
+
+
 def test_builder_builds_the_newest_request_and_reports_errors() -> None:
     done: list[tuple[object, object, object]] = []
     gate = threading.Event()
