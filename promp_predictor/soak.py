@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .replay_client import OwnContext
+
 NS = 10**9
 STAMP0_NS = 1_700_000_000 * NS
 NODE_NAME = "promp_predictor"
@@ -90,31 +92,21 @@ class Record:
     end: float = 0.0
 
 
-class Driver:
+class Driver(OwnContext):
     """The client side: an rclpy context of its own that publishes poses to the node, listens to
     its goal, label and diagnostics, and sets its parameters. ``node_name`` is the node's fully
     qualified name without the leading slash (``left/promp_predictor`` under ``__ns:=/left``)."""
 
     def __init__(self, domain_id: int, node_name: str = NODE_NAME) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped, PoseStamped
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter_client import AsyncParameterClient
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
 
+        super().__init__(domain_id, f"promp_predictor_soak_{os.getpid()}")
         self.record = Record()
         self.classes: list[str] = []
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"promp_predictor_soak_{os.getpid()}",
-                                      context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -171,12 +163,6 @@ class Driver:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
 
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def _publisher(driver: Driver, stamps: np.ndarray, xyz: np.ndarray, rate_hz: float,
@@ -368,7 +354,8 @@ def run_soak(minutes: float, model_path: str | Path | None = None, rate_hz: floa
     import shutil
 
     from .model_loading import demo_model_path
-    from .replay import default_domain_id, node_command, ros_env, stop_process
+    from .replay import node_command
+    from .ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
 
     say = progress or (lambda _m: None)
     if not (isinstance(minutes, int | float) and math.isfinite(minutes) and minutes > 0):
@@ -380,11 +367,10 @@ def run_soak(minutes: float, model_path: str | Path | None = None, rate_hz: floa
         stamps, xyz = motion(minutes * 60.0, rate_hz)
         say(f"soak: {len(stamps)} poses at {rate_hz:g} Hz; the deterministic stream first")
         expected = expected_stamps(stamps, xyz, str(model))
-        env = ros_env(domain)
         import promp_predictor
 
-        root = str(Path(promp_predictor.__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        env = with_pythonpath(ros_env(domain),
+                              str(Path(promp_predictor.__file__).resolve().parent.parent))
         err = tempfile.TemporaryFile()
         proc = subprocess.Popen(node_command(None, None, str(model)), env=env,
                                 stdin=subprocess.DEVNULL, stdout=err, stderr=subprocess.STDOUT)
@@ -402,7 +388,7 @@ def run_soak(minutes: float, model_path: str | Path | None = None, rate_hz: floa
             tail = err.read().decode(errors="replace")[-2000:]
             raise RuntimeError(f"soak: {exc}\n{tail}") from None
         finally:
-            returncode = stop_process(proc)
+            returncode, _ = stop_process(proc)
             if driver is not None:
                 driver.close()
             err.seek(0)

@@ -9,7 +9,6 @@ generous and nothing asserts on timing, for a loaded 2-core machine.
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -24,43 +23,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+from ros_helpers import REPO, next_domain_id, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor import bagfile, synth
+from promp_predictor.constants import NS
 from promp_predictor.model import MovementModel
 from promp_predictor.replay import ReplayError, replay_bag
+from promp_predictor.replay_client import OwnContext
+from promp_predictor.ros_env import ros_env
 from promp_predictor.segmenter import REJECTIONS
 
-REPO = Path(__file__).resolve().parents[1]
-NS = 10**9
 STAMP0_NS = 1_700_000_000 * NS
 STEP_NS = 10_000_000  # 100 Hz
 NODE = "/promp_predictor"
 TABLE = ["BC", "Box", "LB", "LT"]
 FIVE = ["traj1", "traj2", "traj3", "traj4", "traj5"]
-_domains = itertools.count()
-
-
-def next_domain_id() -> int:
-    """A DDS domain in 40-99 for one test: distinct within a run, offset by the pid across runs."""
-    return 40 + (os.getpid() + next(_domains)) % 60
 
 
 @pytest.fixture
 def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
     d = next_domain_id()
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_STATIC_PEERS", "")
+    for key, value in ros_env(d, base={}).items():
+        monkeypatch.setenv(key, value)
     monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
     return d
 
@@ -75,15 +65,6 @@ def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     MovementModel.from_movements(synth.five_set(0, 10)).save(paths["five"])
     paths["broken"].write_bytes(paths["table"].read_bytes()[:500])  # truncated
     return paths
-
-
-def node_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               ROS_STATIC_PEERS="", PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH")) if p)
-    return env
 
 
 class NodeProcess:
@@ -107,15 +88,7 @@ class NodeProcess:
         return self.proc.poll() is None
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-                raise AssertionError(f"node did not stop on {sig!r}:\n{self.stderr()}") from None
-        return self.proc.returncode
+        return stop(self.proc, sig, timeout, log=self.stderr())
 
     def close(self) -> None:
         if self.proc.poll() is None:
@@ -138,16 +111,11 @@ def start_node(domain_id: int):
         node.close()
 
 
-class Client:
+class Client(OwnContext):
     """The test side: a node in its own context listening to every output of the node."""
 
     def __init__(self, domain: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"test_client_{os.getpid()}", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain, f"test_client_{os.getpid()}")
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.goals: list[int] = []
         self.probas: list[tuple[list[float], str]] = []
@@ -185,11 +153,6 @@ class Client:
         for status in msg.status:
             if status.name.startswith("promp_predictor:"):
                 self.diagnostics.append({kv.key: kv.value for kv in status.values})
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str,
                    node: NodeProcess | None = None) -> None:
@@ -506,7 +469,7 @@ def test_defaults_agree_everywhere() -> None:
 def test_output_messages_are_refilled_not_rebuilt() -> None:
     """The worker's reused messages carry each prediction whole, whatever the path length."""
     from promp_predictor.methods import Prediction
-    from promp_predictor.node import Outputs
+    from promp_predictor.node_outputs import Outputs
 
     out = Outputs()
     rng = np.random.default_rng(0)
@@ -550,3 +513,19 @@ def test_a_replay_played_again_is_a_time_reset(client: Client, start_node,
     assert int(counts["time_resets"]) == 1
     assert node.stderr().count("time reset:") == 1
     assert node.stop() == 0, node.stderr()
+
+
+def test_descriptors_come_from_the_schema() -> None:
+    from promp_predictor.node_params import descriptor
+    from promp_predictor.params import PARAMS
+
+    for name, spec in PARAMS.items():
+        d = descriptor(spec)
+        assert d.name == name and d.description == spec.description
+        ranges = [*d.floating_point_range, *d.integer_range]
+        if spec.low is None:
+            assert not ranges
+        else:
+            (r,) = ranges
+            assert (r.from_value, r.to_value) == (spec.low, spec.high)
+    assert "euclidean" in descriptor(PARAMS["method"]).additional_constraints
