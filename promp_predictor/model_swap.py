@@ -98,3 +98,41 @@ def pin_mmap_threshold(nbytes: int = MMAP_THRESHOLD_BYTES) -> bool:
         return False
     m_mmap_threshold = -3  # malloc.h
     return bool(mallopt(m_mmap_threshold, int(nbytes)))
+
+
+class ModelSwap:
+    """A model change built on a ``BackgroundBuilder`` and handed back: ``request`` a change,
+    ``notify`` is called (from the builder thread) once it is built or failed, and ``take`` (on
+    the thread that swaps models in) returns the built ``ActiveModel``, the exception that
+    stopped it, or None. The newest result wins."""
+
+    def __init__(self, notify: Callable[[], None]) -> None:
+        self._notify = notify
+        self._lock = threading.Lock()
+        self._result: object = None
+        self._builder = BackgroundBuilder(self._build, self._done, name="model_swap")
+
+    @staticmethod
+    def _build(change):
+        from .model_loading import build_active
+
+        return build_active(change.path, change.model, change.method_name)
+
+    def _done(self, _change, active, error: Exception | None) -> None:
+        with self._lock:
+            self._result = active if error is None else error
+        self._notify()
+
+    def request(self, change) -> None:
+        """Build ``change`` (a ``model_loading.ModelChange``; None: nothing) next."""
+        if change is not None:
+            self._builder.request(change)
+
+    def take(self):
+        """The newest result since the last call (ActiveModel or Exception), or None."""
+        with self._lock:
+            result, self._result = self._result, None
+        return result
+
+    def close(self) -> None:
+        self._builder.close()

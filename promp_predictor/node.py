@@ -45,7 +45,6 @@ import threading
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -58,9 +57,9 @@ from .constants import NODE_NAME, NS, POSE_TOPIC
 from .fault_log import FaultLog
 from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
-from .model_loading import ActiveModel, ModelChange, build_active, load_active
-from .model_swap import BackgroundBuilder, pin_mmap_threshold
-from .node_outputs import ERRORS, Publishers, health
+from .model_loading import ModelChange, load_active
+from .model_swap import ModelSwap, pin_mmap_threshold
+from .node_outputs import ERRORS, Publishers, diagnostic_array, health
 from .node_params import declare_parameters, prepare_change, proposed
 from .node_stats import NodeStats
 from .params import PARAMS
@@ -102,13 +101,11 @@ class PredictorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS, max_wait_s=SNAPSHOT_MAX_WAIT_S,
-                                capacity=SNAPSHOT_CAPACITY)
+        self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
         self._stats = NodeStats()
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
-        self._built: ActiveModel | Exception | None = None  # from the builder thread
-        self._builder = BackgroundBuilder(self._build, self._on_built)
+        self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
         self._diag_time = time.monotonic()
 
     # ----- start-up -----
@@ -236,12 +233,8 @@ class PredictorNode(Node):
     def _post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
         old, self._values = self._values, proposed(self._values, params)
-        old_rate = self._active.model.rate_hz
-        if self._prepared is not None:
-            self._builder.request(self._prepared)  # swapped in by _swap_in once built
-            self._prepared = None
-        if (self._active.model.rate_hz != old_rate
-                or any(self._values[n] != old[n] for n in SEGMENTER_PARAMS)):
+        self._swap.request(self._prepared)  # None: no change; else swapped in by _swap_in
+        if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
             self._reconfigure()
         if self._values["threshold"] != old["threshold"]:
             self.get_logger().info(f"threshold {self._values['threshold']}")
@@ -251,25 +244,12 @@ class PredictorNode(Node):
         settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
         self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
 
-    # ----- model swap: built on the builder thread, swapped in on the executor thread -----
-    @staticmethod
-    def _build(change: ModelChange) -> ActiveModel:
-        return build_active(change.path, change.model, change.method_name)
-
-    def _on_built(self, change: ModelChange, active: ActiveModel | None,
-                  error: Exception | None) -> None:
-        self._built = active if active is not None else error
-        self._swap_guard.trigger()
-
-    def _swap_in(self) -> None:
-        built, self._built = self._built, None
-        if isinstance(built, Exception):
-            self._stats.add("model_errors")
-            self.get_logger().error(f"model not swapped in, still using {self._active.path}: "
-                                    f"{built}")
-        elif built is not None:
-            rate_changed = built.model.rate_hz != self._active.model.rate_hz
-            self._active = built  # the next snapshot uses it; the old model is let go
+    def _swap_in(self) -> None:  # executor thread, once a model change is built
+        built = self._swap.take()
+        if isinstance(built, Exception):  # counted as model_errors; the old model stays
+            self._worker_error("model", built)
+        elif built is not None:  # the next snapshot uses it; the old model is let go
+            rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
             self._stats.add("model_swaps")
             self._log_model("switched to")
             if rate_changed:
@@ -279,9 +259,6 @@ class PredictorNode(Node):
     def _publish_diagnostics(self) -> None:
         stats, now = self._stats.take_window(), time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
-        me = self.get_fully_qualified_name().lstrip("/")  # one status per node: /left, /right
-        status = DiagnosticStatus(name=f"{me}: prediction", hardware_id=me)
-        status.level, status.message = health(stats, elapsed)
         a, lat = self._active, stats.latencies_ms
         values = {
             "input_rate_hz": stats.window.get("received", 0) / elapsed,
@@ -298,17 +275,15 @@ class PredictorNode(Node):
         }
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
-        status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
-                         for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._publish.diagnostics(array)
+        self._publish.diagnostics(diagnostic_array(
+            self.get_fully_qualified_name().lstrip("/"), health(stats, elapsed), values,
+            self.get_clock().now().to_msg()))
 
     # ----- shutdown -----
     def stop(self) -> None:
         """Close the slot and join the worker (idempotent)."""
         self._stop.set()
-        self._builder.close()
+        self._swap.close()
         self._slot.close()
         if self._worker is not None:
             try:

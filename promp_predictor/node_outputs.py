@@ -8,7 +8,7 @@ import json
 from collections.abc import Sequence
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
@@ -118,3 +118,16 @@ def health(stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
     if not stats.window.get("received", 0):
         return DiagnosticStatus.OK, "waiting for poses"
     return DiagnosticStatus.OK, "receiving poses"
+
+
+def diagnostic_array(name: str, level_message: tuple[bytes, str], values: dict,
+                     stamp) -> DiagnosticArray:
+    """One status ``<name>: prediction`` (``name``: the node's namespace and name, so that two
+    nodes in a domain report apart), its level and message, and ``values`` as text."""
+    status = DiagnosticStatus(name=f"{name}: prediction", hardware_id=name)
+    status.level, status.message = level_message
+    status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
+                     for k, v in values.items()]
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array
