@@ -17,6 +17,7 @@ of each other; no errors and no rejections in ``/diagnostics``.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
@@ -125,8 +126,6 @@ class Driver(OwnContext):
         self._status_name = f"{node_name}: "
 
     def _on_classes(self, msg) -> None:
-        import json
-
         self.classes = json.loads(msg.data)
 
     def _on_diag(self, msg) -> None:
@@ -162,7 +161,6 @@ class Driver(OwnContext):
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
-
 
 
 def _publisher(driver: Driver, stamps: np.ndarray, xyz: np.ndarray, rate_hz: float,
