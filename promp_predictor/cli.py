@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from .calibration import train_model
 from .dataset import DatasetError, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel
 
@@ -40,13 +41,15 @@ def parse_fractions(text: str) -> list[float]:
 
 def parse_methods(text: str) -> list[str]:
     from .methods import METHODS
+    from .reference import REFERENCE_METHODS
 
+    known = [*METHODS, *REFERENCE_METHODS]
     names = [v.strip() for v in text.split(",") if v.strip()]
-    unknown = [n for n in names if n not in METHODS]
+    unknown = [n for n in names if n not in known]
     if not names or unknown:
         raise argparse.ArgumentTypeError(
             f"--methods: unknown {', '.join(unknown) or '(none)'}; choose from "
-            f"{', '.join(METHODS)}"
+            f"{', '.join(known)}"
         )
     return names
 
@@ -83,11 +86,14 @@ def cmd_train(args) -> None:
     movements = load_dataset(args.dataset)
     progress(f"learning from {len(movements)} movements of {args.dataset}")
     meta = {"dataset": str(args.dataset), "movements": len(movements)}
-    model = MovementModel.from_movements(movements, rate_hz=args.rate, n_basis=args.n_basis,
-                                         metadata=meta)
+    model = train_model(movements, rate_hz=args.rate, n_basis=args.n_basis, metadata=meta)
     model.save(args.output, force=args.force)
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
+    cal = model.calibration
+    if cal:
+        print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
+              f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}")
 
 
 def cmd_evaluate(args) -> None:
@@ -107,20 +113,24 @@ def cmd_evaluate(args) -> None:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
+        train = load_dataset(args.train) if args.train else None
         results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
-                                    jobs=args.jobs, progress=progress)
+                                    jobs=args.jobs, progress=progress, train=train)
         title = f"{args.dataset} with model {args.model}"
+    calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
+    print("\n" + tables.calibration_table(results, calibration))
     if args.json:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
-                                      "results": results})
+                                      "calibration": calibration, "results": results})
         progress(f"wrote {args.json}")
     if args.plot:
-        from .plots import plot_accuracy
+        from .plots import plot_accuracy, plot_reliability, reliability_path
 
         plot_accuracy(results, args.plot, title)
-        progress(f"wrote {args.plot}")
+        plot_reliability(results, reliability_path(args.plot), title)
+        progress(f"wrote {args.plot} and {reliability_path(args.plot)}")
 
 
 def cmd_plot(args) -> None:
@@ -261,7 +271,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", help='JSON of method parameters, e.g. {"default": {...}}')
     s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
-    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG)")
+    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
+                                  "the reliability diagram (NAME_reliability.png)")
+    s.add_argument("--train", help="the training dataset, for the reference methods "
+                                   "(aeon_knn_dtw) when not --lopo")
     s.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("plot", help="draw the learned ProMPs and a DTW rescaling example")
