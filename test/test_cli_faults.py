@@ -177,9 +177,22 @@ def test_output_on_a_full_disk(output: str, full_disk: Path, dataset: Path, mode
         assert old.read_bytes() == b"old model"
 
 
+@pytest.fixture(scope="module")
+def warm_env(dataset: Path, model: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """An environment whose numba cache is already written (by one unlimited run of each
+    command), so that under the file-size limit only the output itself is written."""
+    root = tmp_path_factory.mktemp("warm")
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(root / "numba"))
+    for argv in _outputs(dataset, model, root).values():
+        done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
+                              env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+    return env
+
+
 @pytest.mark.parametrize("output", ["model", "model_force", "json"])
 def test_output_over_a_file_size_limit(output: str, dataset: Path, model: Path,
-                                       tmp_path: Path) -> None:
+                                       tmp_path: Path, warm_env: dict) -> None:
     """The same failure where a tmpfs cannot be mounted: RLIMIT_FSIZE in a subprocess makes
     every write past 512 bytes fail (EFBIG; Python ignores SIGXFSZ)."""
     out_dir = tmp_path / "out"
@@ -192,9 +205,8 @@ def test_output_over_a_file_size_limit(output: str, dataset: Path, model: Path,
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (512, 512))
 
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(tmp_path / "nb"))
     done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
-                          env=env, capture_output=True, text=True, preexec_fn=limit,
+                          env=warm_env, capture_output=True, text=True, preexec_fn=limit,
                           timeout=300)
     assert done.returncode == 1, done.stderr
     target = argv[argv.index("-o" if "-o" in argv else "--json") + 1]
