@@ -232,7 +232,6 @@ def drive(driver: Driver, proc: subprocess.Popen, stamps: np.ndarray, xyz: np.nd
             next_say += 60.0
     if failure:
         raise RuntimeError(f"publishing failed: {failure[0]!r}")
-    rec.rss.append((time.monotonic() - rec.start, vm_rss_mb(proc.pid)))
     rec.end = time.monotonic()
     driver.spin_for(1.0)
     n = len(rec.diagnostics)
@@ -241,6 +240,8 @@ def drive(driver: Driver, proc: subprocess.Popen, stamps: np.ndarray, xyz: np.nd
         driver.executor.spin_once(timeout_sec=0.05)
         for item in [p for p in pending if p[2].done()]:
             pending.remove(item)
+    # at the end, once a reload still under way is done and the worker has let the old go
+    rec.rss.append((time.monotonic() - rec.start, vm_rss_mb(proc.pid)))
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
@@ -283,11 +284,12 @@ def missed_around_swaps(rec: Record, expected: set[int]) -> list[int]:
     return out
 
 
-def rss_at(rec: Record, at_s: float) -> float:
-    """The first RSS sample at or after ``at_s`` s into the run (else the last one)."""
-    for t, mb in rec.rss:
-        if t >= at_s:
-            return mb
+def rss_at(rec: Record, at_s: float, span_s: float = 10.0) -> float:
+    """The median RSS sample in [at_s, at_s + span_s) s into the run (a sample taken during a
+    swap holds two models for a moment), else the last one."""
+    window = [mb for t, mb in rec.rss if at_s <= t < at_s + span_s]
+    if window:
+        return float(np.median(window))
     return rec.rss[-1][1] if rec.rss else math.nan
 
 

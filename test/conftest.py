@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
+import os
+
 import numpy as np
 import pytest
 
@@ -34,3 +37,19 @@ def table_model(table_train: list[Movement]) -> MovementModel:
 def holdout_trajs(table_test: list[Movement], table_model: MovementModel) -> list[np.ndarray]:
     """The test movements resampled at the model's rate, as the methods take them."""
     return [resample(m.t, m.xyz, table_model.rate_hz) for m in table_test]
+
+
+_own_domains = itertools.count()
+
+
+@pytest.fixture
+def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
+    """A DDS domain in 200-232 for one test, for the suites that do not pick their own
+    (test_node.py picks 40-99, manual runs 100-199): on a machine shared with other test runs, a
+    node of theirs in the same domain would answer for ours."""
+    d = 200 + (os.getpid() + next(_own_domains)) % 33
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    monkeypatch.setenv("ROS_STATIC_PEERS", "")
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    return d

@@ -6,11 +6,8 @@ README. Nothing here asserts on timing."""
 from __future__ import annotations
 
 import pytest
-import test_node
 
 from promp_predictor.bench_e2e import run_e2e
-
-domain_id = test_node.domain_id  # a fixture: a DDS domain of this test's own, on loopback
 
 
 @pytest.mark.parametrize("rate_hz", [100.0, 360.0])

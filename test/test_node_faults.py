@@ -27,7 +27,6 @@ from promp_predictor.model import MovementModel
 from promp_predictor.segmenter import REJECTIONS
 from promp_predictor.soak import Driver, vm_rss_mb
 
-domain_id = test_node.domain_id  # the fixtures of test_node.py, shared
 start_node = test_node.start_node
 REPO = Path(__file__).resolve().parents[1]
 ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors")

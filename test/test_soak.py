@@ -12,11 +12,8 @@ import json
 from pathlib import Path
 
 import pytest
-import test_node
 
 from promp_predictor.cli import main
-
-domain_id = test_node.domain_id  # a fixture: a DDS domain of this test's own, on loopback
 
 TIMING = {"p99_within_25pct"}
 
