@@ -20,7 +20,6 @@ import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
-from rosbags.rosbag2.errors import ReaderError
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -206,6 +205,17 @@ def choose_pose_topic(reader: Reader, path: Path, topic: str | None = None) -> s
         raise ValueError(f"{path}: several {POSE_TYPE} topics ({', '.join(found)}); choose one "
                          "with --topic")
     return found[0]
+class BagReadError(ValueError):
+    """A bag that cannot be read: one line naming it and the reason."""
+
+
+def _one_line(path: Path, exc: Exception) -> str:
+    """``path: cannot read bag: reason`` on one line (rosbags' YAML errors span several)."""
+    reason = " ".join(str(exc).split()) or type(exc).__name__
+    if len(reason) > 200:
+        reason = reason[:197] + "..."
+    kind = "" if type(exc).__name__ == "ReaderError" else f" ({type(exc).__name__})"
+    return f"{path}: cannot read bag{kind}: {reason}"
 
 
 def _connections(reader: Reader, path: Path, topic: str, msgtype: str) -> list[Connection]:
@@ -223,15 +233,23 @@ def bag_storage(path: Path) -> str:
     return "sqlite3"
 
 
+def _existing_bag(path: str | Path) -> Path:
+    """``path`` as a Path, if it is there and, as a folder, holds a metadata.yaml."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such bag")
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        raise ValueError(f"{path}: not a rosbag2 folder: no metadata.yaml in it")
+    return path
+
+
 def read_bag(path: str | Path, pose_topic: str | None = None,
              truth_topic: str = TRUTH_TOPIC) -> BagData:
     """Read the poses and ground truth of a bag (sqlite3 or mcap).
 
     ``pose_topic`` None takes the bag's only PoseStamped topic (see ``choose_pose_topic``).
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such bag")
+    path = _existing_bag(path)
     ts = typestore()
     poses: list[PoseRecord] = []
     truth: list[tuple[int, str]] = []
@@ -250,8 +268,14 @@ def read_bag(path: str | Path, pose_topic: str | None = None,
                 poses.append(PoseRecord(stamp, str(msg.header.frame_id),
                                         np.array([p.x, p.y, p.z], dtype=float), bytes(raw),
                                         int(bag_ns)))
-    except ReaderError as exc:
-        raise ValueError(f"{path}: cannot read bag: {exc}") from exc
+    except BagReadError:
+        raise
+    except ValueError as exc:
+        if str(exc).startswith(f"{path}: "):  # ours, already one line naming the bag
+            raise
+        raise BagReadError(_one_line(path, exc)) from None
+    except Exception as exc:  # rosbags, sqlite3, YAML, a truncated or garbage file
+        raise BagReadError(_one_line(path, exc)) from None
     # In recorded order (bag time), not by header stamp: a bag of a replay played twice has
     # stamps that go back in time, and the segmenter must see them as they came (a time reset).
     poses.sort(key=lambda r: r.bag_ns)  # stable: equal bag times keep their order
@@ -262,15 +286,17 @@ def read_bag(path: str | Path, pose_topic: str | None = None,
 
 def pose_count(path: str | Path, pose_topic: str | None = None) -> int:
     """How many poses the bag's pose topic holds, from its metadata (for progress bars)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such bag")
+    path = _existing_bag(path)
     try:
         with Reader(path) as reader:
             topic = choose_pose_topic(reader, path, pose_topic)
             return sum(c.msgcount for c in reader.connections if c.topic == topic)
-    except ReaderError as exc:
-        raise ValueError(f"{path}: cannot read bag: {exc}") from exc
+    except ValueError as exc:
+        if str(exc).startswith(f"{path}: "):
+            raise
+        raise BagReadError(_one_line(path, exc)) from None
+    except Exception as exc:  # rosbags, sqlite3, YAML, a truncated or garbage file
+        raise BagReadError(_one_line(path, exc)) from None
 
 
 def labelled_segments(bag: BagData) -> list[tuple[int, int, str]]:

@@ -1,5 +1,5 @@
 """The ``promp-predictor`` command: synth, train, evaluate, plot, extract, label, stream, replay,
-bench, build-demo-model and demo."""
+bench, soak, build-demo-model and demo."""
 
 from __future__ import annotations
 
@@ -53,6 +53,16 @@ def parse_methods(text: str) -> list[str]:
             f"{', '.join(known)}"
         )
     return names
+
+
+def parse_rates(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--rate-hz: {text!r} is not a comma list") from None
+    if not values or any(not 0.0 < v <= 10000.0 for v in values):
+        raise argparse.ArgumentTypeError(f"--rate-hz: rates must be in (0, 10000], got {text!r}")
+    return values
 
 
 # ----- subcommands -----
@@ -200,8 +210,9 @@ def cmd_bench(args) -> None:
             results = run_e2e_bag(args.bag, args.model, pose_topic=args.topic,
                                   method=args.method or "default", progress=progress)
         else:
-            duration = 15.0 if args.quick else 60.0
-            results = run_e2e(duration, method=args.method or "default", progress=progress)
+            duration = args.duration or (15.0 if args.quick else 60.0)
+            results = run_e2e(duration, rates_hz=tuple(args.rate_hz),
+                              method=args.method or "default", progress=progress)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -209,6 +220,20 @@ def cmd_bench(args) -> None:
     if args.json:
         atomic_write_json(args.json, results)
         progress(f"wrote {args.json}")
+
+
+def cmd_soak(args) -> None:
+    from .soak import format_soak, run_soak
+
+    results = run_soak(args.minutes, model_path=args.model, domain_id=args.domain_id,
+                       progress=progress)
+    print(format_soak(results))
+    if args.json:
+        atomic_write_json(args.json, results)
+        progress(f"wrote {args.json}")
+    failed = [k for k, ok in results["checks"].items() if not ok]
+    if failed:
+        raise CommandError(f"soak checks failed: {', '.join(failed)}")
 
 
 def cmd_build_demo_model(args) -> None:
@@ -303,8 +328,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
     s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
     rec.add_topic(s)
+    s.add_argument("--rate-hz", type=parse_rates, default=[100.0, 1000.0],
+                   help="input rates for --e2e, comma-separated (default 100,1000)")
+    s.add_argument("--duration", type=float, help="seconds per --e2e run (default 60)")
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
+
+    s = sub.add_parser("soak", help="the node over DDS for N minutes with model reloads and "
+                       "threshold changes; checks that nothing degrades")
+    s.add_argument("--minutes", type=float, default=2.0, help="duration (default 2)")
+    s.add_argument("--model", help="model file to reload (default: the shipped demo model)")
+    s.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: 100 + pid %% 100)")
+    s.add_argument("--json", help="write the figures as JSON")
+    s.set_defaults(func=cmd_soak)
 
     s = sub.add_parser("build-demo-model", help="rebuild the demo model shipped with the node")
     s.add_argument("--output", help="where to write it (default: the package's data folder)")
@@ -325,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
-            ValueError, _replay_error()) as exc:
+            ValueError, RuntimeError, OSError, _replay_error()) as exc:
         print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -6,6 +6,7 @@ Pure core: no rclpy.
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict, deque
 from dataclasses import dataclass
 
@@ -48,6 +49,12 @@ class Predictor:
         self._entries: OrderedDict[Method, _Entry] = OrderedDict()
         self._max_methods = max_methods
 
+    def retain(self, method: Method) -> None:
+        """Drop the streams of every method but ``method`` (e.g. after a model swap), so that
+        nothing keeps a swapped-out model alive."""
+        for other in [m for m in self._entries if m is not method]:
+            del self._entries[other]
+
     def predict(self, snap: Snapshot) -> Prediction:
         """The prediction for ``snap.points`` with ``snap.method`` at ``snap.threshold``. A
         snapshot whose points do not extend what its movement's stream has seen (shorter, or
@@ -83,35 +90,64 @@ class LatestSlot:
     worker is never more than ``depth`` snapshots behind and nothing queues without bound. With
     ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
     each; with 1 the worker always takes the very newest.
+
+    With ``max_wait_s``, a burst is kept whole (up to ``capacity`` snapshots younger than
+    ``max_wait_s``) unless the worker is saturated: a stall of the process on a busy machine
+    queues poses in DDS and they arrive at once, and each still gets its prediction. Saturated
+    means that the worker has not caught up (found the slot empty) for ``window_s``: an input
+    rate or a method it cannot keep up with for good (1000 Hz, the ``paper`` method). Then it is
+    latest-wins again, ``depth`` deep, until it catches up, and staleness stays bounded.
     """
 
-    def __init__(self, depth: int = 1) -> None:
+    def __init__(self, depth: int = 1, max_wait_s: float | None = None,
+                 capacity: int = 256, window_s: float = 1.0) -> None:
         if depth < 1:
             raise ValueError(f"depth must be >= 1, got {depth}")
+        if max_wait_s is not None and not max_wait_s > 0:
+            raise ValueError(f"max_wait_s must be > 0, got {max_wait_s}")
         self._cond = threading.Condition()
-        self._pending: deque[Snapshot] = deque()
+        self._pending: deque[tuple[float, Snapshot]] = deque()
         self._depth = depth
+        self._max_wait = max_wait_s
+        self._capacity = depth if max_wait_s is None else max(depth, capacity)
+        self._window = window_s
+        self._caught_up = time.monotonic()  # the worker last found the slot empty
         self._closed = False
         self.overwritten = 0
 
     def put(self, snap: Snapshot) -> None:
-        """Offer ``snap``; beyond ``depth`` untaken ones the oldest is dropped (counted in
-        ``overwritten``)."""
+        """Offer ``snap``; beyond ``depth`` untaken ones (``capacity`` with ``max_wait_s``) the
+        oldest is dropped (counted in ``overwritten``)."""
         with self._cond:
-            self._pending.append(snap)
-            if len(self._pending) > self._depth:
+            self._pending.append((time.monotonic(), snap))
+            if len(self._pending) > self._capacity:
                 self._pending.popleft()
                 self.overwritten += 1
             self._cond.notify()
 
+    @property
+    def saturated(self) -> bool:
+        """The worker has been behind for longer than ``window_s`` (with ``max_wait_s``)."""
+        return time.monotonic() - self._caught_up > self._window
+
     def take(self, timeout: float | None = None) -> Snapshot | None:
-        """The oldest untaken snapshot, waiting up to ``timeout`` s; None on timeout or once
-        closed."""
+        """The oldest untaken snapshot still worth taking, waiting up to ``timeout`` s; None on
+        timeout or once closed."""
         with self._cond:
+            if not self._pending:
+                self._caught_up = time.monotonic()
             self._cond.wait_for(lambda: self._pending or self._closed, timeout)
             if self._closed or not self._pending:
                 return None
-            return self._pending.popleft()
+            if self._max_wait is not None:
+                now = time.monotonic()
+                latest_wins = now - self._caught_up > self._window
+                stale = now - self._max_wait
+                while len(self._pending) > self._depth and (
+                        latest_wins or self._pending[0][0] < stale):
+                    self._pending.popleft()
+                    self.overwritten += 1
+            return self._pending.popleft()[1]
 
     def close(self) -> None:
         """Wake every waiting ``take``; from now on it returns None."""

@@ -46,7 +46,21 @@ class ActiveModel:
 def load_active(model_path: str, method_name: str) -> ActiveModel:
     """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
     _known(method_name)  # an unknown method fails before the file is read
-    path, model = load_model(model_path)
+    return build_active(*load_model(model_path), method_name)
+
+
+@dataclass(frozen=True)
+class ModelChange:
+    """A model read and checked, whose method is still to be built (``build_active``)."""
+
+    path: str
+    model: MovementModel
+    method_name: str
+
+
+def build_active(path: str, model: MovementModel, method_name: str) -> ActiveModel:
+    """``model`` (read from ``path``) under ``method_name``, built and warmed up (the slow part:
+    the default method's gain table). Raises ModelError."""
     return ActiveModel(path, method_name, model, warm_up(_make(method_name, model)))
 
 

@@ -4,8 +4,9 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two: it never
-waits for a classification, and nothing queues without bound. The worker runs
+the buffer to a worker thread through a latest-wins slot that keeps the newest two (and a burst
+after a stall, for up to 0.5 s, unless the worker is saturated): it never waits for a
+classification, and nothing queues without bound. The worker runs
 ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
@@ -17,15 +18,19 @@ waits for a classification, and nothing queues without bound. The worker runs
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
 (transient local) and republished when the model changes. ``/diagnostics`` reports rates,
-latency and every counter once a second.
+latency and every counter once a second, as the status ``<namespace/>promp_predictor:
+prediction``; trouble (the input gone, snapshots left unclassified, movements cut at
+``max_points``) is also logged, one throttled line per kind (``fault_log``).
 
 Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` takes effect at the
-next prediction; a new ``model_path`` or ``method`` is loaded and swapped in atomically, for the
-next pose (setting ``model_path`` to its current value reloads the file; a model that fails to
-load is refused with the reason and the old one keeps running); a change of a segmentation
-parameter reconfigures the segmenter in place at once: the movement under way is dropped and the
-next onset starts a movement under the new settings, with a new movement id (the counters carry
-on). The parameters, their types, defaults and ranges are those of ``params.PARAMS``.
+next prediction; a new ``model_path`` or ``method`` is read and checked in the parameter call,
+built off the executor thread while the old model keeps predicting (``model_swap``), and swapped
+in whole, for the next pose (setting ``model_path`` to its current value reloads the file; a
+model that fails to load is refused with the reason and the old one keeps running); a change of
+a segmentation parameter reconfigures the segmenter in place at once: the movement under way is
+dropped and the next onset starts a movement under the new settings, with a new movement id (the
+counters carry on). The parameters, their types, defaults and ranges are those of
+``params.PARAMS``.
 
 Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
 install) or ``python -m promp_predictor.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
@@ -40,7 +45,6 @@ import threading
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -50,10 +54,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
 
 from .constants import NODE_NAME, NS, POSE_TOPIC
+from .fault_log import FaultLog
 from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
-from .model_loading import ActiveModel, load_active
-from .node_outputs import ERRORS, Publishers, health
+from .model_loading import ModelChange, load_active
+from .model_swap import ModelSwap, pin_mmap_threshold
+from .node_outputs import ERRORS, Publishers, diagnostic_array, health
 from .node_params import declare_parameters, prepare_change, proposed
 from .node_stats import NodeStats
 from .params import PARAMS
@@ -76,6 +82,11 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 # then the next) still gets a prediction each, while the worker is never more than one
 # prediction late when the input outruns it.
 PENDING_SNAPSHOTS = 2
+# Beyond those, unless the worker is saturated (1000 Hz, a slow method), a burst of up to
+# SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S waits for the worker: poses queued
+# in DDS while the process was stalled on a busy machine still get a prediction each.
+SNAPSHOT_MAX_WAIT_S = 0.5
+SNAPSHOT_CAPACITY = 256
 
 
 class StartupError(Exception):
@@ -90,10 +101,11 @@ class PredictorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._slot = LatestSlot(depth=PENDING_SNAPSHOTS)
+        self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
         self._stats = NodeStats()
-        self._predictor = Predictor()
-        self._prepared: ActiveModel | None = None
+        self._predictor = Predictor(max_methods=1)  # only the active model's stream
+        self._prepared: ModelChange | None = None
+        self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
         self._diag_time = time.monotonic()
 
     # ----- start-up -----
@@ -110,9 +122,11 @@ class PredictorNode(Node):
             raise StartupError(str(exc)) from None
         self._publish = Publishers(self)
         self._log_model("using")
+        self._swap_guard = self.create_guard_condition(self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
+        self._fault_log = FaultLog(self._sub.topic_name)
         self.create_timer(1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
                                         daemon=True)
@@ -173,7 +187,8 @@ class PredictorNode(Node):
     def _work(self) -> None:
         while not self._stop.is_set():
             snap = self._slot.take(timeout=0.5)
-            if snap is None:
+            if snap is None:  # idle: let a swapped-out model go
+                self._predictor.retain(self._active.method)
                 continue
             try:
                 prediction = self._predictor.predict(snap)
@@ -218,24 +233,32 @@ class PredictorNode(Node):
     def _post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
         old, self._values = self._values, proposed(self._values, params)
-        old_rate = self._active.model.rate_hz
-        if self._prepared is not None:
-            self._active, self._prepared = self._prepared, None  # next snapshot uses it
-            self._log_model("switched to")
-        if (self._active.model.rate_hz != old_rate
-                or any(self._values[n] != old[n] for n in SEGMENTER_PARAMS)):
-            self._segmenter.reconfigure(self._segmenter_config())
-            settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
-            self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
+        self._swap.request(self._prepared)  # None: no change; else swapped in by _swap_in
+        if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
+            self._reconfigure()
         if self._values["threshold"] != old["threshold"]:
             self.get_logger().info(f"threshold {self._values['threshold']}")
+
+    def _reconfigure(self) -> None:
+        self._segmenter.reconfigure(self._segmenter_config())
+        settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
+        self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
+
+    def _swap_in(self) -> None:  # executor thread, once a model change is built
+        built = self._swap.take()
+        if isinstance(built, Exception):  # counted as model_errors; the old model stays
+            self._worker_error("model", built)
+        elif built is not None:  # the next snapshot uses it; the old model is let go
+            rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
+            self._stats.add("model_swaps")
+            self._log_model("switched to")
+            if rate_changed:
+                self._reconfigure()
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:
         stats, now = self._stats.take_window(), time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
-        status = DiagnosticStatus(name=f"{NODE_NAME}: prediction", hardware_id=NODE_NAME)
-        status.level, status.message = health(stats, elapsed)
         a, lat = self._active, stats.latencies_ms
         values = {
             "input_rate_hz": stats.window.get("received", 0) / elapsed,
@@ -245,21 +268,22 @@ class PredictorNode(Node):
             "received": stats.totals.get("received", 0),
             **self._segmenter.counts,
             "slot_overwrites": self._slot.overwritten,
-            **{k: stats.totals.get(k, 0) for k in ("predictions", *ERRORS)},
+            **{k: stats.totals.get(k, 0) for k in ("predictions", "model_swaps", *ERRORS)},
             "movement_id": self._segmenter.movement_id,
             "model_path": a.path, "method": a.method_name, "classes": ",".join(a.classes),
             "threshold": self._values["threshold"],
         }
-        status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
-                         for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._publish.diagnostics(array)
+        for line in self._fault_log.update(now, values):
+            self.get_logger().warning(line)
+        self._publish.diagnostics(diagnostic_array(
+            self.get_fully_qualified_name().lstrip("/"), health(stats, elapsed), values,
+            self.get_clock().now().to_msg()))
 
     # ----- shutdown -----
     def stop(self) -> None:
         """Close the slot and join the worker (idempotent)."""
         self._stop.set()
+        self._swap.close()
         self._slot.close()
         if self._worker is not None:
             try:
@@ -275,6 +299,7 @@ def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
     code = 0
     node: PredictorNode | None = None
+    pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
     try:
         rclpy.init(args=args)
         try:

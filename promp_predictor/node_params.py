@@ -8,7 +8,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from .model_loading import ActiveModel, load_active
+from .model_loading import ActiveModel, ModelChange, load_model
 from .params import PARAMS, ParamSpec, check_values
 from .segmenter import segmenter_config
 
@@ -54,17 +54,18 @@ def proposed(values: dict, params: list[Parameter]) -> dict:
 
 
 def prepare_change(values: dict, new: dict, names: set[str],
-                   active: ActiveModel) -> ActiveModel | None:
-    """Check the proposed parameter values ``new`` (``names`` were set); the model to swap in,
-    or None when the model stays. Raises ValueError with the reason, ModelError or OSError for
-    a model that does not load. Setting ``model_path``, even to its value, reloads the file."""
+                   active: ActiveModel) -> ModelChange | None:
+    """Check the proposed parameter values ``new`` (``names`` were set); the model to build and
+    swap in (read and checked here, its method built later, off the executor thread), or None
+    when the model stays. Raises ValueError with the reason, ModelError or OSError for a model
+    that does not load. Setting ``model_path``, even to its value, reloads the file."""
     reason = check_values(new)
     if reason:
         raise ValueError(reason)
-    prepared = None
+    change = None
     if "model_path" in names:
-        prepared = load_active(new["model_path"], new["method"])
+        change = ModelChange(*load_model(new["model_path"]), new["method"])
     elif new["method"] != values["method"]:
-        prepared = active.with_method(new["method"])
-    segmenter_config(new, (prepared or active).model.rate_hz)
-    return prepared
+        change = ModelChange(active.path, active.model, new["method"])
+    segmenter_config(new, (change or active).model.rate_hz)
+    return change

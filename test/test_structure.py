@@ -13,7 +13,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "promp_predictor"
 # The thin ROS shell: the only modules that may import rclpy (directly or through each other).
-ROS_SHELL = {"node", "node_outputs", "node_params", "replay", "replay_client", "bench_e2e"}
+ROS_SHELL = {"node", "node_outputs", "node_params", "replay", "replay_client", "bench_e2e",
+             "soak"}
 MAX_FUNCTION_LINES, MAX_CLASS_LINES = 60, 200
 
 
