@@ -30,14 +30,23 @@ def progress(message: str) -> None:
     rec.bars.message(f"[{time.strftime('%H:%M:%S')}] {message}")
 
 
-def parse_fractions(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--fractions: {text!r} is not a comma list") from None
-    if not values or any(not 0.0 < v <= 1.0 for v in values):
-        raise argparse.ArgumentTypeError(f"--fractions: values must be in (0, 1], got {text!r}")
-    return values
+def float_list(option: str, high: float):
+    """An argparse type: a comma list of numbers in (0, ``high``], named ``option`` in errors."""
+    def parse(text: str) -> list[float]:
+        try:
+            values = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option}: {text!r} is not a comma list") from None
+        if not values or any(not 0.0 < v <= high for v in values):
+            raise argparse.ArgumentTypeError(
+                f"{option}: values must be in (0, {high:g}], got {text!r}")
+        return values
+
+    return parse
+
+
+parse_fractions = float_list("--fractions", 1.0)
+parse_rates = float_list("--rate-hz", 10000.0)
 
 
 def parse_methods(text: str) -> list[str]:
@@ -53,16 +62,6 @@ def parse_methods(text: str) -> list[str]:
             f"{', '.join(known)}"
         )
     return names
-
-
-def parse_rates(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--rate-hz: {text!r} is not a comma list") from None
-    if not values or any(not 0.0 < v <= 10000.0 for v in values):
-        raise argparse.ArgumentTypeError(f"--rate-hz: rates must be in (0, 10000], got {text!r}")
-    return values
 
 
 # ----- subcommands -----
