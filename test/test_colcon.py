@@ -9,40 +9,26 @@ from __future__ import annotations
 import configparser
 import json
 import os
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 import zipfile
 from pathlib import Path
 
 import pytest
 import rclpy
+from install_helpers import BIN, COLCON, REPO, build_wheel, colcon_build
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from ros_helpers import REPO, next_domain_id, node_env, stop
+from ros_helpers import next_domain_id, node_env, stop
 from std_msgs.msg import String
 
 from promp_predictor import synth
 from promp_predictor.model import MovementModel
 
-BIN = Path(sys.executable).parent
-COLCON = BIN / "colcon"
 PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
-COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__",
-                                     "*.egg-info", ".pytest_cache", ".hypothesis", ".ruff_cache",
-                                     "out")
-
-
-def run(cmd: list, timeout: float, **kwargs) -> subprocess.CompletedProcess:
-    result = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
-                            timeout=timeout, **kwargs)
-    assert result.returncode == 0, (f"{cmd} failed ({result.returncode}):\n{result.stdout[-3000:]}"
-                                    f"\n{result.stderr[-3000:]}")
-    return result
 
 
 def wait_for_classes(domain: int, proc: subprocess.Popen, log: Path,
@@ -87,18 +73,13 @@ def start_and_stop(cmd: list, env: dict, cwd: Path, log: Path, domain: int) -> t
 
 @pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
 def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
-    build, install = tmp_path / "B", tmp_path / "I"
     domain = next_domain_id()
     env = node_env(domain, this_tree=False, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop("PYTHONPATH", None)
-    run([COLCON, "--log-base", tmp_path / "log", "build", "--base-paths", REPO,
-         "--build-base", build, "--install-base", install], timeout=600, cwd=tmp_path, env=env)
-    prefix = install / "promp_predictor"
+    prefix = colcon_build(tmp_path, REPO, env=env)
     node = prefix / "lib" / "promp_predictor" / "node"
-    assert node.is_file() and os.access(node, os.X_OK)
     params = prefix / "share" / "promp_predictor" / "config" / "params.yaml"
     assert params.is_file()
-    assert not (prefix / "bin" / "node").exists()  # never on PATH
 
     model = tmp_path / "model.npz"
     MovementModel.from_movements(
@@ -118,13 +99,7 @@ def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
 
 
 def test_wheel_has_no_node_script(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    shutil.copytree(REPO, src, ignore=COPY_IGNORE)  # pip builds in the tree: keep it clean
-    wheels = tmp_path / "wheels"
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-         "--disable-pip-version-check", "-w", wheels, src], timeout=600,
-        cwd=tempfile.gettempdir())
-    (wheel,) = wheels.glob("promp_predictor-*.whl")
+    wheel = build_wheel(tmp_path)
     with zipfile.ZipFile(wheel) as zf:
         names = zf.namelist()
         (entry,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]

@@ -9,19 +9,16 @@ machine's local one); without one they skip and say so.
 from __future__ import annotations
 
 import ast
-import os
 import re
-import shutil
 import subprocess
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from install_helpers import COLCON, REPO, build_wheel, clean_env, colcon_build, copy_tree, run
 from packaging.requirements import Requirement
 
-REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "promp_predictor"
 
 # Import name -> rosdep key (apt-backed on Ubuntu 24.04, or a ROS package).
@@ -51,9 +48,6 @@ ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-
 # Optional, benchmark-only imports (inside a function, with a one-line error when missing),
 # pinned in their own requirements file instead.
 OPTIONAL = {"aeon": "requirements-bench.txt"}
-COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "__pycache__",
-                                     "*.egg-info", ".pytest_cache", ".hypothesis", ".ruff_cache",
-                                     "out")
 
 
 def all_imports() -> dict[str, set[str]]:
@@ -172,20 +166,6 @@ def test_install_requires_covers_the_imports_with_ranges_holding_the_pins() -> N
 # ----- installing into a fresh venv
 
 
-def run(cmd: list, timeout: float, **kwargs) -> subprocess.CompletedProcess:
-    result = subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
-                            timeout=timeout, **kwargs)
-    assert result.returncode == 0, (f"{cmd} failed ({result.returncode}):\n{result.stdout[-3000:]}"
-                                    f"\n{result.stderr[-3000:]}")
-    return result
-
-
-def clean_env() -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
-    return env
-
-
 @pytest.fixture(scope="module")
 def package_index(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Skip unless pip can fetch from an index: fastdtw's sdist is on no local wheel path."""
@@ -205,12 +185,7 @@ def fresh_venv(path: Path) -> Path:
 
 def test_wheel_installs_with_its_dependencies_and_runs(package_index: None,
                                                         tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
-    wheels = tmp_path / "wheels"
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", wheels, src], timeout=600, cwd=tempfile.gettempdir(), env=clean_env())
-    (wheel,) = wheels.glob("promp_predictor-*.whl")
+    wheel = build_wheel(tmp_path)
     python = fresh_venv(tmp_path / "venv")
     # The dependencies come from install_requires; requirements.txt only picks the tested versions.
     run([python, "-m", "pip", "install", "-q", "-c", REPO / "requirements.txt", wheel],
@@ -243,8 +218,7 @@ def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp
     # script_dir: setup.cfg must not set it. "isolated" is the default PEP 660 path;
     # "setup.py develop" the legacy path (no build isolation), where the old setup.cfg failed
     # with "command 'develop' has no such option 'script_dir'".
-    src = tmp_path / "src"
-    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
+    src = copy_tree(tmp_path / "src")
     python = fresh_venv(tmp_path / "venv")
     run([python, "-m", "pip", "install", "-q", "setuptools", "wheel"], timeout=600,
         env=clean_env())
@@ -262,20 +236,9 @@ def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp
     assert "promp-predictor" in scripts and "node" not in scripts
 
 
-COLCON = Path(sys.executable).parent / "colcon"
-
-
 @pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
 def test_colcon_symlink_install_puts_node_in_lib(tmp_path: Path) -> None:
     # `setup.py develop` with script_dir from setup.py (setuptools < 80, as colcon-core needs);
     # test_colcon.py covers the plain `colcon build`.
-    src = tmp_path / "src" / "promp_predictor"
-    shutil.copytree(REPO, src, ignore=COPY_IGNORE)
-    env = clean_env()
-    run([COLCON, "--log-base", tmp_path / "log", "build", "--symlink-install", "--base-paths",
-         tmp_path / "src", "--build-base", tmp_path / "B", "--install-base", tmp_path / "I"],
-        timeout=600, cwd=tmp_path, env=env)
-    prefix = tmp_path / "I" / "promp_predictor"
-    node = prefix / "lib" / "promp_predictor" / "node"
-    assert node.is_file() and os.access(node, os.X_OK)
-    assert not (prefix / "bin" / "node").exists()
+    copy_tree(tmp_path / "src" / "promp_predictor")
+    colcon_build(tmp_path, tmp_path / "src", "--symlink-install", env=clean_env())
