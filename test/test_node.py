@@ -202,13 +202,17 @@ class Client(OwnContext):
             self.executor.spin_once(timeout_sec=0.02)
         self.sent += len(msgs)
 
-    def feed(self, xyz: np.ndarray, frame_id: str = "world") -> None:
-        """Good poses every 10 ms of stamp, continuing the stamps sent so far."""
+    def stamped(self, xyz, frame_id: str = "world", step_ns: int = STEP_NS) -> list[PoseStamped]:
+        """Poses every ``step_ns`` of stamp, continuing the stamps made so far."""
         msgs = []
         for p in xyz:
-            self.stamp_ns += STEP_NS
+            self.stamp_ns += step_ns
             msgs.append(self.pose(self.stamp_ns, p, frame_id))
-        self.send(msgs)
+        return msgs
+
+    def feed(self, xyz: np.ndarray, frame_id: str = "world") -> None:
+        """Good poses every 10 ms of stamp, continuing the stamps sent so far."""
+        self.send(self.stamped(xyz, frame_id))
 
     def set_params(self, **values):
         future = self.params.set_parameters([Parameter(k, value=v) for k, v in values.items()])

@@ -50,6 +50,14 @@ def client(domain_id: int):
     c.close()
 
 
+@pytest.fixture
+def node(client: Client, start_node, models: dict[str, Path]) -> NodeProcess:
+    """The node with the table model at threshold 0 (every prediction a label), ready."""
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
+    client.wait_ready(node)
+    return node
+
+
 def no_errors(counts: dict[str, str]) -> None:
     """No error counted, and every pose received was either accepted or counted as rejected."""
     assert all(int(counts[k]) == 0 for k in ERRORS), counts
@@ -143,10 +151,7 @@ def test_publisher_dies_and_comes_back(domain_id: int, start_node,
     assert node.stop() == 0, node.stderr()
 
 
-def test_two_publishers_with_different_frames(client: Client, start_node,
-                                              models: dict[str, Path]) -> None:
-    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
-    client.wait_ready(node)
+def test_two_publishers_with_different_frames(client: Client, node: NodeProcess) -> None:
     rest(client)  # "world" is the first frame seen: the one accepted from now on
     other = client.node.create_publisher(
         PoseStamped, f"{NODE}/pose", QoSProfile(depth=1000,
@@ -174,16 +179,10 @@ def test_two_publishers_with_different_frames(client: Client, start_node,
     assert node.stop() == 0, node.stderr()
 
 
-def test_a_burst_of_1000_poses_in_a_tenth_of_a_second(client: Client, start_node,
-                                                     models: dict[str, Path]) -> None:
-    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
-    client.wait_ready(node)
+def test_a_burst_of_1000_poses_in_a_tenth_of_a_second(client: Client, node: NodeProcess) -> None:
     rest(client)
     burst = np.concatenate([movement(4, "LB"), movement(5, "Box")])[:1000]
-    msgs = []
-    for p in burst:
-        client.stamp_ns += STEP_NS
-        msgs.append(client.pose(client.stamp_ns, p))
+    msgs = client.stamped(burst)
     started = time.monotonic()
     client.send(msgs, period_s=0.1 / len(msgs))  # 10 s of motion in 0.1 s
     client.spin_for(2.0)
@@ -200,10 +199,7 @@ def test_a_burst_of_1000_poses_in_a_tenth_of_a_second(client: Client, start_node
     assert node.stop() == 0, node.stderr()
 
 
-def test_nan_and_inf_in_the_middle_of_a_movement(client: Client, start_node,
-                                                models: dict[str, Path]) -> None:
-    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
-    client.wait_ready(node)
+def test_nan_and_inf_in_the_middle_of_a_movement(client: Client, node: NodeProcess) -> None:
     rest(client)
     path = movement(6, "LT")
     half = 60 + 40  # rest, then well into the outbound movement
@@ -211,11 +207,8 @@ def test_nan_and_inf_in_the_middle_of_a_movement(client: Client, start_node,
     before = settle(client, node)
     n = len(client.labels)
     assert n > 0
-    bad = []
-    for k in range(10):  # 100 ms of broken samples, within max_gap
-        client.stamp_ns += STEP_NS
-        value = math.nan if k % 2 else math.inf
-        bad.append(client.pose(client.stamp_ns, (value, path[half][1], -value)))
+    values = [math.nan if k % 2 else math.inf for k in range(10)]  # 100 ms, within max_gap
+    bad = client.stamped([(v, path[half][1], -v) for v in values])
     client.send(bad, period_s=0.01)
     client.feed(path[half:])
     counts = settle(client, node)
@@ -232,9 +225,7 @@ def test_nan_and_inf_in_the_middle_of_a_movement(client: Client, start_node,
     assert node.stop() == 0, node.stderr()
 
 
-def test_zero_stamps(client: Client, start_node, models: dict[str, Path]) -> None:
-    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
-    client.wait_ready(node)
+def test_zero_stamps(client: Client, node: NodeProcess) -> None:
     start = movement(7, "BC")
     zeros = [client.pose(0, p) for p in start[:300]]  # a driver that never set the stamp
     started = time.monotonic()
@@ -258,18 +249,12 @@ def circling(n: int, step_s: float) -> np.ndarray:
     return np.column_stack([0.3 * np.cos(w * t), 0.3 * np.sin(w * t), 0.9 + 0.0 * t])
 
 
-def test_a_30_minute_movement_without_rest(client: Client, start_node,
-                                           models: dict[str, Path]) -> None:
+def test_a_30_minute_movement_without_rest(client: Client, node: NodeProcess) -> None:
     """30 minutes of stamps at 5 Hz, published in about 20 s: the movement is cut at
     max_points (3000 samples, 30 s at the model's 100 Hz) again and again, memory stays flat."""
-    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0")
-    client.wait_ready(node)
     step_ns = 200_000_000  # 5 Hz stamps: within max_gap, each pose 20 grid samples
     poses = circling(30 * 60 * 5, step_ns / NS)
-    msgs = []
-    for p in poses:
-        client.stamp_ns += step_ns
-        msgs.append(client.pose(client.stamp_ns, p))
+    msgs = client.stamped(poses, step_ns=step_ns)
     rss_start = vm_rss_mb(node.proc.pid)
     started = time.monotonic()
     client.send(msgs, period_s=0.002)
