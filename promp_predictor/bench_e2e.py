@@ -82,7 +82,8 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
 
 def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
                 pose_topic: str | None = None, method: str = "default",
-                progress: Callable[[str], None] | None = None) -> dict:
+                progress: Callable[[str], None] | None = None,
+                domain_id: int | None = None) -> dict:
     """One replay of a recorded bag (its own rate and length) through the node."""
     from .bagfile import read_bag
 
@@ -93,7 +94,7 @@ def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
     (progress or (lambda _m: None))(f"end to end: {bag} ({duration:.0f} s, {rate_hz:.0f} Hz) "
                                     f"through the node ({method})")
     report = replay_bag(bag, model_path=model_path or demo_model_path(), rate=1.0,
-                        method=method, pose_topic=pose_topic)
+                        method=method, pose_topic=pose_topic, domain_id=domain_id)
     expected = stream_predictions(Path(bag), method, model_path, pose_topic)
     return {"duration_s": duration, "method": method, "bag": str(bag),
             "runs": {f"{rate_hz:.0f}": run_row(report, expected)}}

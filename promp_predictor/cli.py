@@ -49,6 +49,19 @@ parse_fractions = float_list("--fractions", 1.0)
 parse_rates = float_list("--rate-hz", 10000.0)
 
 
+def domain_id(text: str) -> int:
+    """An argparse type: a DDS domain, 0 to 232."""
+    if not text.strip().isdigit() or int(text) > 232:
+        raise argparse.ArgumentTypeError(f"must be 0 to 232, got {text!r}")
+    return int(text)
+
+
+def add_domain_id(parser: argparse.ArgumentParser) -> None:
+    """``--domain-id``: the DDS domain of the node and the client."""
+    parser.add_argument("--domain-id", type=domain_id, metavar="0..232",
+                        help="ROS_DOMAIN_ID of the run (default: 100 + pid %% 100)")
+
+
 def parse_methods(text: str) -> list[str]:
     from .methods import METHODS
     from .reference import REFERENCE_METHODS
@@ -192,7 +205,8 @@ def cmd_replay(args) -> None:
     trace = OnlineTrace() if args.plot else None
     report = rec.run_online(args, lambda tr, adv: replay_bag(
         args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
-        method=args.method, pose_topic=args.topic, trace=tr, advance=adv), trace)
+        method=args.method, pose_topic=args.topic, trace=tr, advance=adv,
+        domain_id=args.domain_id), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
     if args.plot:
@@ -207,11 +221,13 @@ def cmd_bench(args) -> None:
 
         if args.bag:
             results = run_e2e_bag(args.bag, args.model, pose_topic=args.topic,
-                                  method=args.method or "default", progress=progress)
+                                  method=args.method or "default", progress=progress,
+                                  domain_id=args.domain_id)
         else:
             duration = args.duration or (15.0 if args.quick else 60.0)
             results = run_e2e(duration, rates_hz=tuple(args.rate_hz),
-                              method=args.method or "default", progress=progress)
+                              method=args.method or "default", progress=progress,
+                              domain_id=args.domain_id)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -316,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--json", help="write the online report as JSON")
         if name == "replay":
             s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
+            add_domain_id(s)
         rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)
 
@@ -330,6 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rate-hz", type=parse_rates, default=[100.0, 1000.0],
                    help="input rates for --e2e, comma-separated (default 100,1000)")
     s.add_argument("--duration", type=float, help="seconds per --e2e run (default 60)")
+    add_domain_id(s)
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 
@@ -337,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "threshold changes; checks that nothing degrades")
     s.add_argument("--minutes", type=float, default=2.0, help="duration (default 2)")
     s.add_argument("--model", help="model file to reload (default: the shipped demo model)")
-    s.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: 100 + pid %% 100)")
+    add_domain_id(s)
     s.add_argument("--json", help="write the figures as JSON")
     s.set_defaults(func=cmd_soak)
 

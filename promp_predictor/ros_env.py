@@ -10,7 +10,8 @@ from collections.abc import Mapping
 
 
 def default_domain_id() -> int:
-    """A DDS domain for this process (100-199: away from the tests' 40-99 and the CI's 31)."""
+    """A DDS domain for this process (100-199: away from the tests' 40-99 and 200-232 and the
+    CI's 31)."""
     return 100 + os.getpid() % 100
 
 

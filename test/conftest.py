@@ -1,16 +1,18 @@
-"""Shared fixtures: the seeded synthetic table sets and a model learned from them."""
+"""Shared fixtures: the seeded synthetic table sets, a model learned from them, and the DDS
+domain of a test."""
 
 from __future__ import annotations
 
-import itertools
-import os
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from ros_helpers import leased_domain
 
 from promp_predictor import synth
 from promp_predictor.dataset import Movement, resample
 from promp_predictor.model import MovementModel
+from promp_predictor.ros_env import ros_env
 
 TRAIN_SEED, TEST_SEED = 1, 2
 TRAIN_PER_CLASS, TEST_PER_CLASS = 40, 6
@@ -39,17 +41,13 @@ def holdout_trajs(table_test: list[Movement], table_model: MovementModel) -> lis
     return [resample(m.t, m.xyz, table_model.rate_hz) for m in table_test]
 
 
-_own_domains = itertools.count()
-
-
 @pytest.fixture
-def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
-    """A DDS domain in 200-232 for one test, for the suites that do not pick their own
-    (test_node.py picks 40-99, manual runs 100-199): on a machine shared with other test runs, a
-    node of theirs in the same domain would answer for ours."""
-    d = 200 + (os.getpid() + next(_own_domains)) % 33
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
-    monkeypatch.setenv("ROS_STATIC_PEERS", "")
-    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
-    return d
+def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """The DDS domain of one test, held for it alone on this machine (``leased_domain``), and
+    this process's environment confined to it on loopback. Every test that starts DDS takes it:
+    a node of another test or test run in the same domain would answer for ours."""
+    with leased_domain() as d:
+        for key, value in ros_env(d, base={}).items():
+            monkeypatch.setenv(key, value)
+        monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+        yield d

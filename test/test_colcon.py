@@ -22,7 +22,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from ros_helpers import next_domain_id, node_env, stop
+from ros_helpers import node_env, stop
 from std_msgs.msg import String
 
 from promp_predictor import synth
@@ -72,8 +72,8 @@ def start_and_stop(cmd: list, env: dict, cwd: Path, log: Path, domain: int) -> t
 
 
 @pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")
-def test_colcon_build_installs_a_working_node(tmp_path: Path) -> None:
-    domain = next_domain_id()
+def test_colcon_build_installs_a_working_node(tmp_path: Path, domain_id: int) -> None:
+    domain = domain_id
     env = node_env(domain, this_tree=False, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")
     env.pop("PYTHONPATH", None)
     prefix = colcon_build(tmp_path, REPO, env=env)

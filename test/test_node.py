@@ -2,8 +2,8 @@
 
 Each test runs the node as a subprocess (``python -m promp_predictor.node``, as its console
 script would) and talks to it from an rclpy context of its own. DDS stays on this machine: every
-process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own (40-99,
-derived from the pid and a per-run counter, so parallel runs do not collide). Timeouts are
+process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own
+(conftest's ``domain_id``: held for one test alone, so parallel runs do not collide). Timeouts are
 generous and nothing asserts on timing, for a loaded 2-core machine.
 """
 
@@ -28,7 +28,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import REPO, next_domain_id, node_env, stop
+from ros_helpers import REPO, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor import bagfile, synth
@@ -36,7 +36,6 @@ from promp_predictor.constants import NS
 from promp_predictor.model import MovementModel
 from promp_predictor.replay import ReplayError, replay_bag
 from promp_predictor.replay_client import OwnContext
-from promp_predictor.ros_env import ros_env
 from promp_predictor.segmenter import REJECTIONS
 
 STAMP0_NS = 1_700_000_000 * NS
@@ -44,15 +43,6 @@ STEP_NS = 10_000_000  # 100 Hz
 NODE = "/promp_predictor"
 TABLE = ["BC", "Box", "LB", "LT"]
 FIVE = ["traj1", "traj2", "traj3", "traj4", "traj5"]
-
-
-@pytest.fixture
-def domain_id(monkeypatch: pytest.MonkeyPatch) -> int:
-    d = next_domain_id()
-    for key, value in ros_env(d, base={}).items():
-        monkeypatch.setenv(key, value)
-    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
-    return d
 
 
 @pytest.fixture(scope="module")
@@ -288,12 +278,13 @@ def test_replay_command_reports_the_node_counters(tmp_path: Path, models: dict[s
     bagfile.synth_bag(bag, seed=4, movements_per_class=1)
     out = tmp_path / "replay.json"
     assert main(["replay", str(bag), "--model", str(models["table"]), "--rate", "4",
-                 "--json", str(out)]) == 0
+                 "--json", str(out), "--domain-id", str(domain_id)]) == 0
     assert "received by the node" in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert data["movements"] == 4 and data["method"] == "default"
     assert 0 < int(data["counts"]["received"]) <= data["replay"]["poses_published"]
     assert "slot_overwrites" in data["counts"] and data["replay"]["node_returncode"] == 0
+    assert data["replay"]["domain_id"] == domain_id  # --domain-id
 
 
 def test_replay_reports_a_node_that_does_not_start(tmp_path: Path, models: dict[str, Path],

@@ -309,30 +309,27 @@ def test_stream_of_a_user_topic_with_pictures(recordings: Path, tmp_path: Path,
         assert (tmp_path / "unlabelled" / name).read_bytes().startswith(PNG_MAGIC)
 
 
-def test_replay_of_a_user_topic_with_pictures(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+def test_replay_of_a_user_topic_with_pictures(tmp_path: Path, domain_id: int,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     """The node gets the poses of any topic; the timeline shows the probabilities it sent."""
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_STATIC_PEERS", "")
     bag = tmp_path / "bag"
     bagfile.synth_bag(bag, seed=4, movements_per_class=1, pose_topic=TOPIC)
     rc, _, err = run(["replay", str(bag), "--rate", "4", "--plot", str(tmp_path / "p"),
-                        "--json", str(tmp_path / "r.json")], capsys)
+                        "--json", str(tmp_path / "r.json"), "--domain-id", str(domain_id)],
+                       capsys)
     assert rc == 0, err
     assert json.loads((tmp_path / "r.json").read_text())["movements"] == 4
     for name in ("confusion.png", "timeline.png"):
         assert (tmp_path / "p" / name).read_bytes().startswith(PNG_MAGIC)
 
 
-def test_replay_trace_holds_the_published_probabilities(tmp_path: Path,
-                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+def test_replay_trace_holds_the_published_probabilities(tmp_path: Path, domain_id: int) -> None:
     from promp_predictor.replay import replay_bag
 
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bag = tmp_path / "bag"
     bagfile.synth_bag(bag, seed=5, movements_per_class=1, pose_topic=TOPIC, storage="mcap")
     trace, done = OnlineTrace(), []
-    report = replay_bag(bag, rate=4.0, trace=trace, advance=done.append)
+    report = replay_bag(bag, rate=4.0, trace=trace, advance=done.append, domain_id=domain_id)
     assert sum(done) == report["replay"]["poses_published"] == len(bagfile.read_bag(bag).poses)
     assert trace.classes == report["classes"][:len(trace.classes)]
     assert len(trace.labels) == report["replay"]["labels_received"] > 0
@@ -380,16 +377,15 @@ def test_extract_takes_the_node_parameters(recordings: Path, tmp_path: Path,
     assert rc == 1 and "unknown parameter(s) reset_tim" in err and not (tmp_path / "ds2").exists()
 
 
-def test_bench_e2e_over_a_recording(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+def test_bench_e2e_over_a_recording(tmp_path: Path, domain_id: int,
                                     capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     full = synth.continuous_stream(8, 1, drop_prob=0.0)
     keep = full.t < 3.0
     short = synth.Recording(t=full.t[keep], xyz=full.xyz[keep],
                          segments=[s for s in full.segments if s[1] < 3.0])
     bagfile.write_bag(tmp_path / "rec", short, pose_topic=TOPIC, truth=False)
     rc, out, err = run(["bench", "--e2e", "--bag", str(tmp_path / "rec"), "--json",
-                        str(tmp_path / "e2e.json")], capsys)
+                        str(tmp_path / "e2e.json"), "--domain-id", str(domain_id)], capsys)
     assert rc == 0, err
     result = json.loads((tmp_path / "e2e.json").read_text())
     assert result["bag"] == str(tmp_path / "rec") and list(result["runs"]) == ["100"]
