@@ -168,7 +168,8 @@ def _online_output(report: dict, args) -> None:
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
-                "method", "threshold", "counts", "replay")  # replay: all four; stream: three
+                "method", "threshold", "counts", "replay", "passes")  # stream: no replay;
+        # passes: a replay whose stamps went back in time (played twice, --passes)
         atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")
 
@@ -206,7 +207,7 @@ def cmd_replay(args) -> None:
     report = rec.run_online(args, lambda tr, adv: replay_bag(
         args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
         method=args.method, pose_topic=args.topic, trace=tr, advance=adv,
-        domain_id=args.domain_id), trace)
+        domain_id=args.domain_id, passes=args.passes), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
     if args.plot:
@@ -332,6 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--json", help="write the online report as JSON")
         if name == "replay":
             s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
+            s.add_argument("--passes", type=int, default=1, metavar="N",
+                           help="play the bag N times in a row, as ros2 bag play again or "
+                           "--loop (the same stamps again); each pass scored, and pooled")
             add_domain_id(s)
         rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)

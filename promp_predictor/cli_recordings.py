@@ -189,7 +189,8 @@ def run_online(args, run, trace=None) -> dict:
     """``run(trace, advance)`` under a progress bar over the bag's poses."""
     from .bagfile import pose_count
 
-    with bars.bar(pose_count(args.bag, args.topic), args.command, quiet=args.quiet) as advance:
+    total = pose_count(args.bag, args.topic) * getattr(args, "passes", 1)
+    with bars.bar(total, args.command, quiet=args.quiet) as advance:
         return run(trace, advance)
 
 

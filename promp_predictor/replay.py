@@ -6,12 +6,15 @@ to this machine (``ros_env``), waits for its latched ``~/classes``, publishes th
 their recorded CDR bytes on ``/promp_predictor/pose`` at the recorded timing (scaled by ``rate``,
 on a monotonic-clock schedule; ``replay_client``), collects every label, stops the node with
 SIGINT and returns ``report.online_report`` with the end-to-end latency (pose published -> label
-received), paired and scored by ``replay_scoring``.
+received), paired and scored by ``replay_scoring``. ``passes`` N plays the bag N times in a row,
+as ``ros2 bag play`` run again or ``--loop`` does: the same stamps again (a time reset for the
+node), each pass scored on its own and all pooled.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gc
 import math
 import os
@@ -27,7 +30,7 @@ import promp_predictor
 from .bagfile import BagData, labelled_segments, read_bag
 from .constants import NODE_NAME
 from .param_file import load_params
-from .replay_scoring import ReplayCapture, format_replay_summary, score, traced
+from .replay_scoring import ReplayCapture, format_replay_summary, record_trace, score
 from .ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
 
 __all__ = ["ReplayError", "format_replay_summary", "node_command", "replay_bag"]
@@ -78,21 +81,43 @@ def process_usage(pid: int) -> tuple[float, float]:
     return cpu, rss
 
 
+def played_again(bag: BagData, passes: int) -> BagData:
+    """``bag``'s poses ``passes`` times in a row, as ``ros2 bag play`` run again sends them:
+    the same header stamps, each pass's bag times one pose interval after the last pass's."""
+    if passes == 1:
+        return bag
+    first, last = bag.poses[0].bag_ns, bag.poses[-1].bag_ns
+    span = last - first + (last - first) // max(len(bag.poses) - 1, 1)
+    return dataclasses.replace(bag, poses=[dataclasses.replace(p, bag_ns=p.bag_ns + k * span)
+                                           for k in range(passes) for p in bag.poses])
+
+
 def _check_args(bag_path, model_path, params_path, rate: float, domain: int,
-                pose_topic: str | None = None) -> BagData:
-    """The bag to replay, once every argument is known to be usable."""
+                pose_topic: str | None = None, passes: int = 1) -> tuple[BagData, dict]:
+    """The bag to replay (``passes`` times in a row) and the parameters, once every argument is
+    known to be usable."""
     if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
         raise ValueError(f"rate must be a positive number, got {rate!r}")
+    if not (isinstance(passes, int) and passes >= 1):
+        raise ValueError(f"passes must be a whole number from 1, got {passes!r}")
     if model_path is not None and not Path(model_path).is_file():
         raise FileNotFoundError(f"{model_path}: no such model file")
-    if params_path is not None:
-        load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early, clearly
+    params = load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early
     if not 0 <= domain <= 232:
         raise ValueError(f"domain_id must be in [0, 232], got {domain}")
     bag = read_bag(bag_path, pose_topic)
     if not bag.poses:
         raise ValueError(f"{bag_path}: no poses to replay")
-    return bag
+    return played_again(bag, passes), params
+
+
+def _node_env(domain: int, node_cmd) -> dict:
+    """The node's environment: loopback DDS in ``domain``; without ``node_cmd``, this very
+    package first on PYTHONPATH (wherever it is imported from)."""
+    env = ros_env(domain)
+    if node_cmd is None:
+        env = with_pythonpath(env, str(Path(promp_predictor.__file__).resolve().parent.parent))
+    return env
 
 
 @contextlib.contextmanager
@@ -182,6 +207,7 @@ def replay_bag(
     pose_topic: str | None = None,
     trace=None,
     advance: Callable[[int], None] | None = None,
+    passes: int = 1,
 ) -> dict:
     """Replay ``bag_path`` through the node and score it (see the module docstring).
 
@@ -191,14 +217,11 @@ def replay_bag(
     (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
     answered, pairing, node exit code and command). ``pose_topic`` None: the bag's only one;
     ``trace`` (an ``OnlineTrace``) records every prediction with the probabilities the node
-    published; ``advance(k)``: k more poses published."""
+    published; ``advance(k)``: k more poses published; ``passes``: plays in a row."""
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    bag = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic)
+    bag, params = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic, passes)
     segments = labelled_segments(bag)
-    cmd = node_command(node_cmd, params_path, model_path, method)
-    env = ros_env(domain)
-    if node_cmd is None:  # run this very package, wherever it is imported from
-        env = with_pythonpath(env, str(Path(promp_predictor.__file__).resolve().parent.parent))
+    cmd, env = node_command(node_cmd, params_path, model_path, method), _node_env(domain, node_cmd)
     with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
           _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
@@ -213,10 +236,11 @@ def replay_bag(
         finally:
             returncode, _ = stop_process(proc)
         stderr_tail = _tail(err_file)
-    report, figures = score(capture, [p.stamp_ns for p in bag.poses], segments)
+    stamps = [p.stamp_ns for p in bag.poses]
+    report, figures = score(capture, stamps, segments, params["max_gap"])
     counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
     if trace is not None:
-        trace.record(capture.classes[-1], segments, traced(capture),
+        record_trace(trace, capture, stamps, segments, params["max_gap"],
                      float(counts.get("threshold", math.nan)))
     return {
         **report,

@@ -130,7 +130,7 @@ class ReplayClient(OwnContext):
                     delay = start + (bag_ns - t0) / NS / rate - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
-                    published.setdefault(stamp, time.monotonic())
+                    published.append((stamp, time.monotonic()))
                     self._pose_pub.publish(raw)
             except BaseException as exc:  # reported by the main thread
                 failure.append(exc)

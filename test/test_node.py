@@ -34,7 +34,7 @@ from std_msgs.msg import Float64MultiArray, String
 from promp_predictor import bagfile, synth
 from promp_predictor.constants import NS
 from promp_predictor.model import MovementModel
-from promp_predictor.replay import ReplayError, replay_bag
+from promp_predictor.replay import ReplayError, format_replay_summary, replay_bag
 from promp_predictor.replay_client import OwnContext
 from promp_predictor.segmenter import REJECTIONS
 
@@ -285,6 +285,29 @@ def test_replay_command_reports_the_node_counters(tmp_path: Path, models: dict[s
     assert 0 < int(data["counts"]["received"]) <= data["replay"]["poses_published"]
     assert "slot_overwrites" in data["counts"] and data["replay"]["node_returncode"] == 0
     assert data["replay"]["domain_id"] == domain_id  # --domain-id
+
+
+def test_a_bag_replayed_twice_is_scored_pass_by_pass(tmp_path: Path, models: dict[str, Path],
+                                                     domain_id: int) -> None:
+    """The same stamps again (``ros2 bag play`` twice): the node makes one time reset, and the
+    replay scores each pass on its own (before, the second pass's labels fell into the first
+    pass's movements and their latency was measured from the first pass's poses)."""
+    bag = tmp_path / "bag"
+    bagfile.synth_bag(bag, seed=6, movements_per_class=1)
+    report = replay_bag(bag, model_path=models["table"], rate=4.0, domain_id=domain_id,
+                        passes=2)
+    r, counts = report["replay"], report["counts"]
+    assert r["node_returncode"] == 0, r["node_stderr_tail"]
+    n = len(bagfile.read_bag(bag).poses)
+    assert r["passes"] == 2 and r["poses_published"] == 2 * n
+    assert int(counts["time_resets"]) == 1 and int(counts["received"]) <= 2 * n
+    assert all(int(counts[k]) == 0 for k in REJECTIONS), counts
+    assert report["movements"] == 8 and [p["movements"] for p in report["passes"]] == [4, 4]
+    assert all(p["predictions"] > 0 for p in report["passes"])
+    assert report["predictions"] == sum(p["predictions"] for p in report["passes"])
+    assert report["latency_ms"]["max"] < 1000.0  # from each pose's own pass (bag: 10 s)
+    assert r["unanswered_poses"] + r["answered_poses"] == r["poses_published"]
+    assert "2 passes" in format_replay_summary(report)
 
 
 def test_replay_reports_a_node_that_does_not_start(tmp_path: Path, models: dict[str, Path],

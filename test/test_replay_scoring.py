@@ -1,10 +1,31 @@
-"""The replay's pairing and scoring (promp_predictor.replay_scoring), without DDS."""
+"""The replay's pairing and scoring (promp_predictor.replay_scoring), without DDS: one pass,
+and a bag's stream sent twice in a row (``ros2 bag play`` twice or ``--loop``: the same stamps
+again), scored per pass and pooled."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
-from promp_predictor.replay_scoring import ReplayCapture, format_replay_summary, pair, score
+from promp_predictor import bagfile
+from promp_predictor.constants import NONE_LABEL
+from promp_predictor.methods import make_method
+from promp_predictor.model_loading import load_model
+from promp_predictor.pipeline import run_stream
+from promp_predictor.replay_scoring import (
+    ReplayCapture,
+    format_replay_summary,
+    pair,
+    pass_starts,
+    score,
+    split_passes,
+    traced,
+    unrolled_segments,
+)
+from promp_predictor.segmenter import SegmenterConfig
+from promp_predictor.trace import OnlineTrace
 
 MS = 1_000_000  # ns
 
@@ -26,7 +47,7 @@ def test_a_lost_goal_pairs_each_label_with_the_newest_goal_before_it() -> None:
 def capture() -> ReplayCapture:
     """Poses at 0..90 ms; movement BC over 20-40 ms (answered), LT over 60-80 ms (not)."""
     c = ReplayCapture(classes=[["BC", "LT"]])
-    c.published = {i * 10 * MS: 100.0 + i * 0.01 for i in range(10)}
+    c.published = [(i * 10 * MS, 100.0 + i * 0.01) for i in range(10)]
     c.goals = [(20 * MS, 100.025), (30 * MS, 100.035), (40 * MS, 100.046)]
     c.labels = [("None", 100.026), ("BC", 100.036), ("BC", 100.047)]
     c.diagnostics = [(101.0, {"received": 10, "slot_overwrites": 0})]
@@ -35,7 +56,7 @@ def capture() -> ReplayCapture:
 
 def test_score_reports_accuracy_latency_and_what_was_left_unanswered() -> None:
     segments = [(20 * MS, 40 * MS, "BC"), (60 * MS, 80 * MS, "LT")]
-    stamps = sorted(capture().published)
+    stamps = [stamp for stamp, _ in capture().published]
     report, figures = score(capture(), stamps, segments)
     assert report["movements"] == 2 and report["predictions"] == 3
     assert report["confusion"]["BC"] == {"BC": 2, "LT": 0, "None": 1}
@@ -47,3 +68,113 @@ def test_score_reports_accuracy_latency_and_what_was_left_unanswered() -> None:
                        "unanswered_in_movements": 3, "movements_without_predictions": 1}
     line = format_replay_summary({"replay": figures, "counts": capture().diagnostics[-1][1]})
     assert line.startswith("10 poses published, 10 received by the node, 3 labels, 7 poses")
+
+
+# ----- a bag's stream sent again: the same stamps, later -----
+DEMO_BAG = Path(__file__).resolve().parents[1] / "bags" / "demo"
+STEP_S, LATENCY_S = 0.01, 0.002  # a pose every 10 ms; each answer 2 ms after its pose
+
+
+@pytest.fixture(scope="module")
+def demo() -> dict:
+    """The shipped bag's poses, movements and the node's answers to two passes of it (the
+    online path without DDS: the node's own segmenter and predictor, time reset included)."""
+    if not DEMO_BAG.exists():
+        pytest.skip("no bags/demo in this tree")
+    bag = bagfile.read_bag(DEMO_BAG)
+    poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
+    model = load_model(None)[1]
+    out, seg = run_stream(poses + poses, make_method("default", model), SegmenterConfig(), 0.8)
+    assert seg.counts["time_resets"] == 1
+    return {"stamps": [p.stamp_ns for p in bag.poses], "segments": bagfile.labelled_segments(bag),
+            "classes": list(model.classes), "answers": out}
+
+
+def sent_in_passes(demo: dict, passes: int, relabel=None) -> ReplayCapture:
+    """What the replay client records when the bag goes out ``passes`` times, one pass after the
+    other (a second apart), and the node answers as ``run_stream`` did; ``relabel(pass, label)``
+    changes the labels of a pass."""
+    stamps = demo["stamps"]
+    index = {s: i for i, s in enumerate(stamps)}
+    span = len(stamps) * STEP_S + 1.0
+    c = ReplayCapture(classes=[demo["classes"]])
+    c.published = [(s, 100.0 + k * span + i * STEP_S) for k in range(passes)
+                   for i, s in enumerate(stamps)]
+    answers = demo["answers"]
+    half = next(i for i in range(1, len(answers)) if answers[i].stamp_ns < answers[i - 1].stamp_ns)
+    for k in range(passes):
+        for o in answers[:half] if k == 0 else answers[half:]:
+            t = 100.0 + k * span + index[o.stamp_ns] * STEP_S + LATENCY_S
+            label = o.prediction.label or NONE_LABEL
+            c.goals.append((o.stamp_ns, t))
+            c.labels.append((relabel(k, label) if relabel else label, t + 1e-4))
+    return c
+
+
+def test_one_pass_is_scored_as_before(demo: dict) -> None:
+    """The figures of one pass of the shipped bag, as the replay scored it before passes."""
+    report, figures = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
+    assert "passes" not in report and "passes" not in figures
+    assert report["movements"] == 12 and report["predictions"] == 956
+    assert report["first_correct"]["all"] == 0.75 and report["last_correct"]["all"] == 1.0
+    assert report["latency_ms"]["p50"] == pytest.approx(1e3 * (LATENCY_S + 1e-4))
+    assert figures == {"poses_published": 4266, "labels_received": 2303,
+                       "goals_received": 2303, "pairing": "index", "answered_poses": 2303,
+                       "unanswered_poses": 1963, "unanswered_in_movements": 86,
+                       "movements_without_predictions": 0}
+
+
+def test_the_stream_twice_is_two_passes_each_scored_as_one(demo: dict) -> None:
+    """Before passes, the second pass's answers fell into the first pass's movements (12
+    movements, not 24), its latencies were measured from the first pass's poses (p50 21.8 s)
+    and half the poses went uncounted (4266 published)."""
+    once, once_figures = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
+    twice, figures = score(sent_in_passes(demo, 2), demo["stamps"] * 2, demo["segments"])
+    for each in twice["passes"]:  # the same figures (the latencies up to float rounding)
+        assert each["latency_ms"] == pytest.approx(once["latency_ms"])
+        assert {**each, "latency_ms": None} == {**once, "latency_ms": None}
+    assert twice["movements"] == 24 and twice["predictions"] == 2 * once["predictions"]
+    for actual, row in once["confusion"].items():
+        assert twice["confusion"][actual] == {k: 2 * v for k, v in row.items()}
+    for key in ("first_correct", "last_correct", "precision"):
+        assert twice[key] == once[key]
+    assert twice["accuracy"] == pytest.approx(once["accuracy"])
+    assert twice["decision_fraction"] == pytest.approx(once["decision_fraction"])
+    assert twice["latency_ms"] == pytest.approx(once["latency_ms"])
+    doubled = {k: 2 * v for k, v in once_figures.items() if k != "pairing"}
+    assert figures == {**doubled, "pairing": "index", "passes": 2}
+    json.dumps(twice)  # still valid JSON
+
+
+def test_passes_that_answer_differently_are_not_mixed(demo: dict) -> None:
+    """The second pass answers None throughout (say, the threshold was raised): its movements
+    end wrong, the first pass's stay right; pooled, half of them end right."""
+    c = sent_in_passes(demo, 2, relabel=lambda k, label: NONE_LABEL if k else label)
+    report, _ = score(c, demo["stamps"] * 2, demo["segments"])
+    first, second = report["passes"]
+    assert first["last_correct"]["all"] == 1.0 and first["first_correct"]["all"] == 0.75
+    assert second["last_correct"]["all"] == 0.0 and second["first_correct"]["all"] == 0.0
+    assert report["last_correct"]["all"] == 0.5 and report["first_correct"]["all"] == 0.375
+    trace = OnlineTrace()
+    passes = split_passes(c, demo["stamps"] * 2, demo["segments"], 500_000_000)
+    trace.record(demo["classes"], unrolled_segments(passes), traced(c, passes), 0.8)
+    assert trace.report()["confusion"] == report["confusion"]  # the pictures agree
+
+
+def test_a_lost_message_is_paired_within_its_pass(demo: dict) -> None:
+    c = sent_in_passes(demo, 2)
+    n = len(c.goals) // 2
+    del c.goals[10]  # the first pass lost a goal, the second a label: equal counts overall
+    del c.labels[n + 10]
+    report, figures = score(c, demo["stamps"] * 2, demo["segments"])
+    assert figures["pairing"] == "receive_time" and figures["goals_received"] == 2 * n - 1
+    assert [p["predictions"] for p in report["passes"]] == [956, 956 - 1]
+    # the label of the lost goal answers the goal before it, not one of the other pass (~43 s)
+    assert report["latency_ms"]["max"] == pytest.approx(1e3 * (STEP_S + LATENCY_S + 1e-4))
+
+
+def test_a_small_step_back_is_no_new_pass() -> None:
+    # a late pose, the replay again from the start, then a step back of 0.52 s
+    ms = [0, 1000, 2000, 1950, 3000, 4000, 0, 1000, 1620, 1100]
+    assert pass_starts([s * MS for s in ms], 500 * MS) == [0, 6, 9]
+    assert pass_starts([], 500 * MS) == [0]
