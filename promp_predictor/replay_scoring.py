@@ -19,7 +19,7 @@ adds each pass's own report under ``"passes"``; a single pass is scored as it al
 from __future__ import annotations
 
 import bisect
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from .constants import NONE_LABEL, NS
@@ -93,7 +93,7 @@ def _first_published(sent: Sequence[tuple[int, float]]) -> dict[int, float]:
     return out
 
 
-def _goal_pass(passes: list[ReplayPass]):
+def _goal_pass(passes: list[ReplayPass]) -> Callable[[tuple[int, float]], int]:
     """goal -> the index of the pass that published its stamp last before it came."""
     when: dict[int, list[tuple[float, int]]] = {}
     for k, p in enumerate(passes):
