@@ -44,6 +44,11 @@ MIN_SPREAD_M = 0.01  # floor on the end points' spread (m)
 # The goal term with one training person: (weight, power of the spatial progress, scale as a
 # multiple of the end points' spread).
 ONE_PERSON_GOAL = (10.0, 16.0, 3.0)
+# Path terms tried (weight, power of 1 - progress; ``methods/posterior.PathTerm``), "off" first,
+# and the one used with one training person (whose folds cannot show how far the next person's
+# time course differs).
+PATH_CHOICES = ((0.0, 1.0), (3.0, 1.0), (10.0, 1.0), (30.0, 1.0))
+ONE_PERSON_PATH = (10.0, 1.0)
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
@@ -93,27 +98,41 @@ def end_spread(trajs: Sequence[np.ndarray], labels: np.ndarray) -> float:
 
 def choose(readouts: list[tuple], truth: np.ndarray, spread: float,
            one_person: bool = False) -> dict:
-    """The goal term and temperature with the lowest held-out NLL (see the module docstring);
-    with ``one_person`` the goal term is ``ONE_PERSON_GOAL`` and only the temperature is fitted."""
-    from .methods.posterior import GoalTerm
+    """The goal term, path term and temperature with the lowest held-out NLL (see the module
+    docstring); with ``one_person`` the goal and path terms are ``ONE_PERSON_GOAL`` and
+    ``ONE_PERSON_PATH`` and only the temperature is fitted."""
+    from .methods.posterior import GoalTerm, PathTerm, combine
 
-    choices = ([(*ONE_PERSON_GOAL, "progress")] if one_person
-               else [(*c, "phase") for c in GOAL_CHOICES])
+    goals = ([(*ONE_PERSON_GOAL, "progress")] if one_person
+             else [(*c, "phase") for c in GOAL_CHOICES])
+    paths = [ONE_PERSON_PATH] if one_person else PATH_CHOICES
+    ev = evidence(readouts)
     best: dict = {}
-    for weight, power, scale, gate in choices:
+    for weight, power, scale, gate in goals:
         goal = GoalTerm(weight, power, scale * spread, gate)
-        log_post = log_posteriors(readouts, goal)
-        temperature, nll = fit_temperature(log_post, truth)
-        if not best or nll < best["nll"]:
-            best = {"temperature": temperature, **goal.to_dict(), "nll": nll}
+        for path in (PathTerm(*p) for p in paths):
+            temperature, nll = fit_temperature(combine(*ev, goal, path), truth)
+            if not best or nll < best["nll"]:
+                best = {"temperature": temperature, **goal.to_dict(), **path.to_dict(),
+                        "nll": nll}
     return best
 
 
-def log_posteriors(readouts: list[tuple], goal) -> np.ndarray:
-    """``posterior.class_log_posterior`` of every readout: (n, C)."""
-    from .methods.posterior import class_log_posterior
+def evidence(readouts: list[tuple]) -> tuple[np.ndarray, ...]:
+    """The readouts as the arrays ``posterior.combine`` takes: shape evidence (n, C), mean phase
+    (n,), end-point distances (n, C), distance travelled (n,), path distances (n, C)."""
+    from .methods.posterior import shape_evidence
 
-    return np.array([class_log_posterior(*r, goal) for r in readouts])
+    shapes, phases = zip(*(shape_evidence(r[0], r[1]) for r in readouts))
+    return (np.array(shapes), np.array(phases), np.array([r[2] for r in readouts]),
+            np.array([r[3] for r in readouts]), np.array([r[4] for r in readouts]))
+
+
+def log_posteriors(readouts: list[tuple], goal, path=None) -> np.ndarray:
+    """``posterior.class_log_posterior`` of every readout: (n, C)."""
+    from .methods.posterior import PathTerm, combine
+
+    return combine(*evidence(readouts), goal, path or PathTerm())
 
 
 def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from .dataset import Movement, atomic_write_bytes, resample
+from .paths import PathIndex
 from .promp import N_DOF, ProMP, fit_weights
 
 FORMAT = "promp_predictor.model"
-VERSION = 2  # 2: the calibration learned at training time (version 1 files load without)
-READABLE_VERSIONS = (1, 2)
+VERSION = 3  # 2: the calibration learned at training time; 3: the path records (paths.py)
+READABLE_VERSIONS = (1, 2, 3)  # older files load without what they lack
 DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
 BASIS_CHOICES = (12, 16, 20, 24)
 FIT_TOLERANCE_M = 0.0015
@@ -84,6 +85,7 @@ class MovementModel:
     template_len: int
     metadata: dict = field(default_factory=dict)
     calibration: dict = field(default_factory=dict)  # e.g. {"temperature": ...}, calibration.py
+    paths: PathIndex | None = None  # the demonstrations' path records (paths.py)
 
     @property
     def n_basis(self) -> int:
@@ -127,6 +129,8 @@ class MovementModel:
             durations.append(np.array([(len(d) - 1) / rate_hz for d in demos]))
             ends.append(np.mean([d[-1] for d in demos], axis=0))
         template_len = round(float(np.median([len(x) for x in trajs])))
+        paths = PathIndex.fit(trajs, [classes.index(lab) for lab in labels], len(classes),
+                              rate_hz)
         return cls(
             classes=classes,
             rate_hz=float(rate_hz),
@@ -136,6 +140,7 @@ class MovementModel:
             end_points=np.array(ends),
             template_len=template_len,
             metadata=dict(metadata or {}),
+            paths=paths,
         )
 
     @classmethod
@@ -164,6 +169,8 @@ class MovementModel:
             "metadata": np.array(json.dumps(self.metadata, sort_keys=True)),
             "calibration": np.array(json.dumps(self.calibration, sort_keys=True)),
         }
+        if self.paths is not None:
+            arrays |= self.paths.to_arrays()
         for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
             arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
             arrays[f"{name}_cov_w"] = np.stack([p.cov_w for p in promps])
@@ -235,6 +242,14 @@ class MovementModel:
         except json.JSONDecodeError as exc:
             raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
         calibration = _calibration(data, path) if version >= 2 else {}
+        paths = None
+        if version >= 3:
+            fields = {k: need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
+                                           "path_labels", "path_step_m")}
+            try:
+                paths = PathIndex.from_arrays(fields, n)
+            except ValueError as exc:
+                raise ModelError(f"{path}: {exc}") from None
         return cls(
             classes=classes,
             rate_hz=float(need("rate_hz")),
@@ -245,6 +260,7 @@ class MovementModel:
             template_len=int(need("template_len")),
             metadata=metadata,
             calibration=calibration,
+            paths=paths,
         )
 
 

@@ -12,7 +12,7 @@ import pytest
 from promp_predictor import calibration, evaluate, reference, synth
 from promp_predictor.dataset import Movement, resample
 from promp_predictor.methods import DefaultMethod
-from promp_predictor.methods.posterior import GoalTerm
+from promp_predictor.methods.posterior import GoalTerm, PathTerm
 from promp_predictor.model import MovementModel
 from promp_predictor.plots import plot_reliability
 
@@ -99,17 +99,38 @@ def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -
     m = int(0.4 * len(x))  # the same place: sample 2m of x is sample 3m of slow
     n, n_slow = 2 * m + 1, 3 * m + 1
     method = DefaultMethod(calibrated=False).use_model(model)
-    (j, z, d, r), = method.prefix_readouts(x, [n])
-    (js, zs, ds, rs), = method.prefix_readouts(slow, [n_slow])
-    np.testing.assert_allclose(ds, d, atol=1e-9)
-    assert rs == pytest.approx(r)
+    fast, = method.prefix_readouts(x, [n])
+    slowed, = method.prefix_readouts(slow, [n_slow])
+    np.testing.assert_allclose(slowed[2], fast[2], atol=1e-9)
+    assert slowed[3] == pytest.approx(fast[3])
     for gate, same in (("progress", True), ("phase", False)):
         goal = GoalTerm(10.0, 4.0, 0.03, gate)
-        term = calibration.log_posteriors([(j, z, d, r)], goal)[0] - \
-            calibration.log_posteriors([(j, z, d, r)], GoalTerm())[0]
-        term_slow = calibration.log_posteriors([(js, zs, ds, rs)], goal)[0] - \
-            calibration.log_posteriors([(js, zs, ds, rs)], GoalTerm())[0]
+        term = calibration.log_posteriors([fast], goal)[0] - \
+            calibration.log_posteriors([fast], GoalTerm())[0]
+        term_slow = calibration.log_posteriors([slowed], goal)[0] - \
+            calibration.log_posteriors([slowed], GoalTerm())[0]
         assert np.allclose(term, term_slow, rtol=0.05) == same, gate
+
+
+def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:
+    """The same path at two speeds gives the same path distances (the speed profile is compared
+    over distance and up to a factor), and they name the movement's own class."""
+    trajs = [resample(m.t, m.xyz, 100.0) for m in movements]
+    labels = [m.label for m in movements]
+    model = MovementModel.fit(trajs, labels)
+    method = DefaultMethod(calibrated=False).use_model(model)
+    for i in (0, len(trajs) // 2):
+        x = trajs[i]
+        slow = resample(np.arange(len(x)) * 0.015, x, 100.0)
+        m = int(0.2 * len(x))
+        fast, = method.prefix_readouts(x, [2 * m + 1])
+        slowed, = method.prefix_readouts(slow, [3 * m + 1])
+        np.testing.assert_allclose(slowed[4], fast[4], rtol=0.2, atol=0.02)
+        assert int(np.argmin(fast[4])) == model.classes.index(labels[i])
+        path = PathTerm(10.0, 1.0)
+        term = calibration.log_posteriors([fast], GoalTerm(), path)[0] - \
+            calibration.log_posteriors([fast], GoalTerm())[0]
+        assert int(np.argmax(term)) == model.classes.index(labels[i])
 
 
 def test_default_uses_the_stored_calibration(movements: list[Movement]) -> None:

@@ -14,6 +14,7 @@ import pytest
 
 from promp_predictor import synth
 from promp_predictor.dataset import Movement, interpolate, resample
+from promp_predictor.methods import make_method
 from promp_predictor.model import FORMAT, READABLE_VERSIONS, VERSION, ModelError, MovementModel
 
 FIELDS = (
@@ -21,6 +22,7 @@ FIELDS = (
     "duration_counts", "metadata", "calibration",
     "absolute_mu_w", "absolute_cov_w", "absolute_noise_var",
     "relative_mu_w", "relative_cov_w", "relative_noise_var",
+    "path_positions", "path_log_speeds", "path_reach", "path_labels", "path_step_m",
 )
 
 
@@ -36,6 +38,8 @@ def assert_same_model(a: MovementModel, b: MovementModel) -> None:
         np.testing.assert_array_equal(pa.mu_w, pb.mu_w)
         np.testing.assert_array_equal(pa.cov_w, pb.cov_w)
         np.testing.assert_array_equal(pa.noise_var, pb.noise_var)
+    for name in ("positions", "log_speeds", "reach", "labels"):
+        np.testing.assert_array_equal(getattr(a.paths, name), getattr(b.paths, name))
 
 
 def arrays_of(path: Path) -> dict[str, np.ndarray]:
@@ -160,6 +164,34 @@ def test_version_1_files_load_without_calibration(tmp_path: Path, model_file: Pa
     ``default`` then uses its probabilities as they are."""
     path = rewrite(model_file, tmp_path / "v1.npz", version=1, calibration=None)
     assert MovementModel.load(path).calibration == {}
+
+
+def test_version_2_files_load_without_path_records(tmp_path: Path, model_file: Path) -> None:
+    """A model written before the path records (version 2) loads without them; ``default``
+    then has no path term (its path distances are zeros)."""
+    fields = {k: None for k in FIELDS if k.startswith("path_")}
+    path = rewrite(model_file, tmp_path / "v2.npz", version=2, **fields)
+    model = MovementModel.load(path)
+    assert model.paths is None
+    stream = make_method("default", model).new_stream()
+    stream.extend(np.cumsum(np.full((30, 3), 0.003), axis=0))
+    assert np.all(stream.readout()[4] == 0.0)
+    assert stream.predict().label in model.classes
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("path_positions", None, "field 'path_positions' missing"),
+    ("path_labels", [99], "field 'path_labels' or 'path_reach' is out of range"),
+    ("path_step_m", 0.005, "field 'path_step_m' is 0.005"),
+    ("path_reach", [1, 2], "field 'path_log_speeds' or 'path_reach' does not match"),
+])
+def test_bad_path_records_are_named(tmp_path: Path, model_file: Path, field: str, value,
+                                    message: str) -> None:
+    if field == "path_labels":
+        value = np.full(len(arrays_of(model_file)["path_labels"]), 99)
+    path = rewrite(model_file, tmp_path / "bad_paths.npz", **{field: value})
+    with pytest.raises(ModelError, match=re.escape(f"{path}: {message}")):
+        MovementModel.load(path)
 
 
 def test_calibration_round_trip_and_bad_values(tmp_path: Path,

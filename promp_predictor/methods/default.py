@@ -31,11 +31,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import DEFAULT_RATE_HZ, MovementModel
+from ..paths import PathRecorder
 from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
-from .posterior import GoalTerm, calibrated_proba, class_log_posterior
+from .posterior import GoalTerm, PathTerm, calibrated_proba, class_log_posterior
 
 FRAMES = ("relative", "absolute")
 
@@ -97,6 +98,7 @@ class DefaultMethod(Method):
         cal = model.calibration if self.calibrated else {}
         self.calibration_temperature_ = float(cal.get("temperature", 1.0))
         self.goal_ = GoalTerm.from_dict(cal)
+        self.path_ = PathTerm.from_dict(cal)
         # The covariance half of every update depends on the sample index only: precompute it
         # once (gain_table.py) unless that table would be larger than max_table_mb.
         n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
@@ -135,8 +137,8 @@ class DefaultMethod(Method):
         return self._prefixes(x, lengths, raw=False)
 
     def prefix_readouts(self, x: np.ndarray, lengths) -> list[tuple]:
-        """``(log_joint, phases, distances, travelled)`` after each prefix length: all that the goal
-        term and the calibration act on (``posterior.class_log_posterior``)."""
+        """``DefaultStream.readout`` after each prefix length: all that the goal and path terms
+        and the calibration act on (``posterior.class_log_posterior``)."""
         return self._prefixes(x, lengths, raw=True)
 
     def _prefixes(self, x: np.ndarray, lengths, raw: bool) -> list:
@@ -168,6 +170,7 @@ class DefaultStream(Stream):
         self.origin = np.zeros(N_DOF)
         self.last = np.zeros(N_DOF)
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
+        self.path = PathRecorder(method.model_.rate_hz)
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
         if table is not None:
@@ -185,6 +188,7 @@ class DefaultStream(Stream):
         if len(points) == 0:
             return
         self.last = points[-1].copy()
+        self.path.extend(points)
         if self.n == 0:
             self._start(points[0])
             points = points[1:]
@@ -223,20 +227,25 @@ class DefaultStream(Stream):
             loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
         """``log_joint`` (F, C, K), the newest sample's phases (K,), its distances to the class
-        end points (C,) and to the start."""
+        end points (C,) and to the start, and the classes' path distances (C,; zeros for a model
+        without path records)."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
         distances = np.sqrt(((m.model_.end_points - self.last) ** 2).sum(axis=1))
         travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
-        return m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances, travelled
+        paths = m.model_.paths
+        path_d = paths.distances(self.path) if paths is not None else np.zeros(len(distances))
+        return (m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances, travelled,
+                path_d)
 
     def predict(self) -> Prediction:
         m = self.method
-        joint, phases, distances, travelled = self.readout()
-        log_post = class_log_posterior(joint, phases, distances, travelled, m.goal_)
+        joint, phases, distances, travelled, path_d = self.readout()
+        log_post = class_log_posterior(joint, phases, distances, travelled, path_d, m.goal_,
+                                       m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
         f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])

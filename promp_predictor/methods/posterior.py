@@ -8,6 +8,9 @@ mean phase (how far the movement has come), so that it counts near the goal and 
 weight ``w``, power ``γ`` and scale of ``σ`` are chosen at training time on held-out folds of the
 training data (``calibration.py``), with ``w = 0`` (shape only) among the choices.
 
+While the hand is on its way, the *path term* (``PathTerm``) adds the time-free evidence of
+``paths.py``, its weight chosen with the goal term's.
+
 With the ``progress`` gate ``ẑ`` is instead the spatial progress ``r / (r + min_c d_c)``, ``r``
 the distance travelled from the start in a straight line: how far the hand is on its way to the
 nearest end point, whatever its speed (the posterior phase is wrong by the ratio of two persons'
@@ -50,25 +53,68 @@ class GoalTerm:
 
 
 GATES = ("phase", "progress")
+# The path term grows in as (r / PATH_FADE_IN_M)^2 over the first centimetres (r: distance from
+# the start): before, direction and speed are mostly the hand's tremor and the onset's.
+PATH_FADE_IN_M = 0.02
 
 
-def class_log_posterior(joint: np.ndarray, phases: np.ndarray, distances: np.ndarray,
-                        travelled: float, goal: GoalTerm) -> np.ndarray:
-    """Unnormalised log p(c | x) (C,) from ``joint`` (F, C, K), the phase of the newest sample
-    under each duration (K,), its distance to each class's end point (C,) and to the start."""
+@dataclass(frozen=True)
+class PathTerm:
+    """Weight ``v`` (0: off) and power ``q`` of the time-free path term (``paths.py``): it adds
+    ``-v (1 - ẑ)^q min(1, r / r_in)^2 D_c``, ``ẑ`` the spatial progress, so that it counts while
+    the hand is on its way (past ``r_in = PATH_FADE_IN_M``) and fades near the goal, where the
+    goal term takes over."""
+
+    weight: float = 0.0
+    power: float = 1.0
+
+    def to_dict(self) -> dict:
+        return {"path_weight": self.weight, "path_power": self.power}
+
+    @classmethod
+    def from_dict(cls, calibration: dict) -> PathTerm:
+        if "path_weight" not in calibration:
+            return cls()
+        return cls(float(calibration["path_weight"]), float(calibration["path_power"]))
+
+
+def shape_evidence(joint: np.ndarray, phases: np.ndarray) -> tuple[np.ndarray, float]:
+    """From ``joint`` (F, C, K) and the newest sample's phase under each duration (K,): the shape
+    evidence log p(c, x) summed over frames and durations (C,), and the posterior mean phase."""
     top = joint.max(axis=(0, 2))  # (C,): per class, so that no class underflows to log 0
     weights = np.exp(joint - top[None, :, None])  # (F, C, K)
     log_post = np.log(weights.sum(axis=(0, 2))) + top
+    scale = np.exp(top - top.max())  # p(c, f, k) ∝ weights[f, c, k] exp(top[c])
+    mass = (weights * scale[None, :, None]).sum(axis=(0, 1))  # (K,)
+    return log_post, float(mass @ phases / mass.sum())
+
+
+def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
+            travelled: np.ndarray | float, path_distances: np.ndarray, goal: GoalTerm,
+            path: PathTerm) -> np.ndarray:
+    """Unnormalised log p(c | x): the shape evidence (..., C) with the goal and path terms; any
+    leading dimensions (one readout, or many at once in ``calibration.py``)."""
+    log_post = shape
+    progress = np.asarray(travelled / (travelled + distances.min(axis=-1) + 1e-12))[..., None]
     if goal.weight > 0.0:
-        if goal.gate == "progress":
-            z_hat = travelled / (travelled + float(distances.min()) + 1e-12)
-        else:  # the posterior mean phase: p(c, f, k) ∝ weights[f, c, k] exp(top[c])
-            scale = np.exp(top - top.max())
-            mass = (weights * scale[None, :, None]).sum(axis=(0, 1))  # (K,)
-            z_hat = float(mass @ phases / mass.sum())
-        reach = goal.weight * z_hat**goal.power
-        log_post = log_post - reach * 0.5 * (distances / goal.scale_m) ** 2
+        z_hat = progress if goal.gate == "progress" else np.asarray(phase)[..., None]
+        log_post = log_post - goal.weight * z_hat**goal.power * 0.5 * (
+            distances / goal.scale_m) ** 2
+    if path.weight > 0.0:
+        fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
+        log_post = log_post - (path.weight * (1.0 - progress) ** path.power * fade_in
+                               * path_distances)
     return log_post
+
+
+def class_log_posterior(joint: np.ndarray, phases: np.ndarray, distances: np.ndarray,
+                        travelled: float, path_distances: np.ndarray, goal: GoalTerm,
+                        path: PathTerm = PathTerm()) -> np.ndarray:
+    """Unnormalised log p(c | x) (C,) from ``joint`` (F, C, K), the phase of the newest sample
+    under each duration (K,), its distance to each class's end point (C,) and to the start, and
+    the path distances of the classes (C,)."""
+    return combine(*shape_evidence(joint, phases), distances, travelled, path_distances, goal,
+                   path)
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
