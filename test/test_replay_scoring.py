@@ -24,6 +24,7 @@ from promp_predictor.replay_scoring import (
     traced,
     unrolled_segments,
 )
+from promp_predictor.report import online_report
 from promp_predictor.segmenter import SegmenterConfig
 from promp_predictor.trace import OnlineTrace
 
@@ -86,8 +87,9 @@ def demo() -> dict:
     model = load_model(None)[1]
     out, seg = run_stream(poses + poses, make_method("default", model), SegmenterConfig(), 0.8)
     assert seg.counts["time_resets"] == 1
+    half = next(i for i in range(1, len(out)) if out[i].stamp_ns < out[i - 1].stamp_ns)
     return {"stamps": [p.stamp_ns for p in bag.poses], "segments": bagfile.labelled_segments(bag),
-            "classes": list(model.classes), "answers": out}
+            "classes": list(model.classes), "answers": [out[:half], out[half:]]}
 
 
 def sent_in_passes(demo: dict, passes: int, relabel=None) -> ReplayCapture:
@@ -100,10 +102,8 @@ def sent_in_passes(demo: dict, passes: int, relabel=None) -> ReplayCapture:
     c = ReplayCapture(classes=[demo["classes"]])
     c.published = [(s, 100.0 + k * span + i * STEP_S) for k in range(passes)
                    for i, s in enumerate(stamps)]
-    answers = demo["answers"]
-    half = next(i for i in range(1, len(answers)) if answers[i].stamp_ns < answers[i - 1].stamp_ns)
     for k in range(passes):
-        for o in answers[:half] if k == 0 else answers[half:]:
+        for o in demo["answers"][min(k, 1)]:
             t = 100.0 + k * span + index[o.stamp_ns] * STEP_S + LATENCY_S
             label = o.prediction.label or NONE_LABEL
             c.goals.append((o.stamp_ns, t))
@@ -111,23 +111,26 @@ def sent_in_passes(demo: dict, passes: int, relabel=None) -> ReplayCapture:
     return c
 
 
-def test_one_pass_is_scored_as_before(demo: dict) -> None:
-    """The figures of one pass of the shipped bag, as the replay scored it before passes."""
+def test_one_pass_is_scored_as_the_online_path_scores_it(demo: dict) -> None:
+    """One pass of the shipped bag: the report of the node's answers, nothing about passes."""
     report, figures = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
-    assert "passes" not in report and "passes" not in figures
-    assert report["movements"] == 12 and report["predictions"] == 956
-    assert report["first_correct"]["all"] == 0.75 and report["last_correct"]["all"] == 1.0
+    answers = demo["answers"][0]
+    expected = online_report(demo["classes"], demo["segments"],
+                             [(o.stamp_ns, o.prediction.label) for o in answers])
     assert report["latency_ms"]["p50"] == pytest.approx(1e3 * (LATENCY_S + 1e-4))
-    assert figures == {"poses_published": 4266, "labels_received": 2303,
-                       "goals_received": 2303, "pairing": "index", "answered_poses": 2303,
-                       "unanswered_poses": 1963, "unanswered_in_movements": 86,
-                       "movements_without_predictions": 0}
+    assert {**report, "latency_ms": None} == {**expected, "latency_ms": None}
+    assert report["movements"] == len(demo["segments"]) > 0 and "passes" not in figures
+    answered = {o.stamp_ns for o in answers}
+    assert figures["poses_published"] == len(demo["stamps"])
+    assert figures["labels_received"] == figures["goals_received"] == len(answers)
+    assert figures["answered_poses"] == len(answered) > 0 and figures["pairing"] == "index"
+    assert figures["answered_poses"] + figures["unanswered_poses"] == len(demo["stamps"])
 
 
 def test_the_stream_twice_is_two_passes_each_scored_as_one(demo: dict) -> None:
     """Before passes, the second pass's answers fell into the first pass's movements (12
-    movements, not 24), its latencies were measured from the first pass's poses (p50 21.8 s)
-    and half the poses went uncounted (4266 published)."""
+    movements, not 24), its latencies were measured from the first pass's poses (p50 21.8 s
+    with the demo model of then) and half the poses went uncounted (4266 of 8532 published)."""
     once, once_figures = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
     twice, figures = score(sent_in_passes(demo, 2), demo["stamps"] * 2, demo["segments"])
     for each in twice["passes"]:  # the same figures (the latencies up to float rounding)
@@ -152,9 +155,11 @@ def test_passes_that_answer_differently_are_not_mixed(demo: dict) -> None:
     c = sent_in_passes(demo, 2, relabel=lambda k, label: NONE_LABEL if k else label)
     report, _ = score(c, demo["stamps"] * 2, demo["segments"])
     first, second = report["passes"]
-    assert first["last_correct"]["all"] == 1.0 and first["first_correct"]["all"] == 0.75
+    once, _ = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
+    assert first["last_correct"] == once["last_correct"] and once["last_correct"]["all"] > 0.5
     assert second["last_correct"]["all"] == 0.0 and second["first_correct"]["all"] == 0.0
-    assert report["last_correct"]["all"] == 0.5 and report["first_correct"]["all"] == 0.375
+    assert report["last_correct"]["all"] == pytest.approx(once["last_correct"]["all"] / 2)
+    assert report["first_correct"]["all"] == pytest.approx(once["first_correct"]["all"] / 2)
     trace = OnlineTrace()
     passes = split_passes(c, demo["stamps"] * 2, demo["segments"], 500_000_000)
     trace.record(demo["classes"], unrolled_segments(passes), traced(c, passes), 0.8)
@@ -168,7 +173,9 @@ def test_a_lost_message_is_paired_within_its_pass(demo: dict) -> None:
     del c.labels[n + 10]
     report, figures = score(c, demo["stamps"] * 2, demo["segments"])
     assert figures["pairing"] == "receive_time" and figures["goals_received"] == 2 * n - 1
-    assert [p["predictions"] for p in report["passes"]] == [956, 956 - 1]
+    once, _ = score(sent_in_passes(demo, 1), demo["stamps"], demo["segments"])
+    assert [p["predictions"] for p in report["passes"]] == [once["predictions"],
+                                                            once["predictions"] - 1]
     # the label of the lost goal answers the goal before it, not one of the other pass (~43 s)
     assert report["latency_ms"]["max"] == pytest.approx(1e3 * (STEP_S + LATENCY_S + 1e-4))
 
