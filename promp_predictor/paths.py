@@ -18,6 +18,7 @@ counts is learned at training time (``calibration.py``) and applied in ``methods
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -54,6 +55,9 @@ class PathRecorder:
         if self.count == 0:
             self.origin = points[0].copy()
             self._append(np.zeros((1, 3)), log_speed(np.zeros(1)))
+        if len(points) == 1 and len(self._recent) == self.lag:
+            self._extend_one(points[0])
+            return
         window = np.concatenate([self._recent, points])
         k = len(self._recent)
         back = np.maximum(np.arange(k, len(window)) - self.lag, 0)
@@ -68,7 +72,24 @@ class PathRecorder:
             self._append(rel[idx], log_speed(speeds[idx]))
         self.reach = float(running[-1])
         self.count += len(points)
-        self._recent = window[-self.lag:]
+        self._recent = window[-self.lag:].copy()
+
+    def _extend_one(self, point: np.ndarray) -> None:
+        """``extend`` of one sample once ``lag`` samples are held: the same numbers, in floats
+        (the online case, one call per pose)."""
+        x, y, z = point.tolist()
+        bx, by, bz = self._recent[0].tolist()
+        ox, oy, oz = self.origin.tolist()
+        speed = math.sqrt((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2) * self.rate_hz / self.lag
+        rel = (x - ox, y - oy, z - oz)
+        self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
+        top = int(self.reach / RADIUS_STEP_M + 1e-9)
+        if top >= self.size:
+            n = top + 1 - self.size
+            self._append(np.tile(rel, (n, 1)), np.full(n, math.log(speed + SPEED_FLOOR_M_S)))
+        self.count += 1
+        self._recent[:-1] = self._recent[1:]
+        self._recent[-1] = point
 
     def _append(self, positions: np.ndarray, log_speeds: np.ndarray) -> None:
         end = self.size + len(positions)
