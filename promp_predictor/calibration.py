@@ -32,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from .methods.posterior import Readout
 from .model import MovementModel
 
 FRACTIONS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
@@ -66,7 +67,7 @@ def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[
 
 
 def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
-                   test: np.ndarray, params: dict) -> tuple[list[tuple], list[int]]:
+                   test: np.ndarray, params: dict) -> tuple[list[Readout], list[int]]:
     """The readouts (``DefaultMethod.prefix_readouts``) of one fold's held-out movements at every
     fraction, from a model of the rest, and the index of their true class."""
     from .evaluate import cut_length
@@ -96,7 +97,7 @@ def end_spread(trajs: Sequence[np.ndarray], labels: np.ndarray) -> float:
     return max(float(np.sqrt(np.mean(sq))), MIN_SPREAD_M)
 
 
-def choose(readouts: list[tuple], truth: np.ndarray, spread: float,
+def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
            one_person: bool = False) -> dict:
     """The goal term, path term and temperature with the lowest held-out NLL (see the module
     docstring); with ``one_person`` the goal and path terms are ``ONE_PERSON_GOAL`` and
@@ -118,17 +119,18 @@ def choose(readouts: list[tuple], truth: np.ndarray, spread: float,
     return best
 
 
-def evidence(readouts: list[tuple]) -> tuple[np.ndarray, ...]:
+def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
     """The readouts as the arrays ``posterior.combine`` takes: shape evidence (n, C), mean phase
     (n,), end-point distances (n, C), distance travelled (n,), path distances (n, C)."""
     from .methods.posterior import shape_evidence
 
-    shapes, phases = zip(*(shape_evidence(r[0], r[1]) for r in readouts))
-    return (np.array(shapes), np.array(phases), np.array([r[2] for r in readouts]),
-            np.array([r[3] for r in readouts]), np.array([r[4] for r in readouts]))
+    shapes, phases = zip(*(shape_evidence(r.joint, r.phases) for r in readouts))
+    return (np.array(shapes), np.array(phases), np.array([r.distances for r in readouts]),
+            np.array([r.travelled for r in readouts]),
+            np.array([r.path_distances for r in readouts]))
 
 
-def log_posteriors(readouts: list[tuple], goal, path=None) -> np.ndarray:
+def log_posteriors(readouts: list[Readout], goal, path=None) -> np.ndarray:
     """``posterior.class_log_posterior`` of every readout: (n, C)."""
     from .methods.posterior import PathTerm, combine
 
@@ -161,7 +163,7 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     trajs = [np.asarray(x, dtype=float) for x in trajectories]
     labels = np.asarray(labels)
     folds = held_out_folds(labels, groups)
-    readouts: list[tuple] = []
+    readouts: list[Readout] = []
     truth: list[int] = []
     for test in folds:
         fold_out, fold_truth = _fold_readouts(model, trajs, labels, test, params)

@@ -36,7 +36,7 @@ from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
-from .posterior import GoalTerm, PathTerm, calibrated_proba, class_log_posterior
+from .posterior import GoalTerm, PathTerm, Readout, calibrated_proba, class_log_posterior
 
 FRAMES = ("relative", "absolute")
 
@@ -136,7 +136,7 @@ class DefaultMethod(Method):
         """One pass over ``x``, read out after each prefix length (same result as predict_one)."""
         return self._prefixes(x, lengths, raw=False)
 
-    def prefix_readouts(self, x: np.ndarray, lengths) -> list[tuple]:
+    def prefix_readouts(self, x: np.ndarray, lengths) -> list[Readout]:
         """``DefaultStream.readout`` after each prefix length: all that the goal and path terms
         and the calibration act on (``posterior.class_log_posterior``)."""
         return self._prefixes(x, lengths, raw=True)
@@ -227,10 +227,9 @@ class DefaultStream(Stream):
             loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-        """``log_joint`` (F, C, K), the newest sample's phases (K,), its distances to the class
-        end points (C,) and to the start, and the classes' path distances (C,; zeros for a model
-        without path records)."""
+    def readout(self) -> Readout:
+        """The filters' ``log_joint`` and where the newest sample is (``posterior.Readout``); path
+        distances are zeros for a model without path records."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
@@ -238,14 +237,14 @@ class DefaultStream(Stream):
         travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
         paths = m.model_.paths
         path_d = paths.distances(self.path) if paths is not None else np.zeros(len(distances))
-        return (m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances, travelled,
-                path_d)
+        return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
+                       travelled, path_d)
 
     def predict(self) -> Prediction:
         m = self.method
-        joint, phases, distances, travelled, path_d = self.readout()
-        log_post = class_log_posterior(joint, phases, distances, travelled, path_d, m.goal_,
-                                       m.path_)
+        readout = self.readout()
+        joint, phases = readout.joint, readout.phases
+        log_post = class_log_posterior(readout, m.goal_, m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
         f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])

@@ -22,8 +22,20 @@ speeds). Calibration uses it with one training person, where the folds cannot ch
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+
+class Readout(NamedTuple):
+    """What ``default``'s class posterior is made from, read out of a stream
+    (``DefaultStream.readout``)."""
+
+    joint: np.ndarray  # log p(c, f, T_k, x | x_0) (F, C, K)
+    phases: np.ndarray  # the newest sample's phase under each duration (K,)
+    distances: np.ndarray  # its distance to each class's mean end point (C,), m
+    travelled: float  # its distance to the start, m
+    path_distances: np.ndarray  # the classes' path distances (C,), ``paths.py``
 
 
 @dataclass(frozen=True)
@@ -107,14 +119,12 @@ def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
     return log_post
 
 
-def class_log_posterior(joint: np.ndarray, phases: np.ndarray, distances: np.ndarray,
-                        travelled: float, path_distances: np.ndarray, goal: GoalTerm,
+def class_log_posterior(readout: Readout, goal: GoalTerm,
                         path: PathTerm = PathTerm()) -> np.ndarray:
-    """Unnormalised log p(c | x) (C,) from ``joint`` (F, C, K), the phase of the newest sample
-    under each duration (K,), its distance to each class's end point (C,) and to the start, and
-    the path distances of the classes (C,)."""
-    return combine(*shape_evidence(joint, phases), distances, travelled, path_distances, goal,
-                   path)
+    """Unnormalised log p(c | x) (C,) of one readout."""
+    r = readout
+    return combine(*shape_evidence(r.joint, r.phases), r.distances, r.travelled,
+                   r.path_distances, goal, path)
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
