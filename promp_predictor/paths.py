@@ -40,6 +40,8 @@ class PathRecorder:
         self.rate_hz = float(rate_hz)
         self.lag = max(1, round(SPEED_LAG_S * rate_hz))
         self.count = 0
+        self.speed = 0.0  # the newest sample's speed (m/s) and the highest so far
+        self.peak_speed = 0.0
         self.origin = np.zeros(3)
         self.reach = 0.0
         self._recent = np.empty((0, 3))  # the last ``lag`` samples, for the speed
@@ -71,6 +73,8 @@ class PathRecorder:
             idx = np.minimum(np.searchsorted(running, radii - 1e-12), len(running) - 1)
             self._append(rel[idx], log_speed(speeds[idx]))
         self.reach = float(running[-1])
+        self.speed = float(speeds[-1])
+        self.peak_speed = max(self.peak_speed, float(speeds.max()))
         self.count += len(points)
         self._recent = window[-self.lag:].copy()
 
@@ -81,6 +85,8 @@ class PathRecorder:
         bx, by, bz = self._recent[0].tolist()
         ox, oy, oz = self.origin.tolist()
         speed = math.sqrt((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2) * self.rate_hz / self.lag
+        self.speed = speed
+        self.peak_speed = max(self.peak_speed, speed)
         rel = (x - ox, y - oy, z - oz)
         self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
         top = int(self.reach / RADIUS_STEP_M + 1e-9)
@@ -100,6 +106,12 @@ class PathRecorder:
         self._positions[self.size:end] = positions
         self._log_speeds[self.size:end] = log_speeds
         self.size = end
+
+    @property
+    def arrival(self) -> float:
+        """``1 - speed / peak speed``: 0 at full speed, towards 1 as the hand comes to rest after
+        having moved (0 before it has)."""
+        return 1.0 - self.speed / self.peak_speed if self.peak_speed > 0.0 else 0.0
 
     @property
     def positions(self) -> np.ndarray:

@@ -12,7 +12,7 @@ import pytest
 from promp_predictor import calibration, evaluate, reference, synth
 from promp_predictor.dataset import Movement, resample
 from promp_predictor.methods import DefaultMethod
-from promp_predictor.methods.posterior import GoalTerm, PathTerm
+from promp_predictor.methods.posterior import GoalTerm, PathTerm, combine
 from promp_predictor.model import MovementModel
 from promp_predictor.plots import plot_reliability
 
@@ -110,6 +110,18 @@ def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -
         term_slow = calibration.log_posteriors([slowed], goal)[0] - \
             calibration.log_posteriors([slowed], GoalTerm())[0]
         assert np.allclose(term, term_slow, rtol=0.05) == same, gate
+
+
+def test_the_progress_gate_opens_when_the_hand_comes_to_rest() -> None:
+    """With one training person the goal term is gated by the spatial progress or, where the
+    next person stops short of (or beside) the trainer's end point, by the arrival."""
+    goal = GoalTerm(10.0, 16.0, 0.03, "progress")
+    shape = np.zeros(2)
+    distances = np.array([0.04, 0.12])  # 4 cm short of class 0's end point: progress 0.71
+    moving, resting = (combine(shape, 0.5, distances, 0.1, np.zeros(2), arrival, goal,
+                               PathTerm()) for arrival in (0.0, 1.0))
+    assert moving[0] - moving[1] < 1.0  # 0.71^16: the goal term barely counts on the way
+    assert resting[0] - resting[1] > 50.0  # at rest it decides
 
 
 def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:

@@ -68,3 +68,17 @@ def test_no_distance_before_the_hand_moves() -> None:
     rec = PathRecorder(100.0)
     rec.extend(np.full((20, 3), 0.2) + np.random.default_rng(0).normal(scale=1e-4, size=(20, 3)))
     np.testing.assert_array_equal(index.distances(rec), [0.0, 0.0])
+
+
+def test_arrival_is_how_far_the_hand_has_slowed_from_its_peak() -> None:
+    x = reach_along((1.0, 0.0, 0.0), 0.1, 101)
+    rec = PathRecorder(100.0)
+    assert rec.arrival == 0.0
+    rec.extend(x[:10])
+    assert rec.arrival < 0.05  # still speeding up
+    rec.extend(x[10:51])
+    assert rec.arrival < 0.05  # at its peak speed
+    rec.extend(x[51:])
+    assert rec.arrival > 0.95  # come to rest
+    rec.extend(np.repeat(x[-1:], 10, axis=0))
+    assert rec.arrival == 1.0

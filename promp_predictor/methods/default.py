@@ -238,7 +238,7 @@ class DefaultStream(Stream):
         paths = m.model_.paths
         path_d = paths.distances(self.path) if paths is not None else np.zeros(len(distances))
         return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
-                       travelled, path_d)
+                       travelled, path_d, self.path.arrival)
 
     def predict(self) -> Prediction:
         m = self.method

@@ -36,6 +36,7 @@ class Readout(NamedTuple):
     distances: np.ndarray  # its distance to each class's mean end point (C,), m
     travelled: float  # its distance to the start, m
     path_distances: np.ndarray  # the classes' path distances (C,), ``paths.py``
+    arrival: float  # 1 - speed / peak speed so far (``paths.PathRecorder.arrival``)
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,7 @@ class GoalTerm:
 
 
 GATES = ("phase", "progress")
+ARRIVAL_POWER = 4.0  # the progress gate also opens as arrival^4 (module docstring)
 # The path term grows in as (r / PATH_FADE_IN_M)^2 over the first centimetres (r: distance from
 # the start): before, direction and speed are mostly the hand's tremor and the onset's.
 PATH_FADE_IN_M = 0.02
@@ -102,18 +104,21 @@ def shape_evidence(joint: np.ndarray, phases: np.ndarray) -> tuple[np.ndarray, f
 
 
 def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
-            travelled: np.ndarray | float, path_distances: np.ndarray, goal: GoalTerm,
-            path: PathTerm) -> np.ndarray:
+            travelled: np.ndarray | float, path_distances: np.ndarray,
+            arrival: np.ndarray | float, goal: GoalTerm, path: PathTerm) -> np.ndarray:
     """Unnormalised log p(c | x): the shape evidence (..., C) with the goal and path terms; any
     leading dimensions (one readout, or many at once in ``calibration.py``)."""
     log_post = shape
     progress = np.asarray(travelled / (travelled + distances.min(axis=-1) + 1e-12))[..., None]
+    fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
     if goal.weight > 0.0:
-        z_hat = progress if goal.gate == "progress" else np.asarray(phase)[..., None]
-        log_post = log_post - goal.weight * z_hat**goal.power * 0.5 * (
-            distances / goal.scale_m) ** 2
+        if goal.gate == "progress":  # on its way to the nearest end point, or come to rest
+            reach = np.maximum(progress**goal.power,
+                               fade_in * np.asarray(arrival)[..., None] ** ARRIVAL_POWER)
+        else:
+            reach = np.asarray(phase)[..., None] ** goal.power
+        log_post = log_post - goal.weight * reach * 0.5 * (distances / goal.scale_m) ** 2
     if path.weight > 0.0:
-        fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
         log_post = log_post - (path.weight * (1.0 - progress) ** path.power * fade_in
                                * path_distances)
     return log_post
@@ -124,7 +129,7 @@ def class_log_posterior(readout: Readout, goal: GoalTerm,
     """Unnormalised log p(c | x) (C,) of one readout."""
     r = readout
     return combine(*shape_evidence(r.joint, r.phases), r.distances, r.travelled,
-                   r.path_distances, goal, path)
+                   r.path_distances, r.arrival, goal, path)
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
