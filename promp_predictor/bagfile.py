@@ -24,6 +24,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .dataset import write_movement
+from .params import DEFAULT_PARAMS
+from .passes import unrolled
 from .synth import Recording, continuous_stream
 
 POSE_TOPIC = "/wrist/pose"
@@ -328,10 +330,14 @@ def person_name(bag_path: str | Path, person: str | None = None) -> str:
     return name
 
 
-def truth_movements(bag: BagData) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(label, t from 0 in s, xyz) of each movement of the bag's ground truth."""
-    order = np.argsort(bag.stamps_ns, kind="stable")  # poses come in recorded order
-    stamps, xyz = bag.stamps_ns[order], bag.xyz[order]
+def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_gap"] * NS)
+                    ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(label, t from 0 in s, xyz) of each movement of the bag's ground truth. A bag played
+    more than once is read pass by pass (``passes``: the ground truth of its passes end to
+    end, as ``label`` writes it)."""
+    laid = np.array(unrolled(bag.stamps_ns.tolist(), max_gap_ns), dtype=np.int64)
+    order = np.argsort(laid, kind="stable")  # poses come in recorded order
+    stamps, xyz = laid[order], bag.xyz[order]
     out = []
     for onset, end, label in labelled_segments(bag):
         if "/" in label or label.startswith(".") or label != label.strip():

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .passes import pass_indices
 from .segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from .targets import Targets
 
@@ -44,6 +45,7 @@ class Cut:
     onset_ns: int  # header stamp of the first sample
     points: np.ndarray  # (n, 3) at ``rate_hz``
     rate_hz: float
+    pass_index: int = 0  # the pass of the recording it is in (``passes``: after a time reset)
 
     @property
     def end_ns(self) -> int:
@@ -74,20 +76,20 @@ def trim_hold(points: np.ndarray, onset_distance: float) -> np.ndarray:
     return points[: min(end, len(points) - 1) + 1]
 
 
-def _cuts_of_frame(poses: Iterable[tuple[int, np.ndarray]], frame: str,
+def _cuts_of_frame(poses: Iterable[tuple[int, np.ndarray, int]], frame: str,
                    config: SegmenterConfig) -> list[Cut]:
     segmenter = Segmenter(replace(config, frame_id=frame))
     history: deque[tuple[int, np.ndarray]] = deque(maxlen=_HISTORY)
     cuts: list[Cut] = []
-    current: tuple[int, int, np.ndarray] | None = None  # movement id, onset, points
+    current: tuple[int, int, np.ndarray, int] | None = None  # movement id, onset, points, pass
     reset_ns = round(config.reset_time * NS)  # how far back a restart can move an onset
 
     def finish() -> None:
         if current is not None:
             points = trim_hold(np.array(current[2]), config.onset_distance)
-            cuts.append(Cut(frame, current[1], points, config.rate_hz))
+            cuts.append(Cut(frame, current[1], points, config.rate_hz, current[3]))
 
-    for stamp, xyz in poses:
+    for stamp, xyz, pass_index in poses:
         if segmenter.push(stamp, frame, xyz) is not None:
             continue
         history.append((stamp, np.asarray(xyz, dtype=float)))
@@ -100,15 +102,15 @@ def _cuts_of_frame(poses: Iterable[tuple[int, np.ndarray]], frame: str,
             if current is not None and current[1] - reset_ns <= onset <= current[1]:
                 current = None  # the same movement, restarted at an earlier onset
             finish()
-            current = (segmenter.movement_id, onset, points)
+            current = (segmenter.movement_id, onset, points, pass_index)
         else:
-            current = (current[0], current[1], segmenter.points())
+            current = (current[0], current[1], segmenter.points(), current[3])
     finish()
     return cuts
 
 
-def _counted(items: Sequence[tuple[int, np.ndarray]], advance: Callable[[int], None] | None,
-             every: int = 1000) -> Iterable[tuple[int, np.ndarray]]:
+def _counted(items: Sequence[tuple[int, np.ndarray, int]], advance: Callable[[int], None] | None,
+             every: int = 1000) -> Iterable[tuple[int, np.ndarray, int]]:
     for i, item in enumerate(items, start=1):
         yield item
         if advance is not None and (i % every == 0 or i == len(items)):
@@ -118,15 +120,17 @@ def _counted(items: Sequence[tuple[int, np.ndarray]], advance: Callable[[int], N
 def cut_poses(poses: Iterable[tuple[int, str, np.ndarray]], config: SegmenterConfig,
               advance: Callable[[int], None] | None = None) -> list[Cut]:
     """The movements the node's segmenter finds in (stamp ns, frame, xyz) poses in recorded
-    order, one segmenter per frame, sorted by onset. ``advance(k)`` is told of each k poses
-    done."""
-    by_frame: dict[str, list[tuple[int, np.ndarray]]] = {}
-    for stamp, frame, xyz in poses:
-        by_frame.setdefault(frame, []).append((stamp, xyz))
+    order, one segmenter per frame, sorted by pass and onset (``passes``: a recording played
+    again has stamps that go back in time). ``advance(k)`` is told of each k poses done."""
+    poses = list(poses)
+    in_pass = pass_indices([s for s, _, _ in poses], round(config.max_gap * NS))
+    by_frame: dict[str, list[tuple[int, np.ndarray, int]]] = {}
+    for (stamp, frame, xyz), pass_index in zip(poses, in_pass):
+        by_frame.setdefault(frame, []).append((stamp, xyz, pass_index))
     cuts: list[Cut] = []
     for frame, items in by_frame.items():
         cuts += _cuts_of_frame(_counted(items, advance), frame, config)
-    return sorted(cuts, key=lambda c: c.onset_ns)
+    return sorted(cuts, key=lambda c: (c.pass_index, c.onset_ns))
 
 
 def main_frame(poses: Sequence[tuple[int, str, np.ndarray]]) -> str:

@@ -10,10 +10,12 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .constants import NS
 from .handoff import Predictor, Snapshot
 from .methods import Method, Prediction, make_method
 from .model_loading import load_model
 from .params import check_params
+from .passes import unrolled
 from .segmenter import Segmenter, SegmenterConfig, segmenter_config
 
 
@@ -55,6 +57,22 @@ def run_stream(
     return out, segmenter
 
 
+def laid_out_stamps(stamps: Sequence[int], predictions: Sequence[OnlinePrediction],
+                    max_gap_ns: int) -> list[int]:
+    """The stamp of each prediction with its pass laid end to end (``passes.unrolled``), as
+    ``label`` writes the ground truth of a recording played more than once. ``stamps``: every
+    pose's, in recorded order; the predictions were made from them in that order."""
+    laid = unrolled(stamps, max_gap_ns)
+    out, i = [], 0
+    for o in predictions:
+        while i < len(stamps) and stamps[i] != o.stamp_ns:
+            i += 1
+        if i == len(stamps):
+            raise ValueError(f"prediction at {o.stamp_ns} ns made from no pose, in order")
+        out.append(laid[i])
+    return out
+
+
 def stream_bag(bag_path: str | Path, model_path: str | Path | None,
                params: dict | None = None, pose_topic: str | None = None,
                trace=None, advance: Callable[[int], None] | None = None) -> dict:
@@ -64,7 +82,9 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
     ``model_path`` None or "" falls back to ``params["model_path"]``, then to the demo model
     shipped in the package. Latencies are the compute time per prediction on this machine.
     ``pose_topic`` None reads the bag's only pose topic; a ``trace.OnlineTrace`` given as
-    ``trace`` records every prediction; ``advance(k)`` is told of each k poses done.
+    ``trace`` records every prediction; ``advance(k)`` is told of each k poses done. A bag
+    whose stamps go back in time (played more than once) is scored pass by pass, each
+    prediction against the ground truth of its own pass (``passes``).
     """
     from .bagfile import labelled_segments, read_bag  # rosbags: only for bags
     from .report import online_report
@@ -84,11 +104,13 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
 
     predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
                                         checked["threshold"], latencies)
+    laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
+                           round(checked["max_gap"] * NS))
     report = online_report(model.classes, segments,
-                           [(o.stamp_ns, o.prediction.label) for o in predictions], latencies)
+                           [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
     if trace is not None:
-        trace.record(model.classes, segments, [(o.stamp_ns, o.prediction.proba,
-                                                o.prediction.label) for o in predictions],
+        trace.record(model.classes, segments, [(s, o.prediction.proba, o.prediction.label)
+                                               for s, o in zip(laid, predictions)],
                      checked["threshold"])
     return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
             "threshold": checked["threshold"], "counts": dict(segmenter.counts)}

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .bagfile import (
+    NS,
     TRUTH_TOPIC,
     BagData,
     person_name,
@@ -24,6 +25,7 @@ from .bagfile import (
 )
 from .labelling import Cut, cut_poses, format_counts, label_cuts, main_frame
 from .model import MovementModel
+from .passes import pass_span
 from .segmenter import SegmenterConfig
 from .targets import DEFAULT_RADIUS_M, Targets, check_class_name
 
@@ -73,7 +75,7 @@ def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,
         if not bag.has_truth:
             raise ValueError(f"{bag.path}: no {TRUTH_TOPIC} topic; label the movements with "
                              "--targets FILE or --label NAME")
-        movements = truth_movements(bag)
+        movements = truth_movements(bag, round(config.max_gap * NS))
         if advance is not None:
             advance(len(bag.poses))
         per = Counter(label for label, _, _ in movements)
@@ -110,11 +112,15 @@ def label_bag(bag: BagData, out_path: str | Path, config: SegmenterConfig, how: 
               force: bool = False, storage: str | None = None,
               advance: Advance | None = None) -> str:
     """Write ``out_path``: ``bag``'s poses plus ground truth for its labelled forward reaches.
-    Returns the line of counts."""
+    Returns the line of counts. A recording played more than once (stamps that go back in
+    time) gets the ground truth of its passes laid end to end (``passes``), which ``stream``,
+    ``replay`` and ``extract`` read back pass by pass."""
     out_path = Path(out_path)
     if (out_path.exists() or out_path.is_symlink()) and not force:
         raise FileExistsError(f"{out_path}: bag exists; pass --force to overwrite it")
     kept, dropped = label_recording(bag, config, how, advance)
-    write_labelled_bag(out_path, bag, [(c.onset_ns, c.end_ns, lab) for c, lab in kept],
-                       force=force, storage=storage)
+    span = pass_span([p.stamp_ns for p in bag.poses])  # passes laid end to end (``passes``)
+    segments = [(c.onset_ns + c.pass_index * span, c.end_ns + c.pass_index * span, lab)
+                for c, lab in kept]
+    write_labelled_bag(out_path, bag, segments, force=force, storage=storage)
     return format_counts(str(bag.path), kept, dropped)

@@ -11,7 +11,9 @@ are scored in passes, as the node sees them: a pass ends where a stamp is more t
 earlier than the latest of its pass (the node's time reset). A goal belongs to the pass that
 published its stamp last before the goal came, a label to the pass of the goals received just
 before it, and labels are paired with goals within their pass. A movement belongs to each pass
-that published a pose inside it. The report lays the passes end to end (pass k's stamps
+that published a pose inside it; the ground truth of a bag that itself holds several passes
+(``label`` of a looped recording lays them end to end, ``passes``) goes to the passes played
+from its own pass. The report lays the passes end to end (pass k's stamps
 shifted by k spans of the whole replay), as if they had been recorded one after the other, and
 adds each pass's own report under ``"passes"``; a single pass is scored as it always was.
 """
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 
 from .constants import NONE_LABEL, NS
 from .params import DEFAULT_PARAMS
+from .passes import folded, pass_starts
 from .report import online_report
 
 Segment = tuple[int, int, str]
@@ -55,19 +58,6 @@ def pair(goals: Sequence[tuple[int, float]], labels: Sequence[tuple[str, float]]
         if i >= 0:
             out.append((goals[i][0], lab, t))
     return out, "receive_time"
-
-
-def pass_starts(stamps: Sequence[int], max_gap_ns: int) -> list[int]:
-    """Where each pass of ``stamps`` (in the order sent) begins: 0, then each stamp more than
-    ``max_gap_ns`` earlier than the latest stamp of its pass (a time reset)."""
-    starts: list[int] = [0]
-    latest = stamps[0] if len(stamps) else 0
-    for i, stamp in enumerate(stamps):
-        if stamp < latest - max_gap_ns:
-            starts.append(i)
-            latest = stamp
-        latest = max(latest, stamp)
-    return starts
 
 
 def _split(items: Sequence, starts: Sequence[int]) -> list[list]:
@@ -129,10 +119,12 @@ def split_passes(capture: ReplayCapture, stamps: Sequence[int], segments: Sequen
         passes[0].probabilities = list(capture.probabilities)
         return passes
     sorted_sent = [sorted(p.published) for p in passes]
-    for seg in segments:
-        inside = [k for k, sent in enumerate(sorted_sent)
-                  if bisect.bisect_right(sent, seg[1]) > bisect.bisect_left(sent, seg[0])]
-        for k in inside or [0]:
+    truth = folded(segments, stamps)  # a looped recording's truth: by its own pass q
+    laps = max((q for q, _ in truth), default=0) + 1
+    for q, seg in truth:
+        inside = [k for k, sent in enumerate(sorted_sent) if k % laps == q
+                  and bisect.bisect_right(sent, seg[1]) > bisect.bisect_left(sent, seg[0])]
+        for k in inside or [q if q < len(passes) else 0]:
             passes[k].segments.append(seg)
     goal_pass = _goal_pass(passes)
     for goal in capture.goals:

@@ -13,6 +13,7 @@ from promp_predictor import bagfile
 from promp_predictor.constants import NONE_LABEL
 from promp_predictor.methods import make_method
 from promp_predictor.model_loading import load_model
+from promp_predictor.passes import pass_span
 from promp_predictor.pipeline import run_stream
 from promp_predictor.replay_scoring import (
     ReplayCapture,
@@ -185,3 +186,19 @@ def test_a_small_step_back_is_no_new_pass() -> None:
     ms = [0, 1000, 2000, 1950, 3000, 4000, 0, 1000, 1620, 1100]
     assert pass_starts([s * MS for s in ms], 500 * MS) == [0, 6, 9]
     assert pass_starts([], 500 * MS) == [0]
+
+
+@pytest.mark.parametrize("passes", [2, 4])
+def test_truth_laid_end_to_end_goes_to_the_passes_played_from_its_own_pass(
+        demo: dict, passes: int) -> None:
+    """A looped recording labelled by ``label`` (its two passes' ground truth end to end,
+    ``passes``) replayed once or twice (2 or 4 passes sent): each pass sent is scored against
+    its own pass's movements, as with one pass's ground truth and the stamps sent again."""
+    span = pass_span(demo["stamps"])
+    laid = demo["segments"] + [(a + span, b + span, lab) for a, b, lab in demo["segments"]]
+    capture = sent_in_passes(demo, passes)
+    expected, expected_figures = score(capture, demo["stamps"] * passes, demo["segments"])
+    report, figures = score(capture, demo["stamps"] * passes, laid)
+    assert report["movements"] == passes * len(demo["segments"])
+    assert {**report, "latency_ms": None} == {**expected, "latency_ms": None}
+    assert figures == expected_figures

@@ -123,3 +123,57 @@ def test_stream_of_the_shipped_bag_looped_gives_the_same_predictions(
     counts = json.loads(out.read_text())["counts"]
     assert counts["time_resets"] == 1 and counts["accepted"] == 2 * n
     assert all(counts[r] == 0 for r in REJECTIONS)
+
+
+def stream_json(bag: Path, out: Path) -> dict:
+    assert main(["stream", str(bag), "--json", str(out), "--quiet"]) == 0
+    return json.loads(out.read_text())
+
+
+@pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
+def test_label_of_a_looped_recording_is_scored_pass_by_pass(tmp_path: Path) -> None:
+    """``label`` of the shipped bag looped, then ``stream`` and ``extract`` of what it wrote:
+    each pass's movements on their own, twice what one pass gives. (Before, the second pass's
+    ground truth overlapped the first's in stamp time and ``stream`` refused the bag.)"""
+    looped = tmp_path / "looped"
+    write_looped_bag(DEMO_BAG, looped)
+    labelled = {}
+    for name, src in (("once", DEMO_BAG), ("looped", looped)):
+        labelled[name] = tmp_path / f"{name}_labelled"
+        assert main(["label", str(src), "--model", load_model(None)[0],
+                     "-o", str(labelled[name]), "--quiet"]) == 0
+    once = stream_json(labelled["once"], tmp_path / "once.json")
+    twice = stream_json(labelled["looped"], tmp_path / "looped.json")
+    assert once["movements"] > 0 and twice["movements"] == 2 * once["movements"]
+    assert twice["predictions"] == 2 * once["predictions"]
+    assert twice["first_correct"] == once["first_correct"]
+    assert twice["last_correct"] == once["last_correct"]
+    assert twice["decision_fraction"] == pytest.approx(once["decision_fraction"])
+    assert twice["confusion"] == {a: {c: 2 * n for c, n in row.items()}
+                                  for a, row in once["confusion"].items()}
+    assert twice["counts"]["time_resets"] == 1
+    dataset = {}
+    for name, bag in labelled.items():
+        dataset[name] = tmp_path / f"{name}_dataset"
+        assert main(["extract", str(bag), "-o", str(dataset[name]), "--person", "dmitri",
+                     "--quiet"]) == 0
+    files = {name: sorted(p.relative_to(d) for p in d.rglob("*.csv"))
+             for name, d in dataset.items()}
+    assert len(files["looped"]) == 2 * len(files["once"]) > 0
+    first = {f: (dataset["once"] / f).read_text() for f in files["once"]}
+    assert all((dataset["looped"] / f).read_text() == text for f, text in first.items())
+
+
+@pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
+def test_ground_truth_overlapping_within_one_pass_is_a_one_line_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = bagfile.read_bag(DEMO_BAG)
+    s0 = bag.poses[0].stamp_ns
+    overlapping = tmp_path / "overlapping"
+    bagfile.write_labelled_bag(overlapping, bag, [(s0 + NS, s0 + 3 * NS, "Box"),
+                                                  (s0 + 2 * NS, s0 + 4 * NS, "LT")])
+    capsys.readouterr()
+    assert main(["stream", str(overlapping), "--quiet"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and str(overlapping) in err
+    assert "label 'LT'" in err and "starts before 'Box'" in err
