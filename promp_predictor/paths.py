@@ -205,10 +205,13 @@ def _class_distances(q_pos, q_log_speed, positions, log_speeds, reach, labels, n
     g_now = len(q_log_speed) - 1
     out = np.full(n_classes, np.inf)
     idx = np.empty(N_RADII, dtype=np.int64)
+    last_g = -1
     for j in range(len(reach)):
         g = min(g_now, reach[j])
-        for k in range(N_RADII):
-            idx[k] = max(1, int(np.rint(g * (k + 1) / N_RADII)))
+        if g != last_g:  # most demonstrations reach further than the movement: same radii
+            for k in range(N_RADII):
+                idx[k] = max(1, int(np.rint(g * (k + 1) / N_RADII)))
+            last_g = g
         mean = 0.0
         for k in range(N_RADII):
             mean += q_log_speed[idx[k]] - log_speeds[j, idx[k]]

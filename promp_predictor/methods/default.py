@@ -108,6 +108,10 @@ class DefaultMethod(Method):
         if size <= self.max_table_mb * 2**20:
             self.gain_table_ = GainTable(self._cov0, self._noise, phases,
                                          lambda z: basis(z, model.n_basis))
+        if model.paths is not None:  # load the compiled distance loop now, not at a first pose
+            warm = PathRecorder(model.rate_hz)
+            warm.extend(np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]))
+            model.paths.distances(warm)
 
     def fit(self, X, y, rate_hz: float = DEFAULT_RATE_HZ, n_basis: int | None = None,
             groups=None) -> DefaultMethod:
@@ -227,22 +231,22 @@ class DefaultStream(Stream):
             loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def readout(self) -> Readout:
+    def readout(self, paths: bool = True) -> Readout:
         """The filters' ``log_joint`` and where the newest sample is (``posterior.Readout``); path
-        distances are zeros for a model without path records."""
+        distances are zeros for a model without path records, or unless ``paths``."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
         distances = np.sqrt(((m.model_.end_points - self.last) ** 2).sum(axis=1))
         travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
-        paths = m.model_.paths
-        path_d = paths.distances(self.path) if paths is not None else np.zeros(len(distances))
+        index = m.model_.paths if paths else None
+        path_d = index.distances(self.path) if index is not None else np.zeros(len(distances))
         return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
                        travelled, path_d, self.path.arrival)
 
     def predict(self) -> Prediction:
         m = self.method
-        readout = self.readout()
+        readout = self.readout(paths=m.path_.weight > 0.0)  # else the term is off: skip it
         joint, phases = readout.joint, readout.phases
         log_post = class_log_posterior(readout, m.goal_, m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
