@@ -92,12 +92,15 @@ class PathTerm:
         return cls(float(calibration["path_weight"]), float(calibration["path_power"]))
 
 
-def shape_evidence(joint: np.ndarray, phases: np.ndarray) -> tuple[np.ndarray, float]:
+def shape_evidence(joint: np.ndarray, phases: np.ndarray | None) -> tuple[np.ndarray, float]:
     """From ``joint`` (F, C, K) and the newest sample's phase under each duration (K,): the shape
-    evidence log p(c, x) summed over frames and durations (C,), and the posterior mean phase."""
+    evidence log p(c, x) summed over frames and durations (C,), and the posterior mean phase
+    (NaN when ``phases`` is None: only the phase-gated goal term reads it)."""
     top = joint.max(axis=(0, 2))  # (C,): per class, so that no class underflows to log 0
     weights = np.exp(joint - top[None, :, None])  # (F, C, K)
     log_post = np.log(weights.sum(axis=(0, 2))) + top
+    if phases is None:
+        return log_post, float("nan")
     scale = np.exp(top - top.max())  # p(c, f, k) ∝ weights[f, c, k] exp(top[c])
     mass = (weights * scale[None, :, None]).sum(axis=(0, 1))  # (K,)
     return log_post, float(mass @ phases / mass.sum())
@@ -128,7 +131,8 @@ def class_log_posterior(readout: Readout, goal: GoalTerm,
                         path: PathTerm = PathTerm()) -> np.ndarray:
     """Unnormalised log p(c | x) (C,) of one readout."""
     r = readout
-    return combine(*shape_evidence(r.joint, r.phases), r.distances, r.travelled,
+    phases = r.phases if goal.weight > 0.0 and goal.gate == "phase" else None
+    return combine(*shape_evidence(r.joint, phases), r.distances, r.travelled,
                    r.path_distances, r.arrival, goal, path)
 
 
