@@ -44,7 +44,7 @@ GOAL_CHOICES = ((0.0, 4.0, 1.0), *((w, p, s) for w in (0.3, 1.0, 3.0, 10.0) for 
 MIN_SPREAD_M = 0.01  # floor on the end points' spread (m)
 # The goal term with one training person: (weight, power of the spatial progress, scale as a
 # multiple of the end points' spread).
-ONE_PERSON_GOAL = (10.0, 16.0, 3.0)
+ONE_PERSON_GOAL = (30.0, 4.0, 3.0)
 # Path terms tried (weight, power of 1 - progress; ``methods/posterior.PathTerm``), "off" first,
 # and the one used with one training person (whose folds cannot show how far the next person's
 # time course differs).

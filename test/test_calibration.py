@@ -112,16 +112,23 @@ def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -
         assert np.allclose(term, term_slow, rtol=0.05) == same, gate
 
 
-def test_the_progress_gate_opens_when_the_hand_comes_to_rest() -> None:
-    """With one training person the goal term is gated by the spatial progress or, where the
-    next person stops short of (or beside) the trainer's end point, by the arrival."""
-    goal = GoalTerm(10.0, 16.0, 0.03, "progress")
+def test_the_progress_gate_opens_where_the_hand_comes_to_rest_near_an_end_point() -> None:
+    """With one training person the goal term counts where the hand is near an end point (even
+    4 cm short of it, as the next person may stop) and at rest there; not where it passes near
+    one at speed, nor where it slows down far from all of them."""
+    weight, power, scale = calibration.ONE_PERSON_GOAL
+    goal = GoalTerm(weight, power, scale * 0.01, "progress")
     shape = np.zeros(2)
-    distances = np.array([0.04, 0.12])  # 4 cm short of class 0's end point: progress 0.71
-    moving, resting = (combine(shape, 0.5, distances, 0.1, np.zeros(2), arrival, goal,
-                               PathTerm()) for arrival in (0.0, 1.0))
-    assert moving[0] - moving[1] < 1.0  # 0.71^16: the goal term barely counts on the way
-    assert resting[0] - resting[1] > 50.0  # at rest it decides
+
+    def term(distances, travelled, arrival):
+        post = combine(shape, 0.5, np.array(distances), travelled, np.zeros(2), arrival, goal,
+                       PathTerm())
+        return post[0] - post[1]
+
+    assert term([0.04, 0.12], 0.1, 1.0) > 10.0  # 4 cm short of class 0's end point, at rest
+    assert term([0.04, 0.12], 0.1, 0.0) < 1e-9  # the same place at full speed
+    assert term([0.04, 0.12], 0.1, 0.3) < 0.2 * term([0.04, 0.12], 0.1, 1.0)
+    assert term([0.20, 0.28], 0.05, 1.0) < 0.1 * term([0.04, 0.12], 0.1, 1.0)  # far, slow
 
 
 def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:

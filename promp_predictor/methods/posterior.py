@@ -11,10 +11,13 @@ training data (``calibration.py``), with ``w = 0`` (shape only) among the choice
 While the hand is on its way, the *path term* (``PathTerm``) adds the time-free evidence of
 ``paths.py``, its weight chosen with the goal term's.
 
-With the ``progress`` gate ``ẑ`` is instead the spatial progress ``r / (r + min_c d_c)``, ``r``
-the distance travelled from the start in a straight line: how far the hand is on its way to the
-nearest end point, whatever its speed (the posterior phase is wrong by the ratio of two persons'
-speeds). Calibration uses it with one training person, where the folds cannot choose a goal term
+With the ``progress`` gate ``ẑ^γ`` is instead ``g^γ (a min(1, r / 2 cm)²)^2``: ``g`` the spatial
+progress ``r / (r + min_c d_c)``, ``r`` the distance travelled from the start in a straight line
+(how far the hand is on its way to the nearest end point, whatever its speed: the posterior phase
+is wrong by the ratio of two persons' speeds), and ``a`` the arrival ``1 - v / v_peak`` (the hand
+comes to rest). Both must hold: a hand that passes near one end point on its way to another is
+fast there, and one that slows down on its way (a via point) is far from every end point.
+Calibration uses it with one training person, where the folds cannot choose a goal term
 (``calibration.ONE_PERSON_GOAL``). Last the calibration temperature ``T``:
 ``p ∝ exp(log p(c | x) / T)``.
 """
@@ -66,7 +69,7 @@ class GoalTerm:
 
 
 GATES = ("phase", "progress")
-ARRIVAL_POWER = 4.0  # the progress gate also opens as arrival^4 (module docstring)
+ARRIVAL_POWER = 2.0  # the progress gate is progress^γ (fade-in · arrival)^2 (module docstring)
 # The path term grows in as (r / PATH_FADE_IN_M)^2 over the first centimetres (r: distance from
 # the start): before, direction and speed are mostly the hand's tremor and the onset's.
 PATH_FADE_IN_M = 0.02
@@ -115,9 +118,9 @@ def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
     progress = np.asarray(travelled / (travelled + distances.min(axis=-1) + 1e-12))[..., None]
     fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
     if goal.weight > 0.0:
-        if goal.gate == "progress":  # on its way to the nearest end point, or come to rest
-            reach = np.maximum(progress**goal.power,
-                               fade_in * np.asarray(arrival)[..., None] ** ARRIVAL_POWER)
+        if goal.gate == "progress":  # near the nearest end point and coming to rest there
+            rest = fade_in * np.asarray(arrival)[..., None]
+            reach = progress**goal.power * rest**ARRIVAL_POWER
         else:
             reach = np.asarray(phase)[..., None] ** goal.power
         log_post = log_post - goal.weight * reach * 0.5 * (distances / goal.scale_m) ** 2
