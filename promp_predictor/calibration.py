@@ -49,7 +49,7 @@ ONE_PERSON_GOAL = (30.0, 4.0, 3.0)
 # and the one used with one training person (whose folds cannot show how far the next person's
 # time course differs).
 PATH_CHOICES = ((0.0, 1.0), (3.0, 1.0), (10.0, 1.0), (30.0, 1.0))
-ONE_PERSON_PATH = (10.0, 1.0)
+ONE_PERSON_PATH = (3.0, 1.0)
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
