@@ -19,8 +19,8 @@ temperature never sharpens: ``T >= 1``. Nor can they show how far the next perso
 and speed differ, so they never ask for the goal term (near the goal a nearest-end-point rule then
 beats the shape model for the next person). With one person the goal term is therefore fixed,
 ``ONE_PERSON_GOAL``, gated by the spatial progress and the arrival (``posterior.py``), which do not
-depend on the person's speed; only the temperature is fitted. Measured on a 20 Hz, 6-target, one-person-train
-synthetic proxy and on the 12 one-person-train pairs of ``icub_heights`` (README).
+depend on the person's speed; only the temperature is fitted. Measured on a 20 Hz, 6-target,
+one-person-train synthetic proxy and on the 12 one-person-train pairs of ``icub_heights`` (README).
 """
 
 from __future__ import annotations
