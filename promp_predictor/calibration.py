@@ -122,14 +122,15 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
 def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
     """The readouts as the arrays ``posterior.combine`` takes: shape evidence (n, C), mean phase
     (n,), end-point distances (n, C), distance travelled (n,), path distances (n, C), arrival
-    (n,)."""
+    (n,), rest-point distances (n, C)."""
     from .methods.posterior import shape_evidence
 
     shapes, phases = zip(*(shape_evidence(r.joint, r.phases) for r in readouts))
     return (np.array(shapes), np.array(phases), np.array([r.distances for r in readouts]),
             np.array([r.travelled for r in readouts]),
             np.array([r.path_distances for r in readouts]),
-            np.array([r.arrival for r in readouts]))
+            np.array([r.arrival for r in readouts]),
+            np.array([r.rest_distances for r in readouts]))
 
 
 def log_posteriors(readouts: list[Readout], goal, path=None) -> np.ndarray:

@@ -45,6 +45,7 @@ class PathRecorder:
         self.origin = np.zeros(3)
         self.reach = 0.0
         self._recent = np.empty((0, 3))  # the last ``lag`` samples, for the speed
+        self._heading = (0.0, 0.0, 0.0)  # the newest sample's displacement over the lag
         self._positions = np.zeros((64, 3))  # grown by doubling; the first ``size`` rows hold
         self._log_speeds = np.zeros(64)  # the record (log speeds, see ``log_speed``)
         self.size = 0
@@ -74,6 +75,7 @@ class PathRecorder:
             self._append(rel[idx], log_speed(speeds[idx]))
         self.reach = float(running[-1])
         self.speed = float(speeds[-1])
+        self._heading = tuple((window[-1] - window[back[-1]]).tolist())
         self.peak_speed = max(self.peak_speed, float(speeds.max()))
         self.count += len(points)
         self._recent = window[-self.lag:].copy()
@@ -86,6 +88,7 @@ class PathRecorder:
         ox, oy, oz = self.origin.tolist()
         speed = math.sqrt((x - bx) ** 2 + (y - by) ** 2 + (z - bz) ** 2) * self.rate_hz / self.lag
         self.speed = speed
+        self._heading = (x - bx, y - by, z - bz)
         self.peak_speed = max(self.peak_speed, speed)
         rel = (x - ox, y - oy, z - oz)
         self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
@@ -112,6 +115,27 @@ class PathRecorder:
         """``1 - speed / peak speed``: 0 at full speed, towards 1 as the hand comes to rest after
         having moved (0 before it has)."""
         return 1.0 - self.speed / self.peak_speed if self.peak_speed > 0.0 else 0.0
+
+    @property
+    def rest_point(self) -> np.ndarray:
+        """Where the hand will come to rest if it goes on as it heads now and its speed falls as
+        a minimum-jerk reach's does: past the peak speed the arrival ``a`` gives the reach's
+        phase ``τ`` (``v / v_peak = 16 τ² (1 - τ)²``) and so the share ``s(τ)`` of the distance
+        covered; the hand is ``r`` from its start, so it has ``r (1 / s - 1)`` to go. The newest
+        sample itself once at rest (``a = 1``); ``r`` ahead at the peak (``a = 0``)."""
+        if self.count == 0:
+            raise ValueError("no samples recorded")
+        x, y, z = self._recent[-1].tolist()
+        hx, hy, hz = self._heading
+        norm = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if norm == 0.0:
+            return np.array([x, y, z])
+        tau = 0.5 * (1.0 + math.sqrt(1.0 - math.sqrt(min(max(1.0 - self.arrival, 0.0), 1.0))))
+        share = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        ox, oy, oz = self.origin.tolist()
+        ahead = math.sqrt((x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2) * (1.0 / share - 1.0)
+        k = ahead / norm
+        return np.array([x + k * hx, y + k * hy, z + k * hz])
 
     @property
     def positions(self) -> np.ndarray:

@@ -109,7 +109,9 @@ def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -
             calibration.log_posteriors([fast], GoalTerm())[0]
         term_slow = calibration.log_posteriors([slowed], goal)[0] - \
             calibration.log_posteriors([slowed], GoalTerm())[0]
-        assert np.allclose(term, term_slow, rtol=0.05) == same, gate
+        # (the rest point moves by a few mm: the speed's 60 ms lag spans less of a slower path)
+        close = np.allclose(term, term_slow, rtol=0.05, atol=0.01 * np.abs(term).max())
+        assert close == same, gate
 
 
 def test_the_progress_gate_opens_where_the_hand_comes_to_rest_near_an_end_point() -> None:
@@ -121,14 +123,30 @@ def test_the_progress_gate_opens_where_the_hand_comes_to_rest_near_an_end_point(
     shape = np.zeros(2)
 
     def term(distances, travelled, arrival):
-        post = combine(shape, 0.5, np.array(distances), travelled, np.zeros(2), arrival, goal,
-                       PathTerm())
+        d = np.array(distances)
+        post = combine(shape, 0.5, d, travelled, np.zeros(2), arrival, d, goal, PathTerm())
         return post[0] - post[1]
 
     assert term([0.04, 0.12], 0.1, 1.0) > 10.0  # 4 cm short of class 0's end point, at rest
     assert term([0.04, 0.12], 0.1, 0.0) < 1e-9  # the same place at full speed
     assert term([0.04, 0.12], 0.1, 0.3) < 0.2 * term([0.04, 0.12], 0.1, 1.0)
     assert term([0.20, 0.28], 0.05, 1.0) < 0.1 * term([0.04, 0.12], 0.1, 1.0)  # far, slow
+
+
+def test_the_progress_gate_reads_where_the_hand_will_rest() -> None:
+    """A slowing hand passing near class 0's end point, whose rest point lies at class 1's: the
+    goal term no longer names class 0 (either class fits); at rest it names the nearer."""
+    weight, power, scale = calibration.ONE_PERSON_GOAL
+    goal = GoalTerm(weight, power, scale * 0.01, "progress")
+    near0 = np.array([0.04, 0.12])  # 4 cm from class 0's end point, 12 cm from class 1's
+
+    def term(rest_distances):
+        post = combine(np.zeros(2), 0.5, near0, 0.3, np.zeros(2), 0.6, rest_distances, goal,
+                       PathTerm())
+        return post[0] - post[1]
+
+    assert term(near0) > 5.0  # at rest here: class 0
+    assert abs(term(np.array([0.12, 0.01]))) < 0.2 * term(near0)  # will rest at class 1
 
 
 def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:

@@ -4,6 +4,7 @@ hold, and the class distances."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -31,6 +32,7 @@ def test_any_chunking_gives_the_same_record(chunks: list[int], seed: int) -> Non
     np.testing.assert_array_equal(parts.positions, whole.positions)
     np.testing.assert_array_equal(parts.log_speeds, whole.log_speeds)
     assert parts.reach == whole.reach
+    np.testing.assert_allclose(parts.rest_point, whole.rest_point, atol=1e-12)
 
 
 def test_a_record_holds_the_first_sample_at_each_radius() -> None:
@@ -82,3 +84,22 @@ def test_arrival_is_how_far_the_hand_has_slowed_from_its_peak() -> None:
     assert rec.arrival > 0.95  # come to rest
     rec.extend(np.repeat(x[-1:], 10, axis=0))
     assert rec.arrival == 1.0
+
+
+def test_the_rest_point_is_where_a_slowing_hand_will_stop() -> None:
+    """Past its peak speed a minimum-jerk reach's rest point is nearer its end point than the hand
+    is (up to the speed lag); before, it lies as far ahead as the hand has come; at rest it is
+    the hand."""
+    x = reach_along((1.0, 2.0, 0.5), 0.3, 101)
+    rec = PathRecorder(100.0)
+    with pytest.raises(ValueError, match="no samples"):
+        _ = rec.rest_point
+    rec.extend(x[:30])  # speeding up
+    ahead = rec.rest_point - x[29]
+    assert np.linalg.norm(ahead) == pytest.approx(np.linalg.norm(x[29] - x[0]))
+    for n in (60, 70, 80):  # slowing down, 10 to 2 cm short of the end point
+        rec.extend(x[rec.count:n])
+        assert np.linalg.norm(rec.rest_point - x[-1]) < 0.5 * np.linalg.norm(x[n - 1] - x[-1])
+    rec.extend(x[90:])
+    rec.extend(np.repeat(x[-1:], 10, axis=0))
+    np.testing.assert_allclose(rec.rest_point, x[-1], atol=1e-12)

@@ -231,9 +231,10 @@ class DefaultStream(Stream):
             loglik = loglik - self._start_loglik
         return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
 
-    def readout(self, paths: bool = True) -> Readout:
+    def readout(self, paths: bool = True, rest: bool = True) -> Readout:
         """The filters' ``log_joint`` and where the newest sample is (``posterior.Readout``); path
-        distances are zeros for a model without path records, or unless ``paths``."""
+        distances are zeros for a model without path records, or unless ``paths``; the rest
+        point's distances are the newest sample's unless ``rest``."""
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
@@ -241,12 +242,17 @@ class DefaultStream(Stream):
         travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
         index = m.model_.paths if paths else None
         path_d = index.distances(self.path) if index is not None else np.zeros(len(distances))
+        rest_d = (np.sqrt(((m.model_.end_points - self.path.rest_point) ** 2).sum(axis=1))
+                  if rest else distances)
         return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
-                       travelled, path_d, self.path.arrival)
+                       travelled, path_d, self.path.arrival, rest_d)
 
     def predict(self) -> Prediction:
         m = self.method
-        readout = self.readout(paths=m.path_.weight > 0.0)  # else the term is off: skip it
+        # Skip what the model's terms do not read: the path term off, the goal term not
+        # gated by the progress (the only reader of the rest point).
+        readout = self.readout(paths=m.path_.weight > 0.0,
+                               rest=m.goal_.weight > 0.0 and m.goal_.gate == "progress")
         joint, phases = readout.joint, readout.phases
         log_post = class_log_posterior(readout, m.goal_, m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)

@@ -40,6 +40,7 @@ class Readout(NamedTuple):
     travelled: float  # its distance to the start, m
     path_distances: np.ndarray  # the classes' path distances (C,), ``paths.py``
     arrival: float  # 1 - speed / peak speed so far (``paths.PathRecorder.arrival``)
+    rest_distances: np.ndarray  # distance of where the hand will rest to each end point (C,), m
 
 
 @dataclass(frozen=True)
@@ -109,18 +110,25 @@ def shape_evidence(joint: np.ndarray, phases: np.ndarray | None) -> tuple[np.nda
     return log_post, float(mass @ phases / mass.sum())
 
 
+def spatial_progress(travelled: np.ndarray | float, distances: np.ndarray) -> np.ndarray:
+    """``r / (r + min_c d_c)`` (..., 1)."""
+    return np.asarray(travelled / (travelled + distances.min(axis=-1) + 1e-12))[..., None]
+
+
 def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
             travelled: np.ndarray | float, path_distances: np.ndarray,
-            arrival: np.ndarray | float, goal: GoalTerm, path: PathTerm) -> np.ndarray:
+            arrival: np.ndarray | float, rest_distances: np.ndarray, goal: GoalTerm,
+            path: PathTerm) -> np.ndarray:
     """Unnormalised log p(c | x): the shape evidence (..., C) with the goal and path terms; any
     leading dimensions (one readout, or many at once in ``calibration.py``)."""
     log_post = shape
-    progress = np.asarray(travelled / (travelled + distances.min(axis=-1) + 1e-12))[..., None]
+    progress = spatial_progress(travelled, distances)
     fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
     if goal.weight > 0.0:
-        if goal.gate == "progress":  # near the nearest end point and coming to rest there
+        if goal.gate == "progress":  # near an end point, or will rest there; and slowing
+            distances = np.minimum(distances, rest_distances)
             rest = fade_in * np.asarray(arrival)[..., None]
-            reach = progress**goal.power * rest**ARRIVAL_POWER
+            reach = spatial_progress(travelled, distances)**goal.power * rest**ARRIVAL_POWER
         else:
             reach = np.asarray(phase)[..., None] ** goal.power
         log_post = log_post - goal.weight * reach * 0.5 * (distances / goal.scale_m) ** 2
@@ -136,7 +144,7 @@ def class_log_posterior(readout: Readout, goal: GoalTerm,
     r = readout
     phases = r.phases if goal.weight > 0.0 and goal.gate == "phase" else None
     return combine(*shape_evidence(r.joint, phases), r.distances, r.travelled,
-                   r.path_distances, r.arrival, goal, path)
+                   r.path_distances, r.arrival, r.rest_distances, goal, path)
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
