@@ -17,7 +17,9 @@ progress ``r / (r + min_c d_c)``, ``r`` the distance travelled from the start in
 is wrong by the ratio of two persons' speeds), and ``a`` the arrival ``1 - v / v_peak`` (the hand
 comes to rest). Both must hold: a hand that passes near one end point on its way to another is
 fast there, and one that slows down on its way (a via point) is far from every end point.
-Calibration uses it with one training person, where the folds cannot choose a goal term
+There ``d_c`` is also the nearer of the hand's distance and its rest point's
+(``paths.PathRecorder.rest_point``: where a slowing hand will stop), so that a hand slowing down
+near one end point on its way to another fits both. Calibration uses it with one training person, where the folds cannot choose a goal term
 (``calibration.ONE_PERSON_GOAL``). Last the calibration temperature ``T``:
 ``p ∝ exp(log p(c | x) / T)``.
 """
