@@ -19,8 +19,8 @@ comes to rest). Both must hold: a hand that passes near one end point on its way
 fast there, and one that slows down on its way (a via point) is far from every end point.
 There ``d_c`` is also the nearer of the hand's distance and its rest point's
 (``paths.PathRecorder.rest_point``: where a slowing hand will stop), so that a hand slowing down
-near one end point on its way to another fits both. Calibration uses it with one training person, where the folds cannot choose a goal term
-(``calibration.ONE_PERSON_GOAL``). Last the calibration temperature ``T``:
+near one end point on its way to another fits both. Calibration uses it with one training
+person, where the folds cannot choose a goal term (``calibration.ONE_PERSON_GOAL``). Last the calibration temperature ``T``:
 ``p ∝ exp(log p(c | x) / T)``.
 """
 
