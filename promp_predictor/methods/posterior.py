@@ -20,8 +20,8 @@ fast there, and one that slows down on its way (a via point) is far from every e
 There ``d_c`` is also the nearer of the hand's distance and its rest point's
 (``paths.PathRecorder.rest_point``: where a slowing hand will stop), so that a hand slowing down
 near one end point on its way to another fits both. Calibration uses it with one training
-person, where the folds cannot choose a goal term (``calibration.ONE_PERSON_GOAL``). Last the calibration temperature ``T``:
-``p ∝ exp(log p(c | x) / T)``.
+person, where the folds cannot choose a goal term (``calibration.ONE_PERSON_GOAL``). Last the
+calibration temperature ``T``: ``p ∝ exp(log p(c | x) / T)``.
 """
 
 from __future__ import annotations
