@@ -171,7 +171,6 @@ class DefaultStream(Stream):
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
         self.n = 0
-        self.origin = np.zeros(N_DOF)
         self.last = np.zeros(N_DOF)
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
@@ -186,6 +185,11 @@ class DefaultStream(Stream):
     def __len__(self) -> int:
         return self.n
 
+    @property
+    def origin(self) -> np.ndarray:
+        """The first sample: the origin of both frames (kept by the path record)."""
+        return self.path.origin
+
     def extend(self, points: np.ndarray) -> None:
         """Fold in samples (k, 3): one compiled call for all of them (two for the first)."""
         points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
@@ -194,17 +198,17 @@ class DefaultStream(Stream):
         self.last = points[-1].copy()
         self.path.extend(points)
         if self.n == 0:
-            self._start(points[0])
+            self._start()
             points = points[1:]
             if len(points) == 0:
                 return
         self._update(points - self.origin)
 
-    def _start(self, x0: np.ndarray) -> None:
-        """The first sample: the origin of both frames. The absolute filters start from their
-        means shifted by ``-x_0``; the log likelihoods from here on are conditioned on ``x_0``."""
+    def _start(self) -> None:
+        """The first sample ``x_0`` (``origin``, already in the path record). The absolute
+        filters start from their means shifted by ``-x_0``; the log likelihoods from here on are
+        conditioned on ``x_0``."""
         m = self.method
-        self.origin = x0.copy()
         b = m.model_.n_basis
         self.bank.mean[m._absolute] -= np.repeat(self.origin, b)
         self._update(np.zeros((1, N_DOF)))
