@@ -89,6 +89,28 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     assert one["goal_scale_m"] == pytest.approx(scale * anna_spread)
 
 
+def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -> None:
+    """``predict`` skips what a model's terms do not read (path distances, the rest point), so
+    its probabilities must equal those the calibration computes from full readouts: for a
+    one-person model (progress-gated goal term) and for a goal term forced off."""
+    from promp_predictor.methods.posterior import calibrated_proba, class_log_posterior
+
+    anna = [m for m in movements if m.person == "anna"]
+    model = calibration.train_model(anna)
+    assert model.calibration["goal_gate"] == "progress" and model.calibration["goal_weight"] > 0
+    off = dataclasses.replace(model, calibration=model.calibration | {"goal_weight": 0.0})
+    for m in (model, off):
+        method = DefaultMethod().use_model(m)
+        for mov in movements[::9]:
+            x = resample(mov.t, mov.xyz, 100.0)
+            lengths = [int(f * len(x)) for f in (0.3, 0.6, 0.9)]
+            for pred, ro in zip(method.predict_prefixes(x, lengths),
+                                method.prefix_readouts(x, lengths)):
+                expected = calibrated_proba(class_log_posterior(ro, method.goal_, method.path_),
+                                            method.calibration_temperature_)
+                np.testing.assert_allclose(pred.proba, expected, rtol=1e-9, atol=1e-12)
+
+
 def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -> None:
     """The same path at two speeds: the phase-gated goal term differs at the same place, the
     progress-gated one does not (only the shape evidence differs)."""
