@@ -104,7 +104,7 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
     ``ONE_PERSON_PATH`` and only the temperature is fitted."""
     from .methods.posterior import GoalTerm, PathTerm, combine
 
-    goals = ([(*ONE_PERSON_GOAL, "progress")] if one_person
+    goals = ([(*ONE_PERSON_GOAL, "rest")] if one_person
              else [(*c, "phase") for c in GOAL_CHOICES])
     paths = [ONE_PERSON_PATH] if one_person else PATH_CHOICES
     ev = evidence(readouts)

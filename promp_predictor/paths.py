@@ -45,7 +45,8 @@ class PathRecorder:
         self.origin = np.zeros(3)
         self.reach = 0.0
         self._recent = np.empty((0, 3))  # the last ``lag`` samples, for the speed
-        self._heading = (0.0, 0.0, 0.0)  # the newest sample's displacement over the lag
+        # The newest sample's displacement over the lag (from the first while fewer are held).
+        self._heading = (0.0, 0.0, 0.0)
         self._positions = np.zeros((64, 3))  # grown by doubling; the first ``size`` rows hold
         self._log_speeds = np.zeros(64)  # the record (log speeds, see ``log_speed``)
         self.size = 0
@@ -122,7 +123,8 @@ class PathRecorder:
         a minimum-jerk reach's does: past the peak speed the arrival ``a`` gives the reach's
         phase ``τ`` (``v / v_peak = 16 τ² (1 - τ)²``) and so the share ``s(τ)`` of the distance
         covered; the hand is ``r`` from its start, so it has ``r (1 / s - 1)`` to go. The newest
-        sample itself once at rest (``a = 1``); ``r`` ahead at the peak (``a = 0``)."""
+        sample itself once at rest (``a = 1``); ``r`` ahead at and before the peak (``a = 0``:
+        at least as far again)."""
         if self.count == 0:
             raise ValueError("no samples recorded")
         x, y, z = self._recent[-1].tolist()

@@ -83,7 +83,7 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     assert one["temperature"] == max(1.0, one["fitted_temperature"])  # never sharper
     # ... and its goal term is the fixed one, gated by the spatial progress.
     weight, power, scale = calibration.ONE_PERSON_GOAL
-    assert (one["goal_weight"], one["goal_power"], one["goal_gate"]) == (weight, power, "progress")
+    assert (one["goal_weight"], one["goal_power"], one["goal_gate"]) == (weight, power, "rest")
     anna_spread = calibration.end_spread([resample(m.t, m.xyz, 100.0) for m in anna],
                                          np.array([m.label for m in anna]))
     assert one["goal_scale_m"] == pytest.approx(scale * anna_spread)
@@ -97,7 +97,7 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
 
     anna = [m for m in movements if m.person == "anna"]
     model = calibration.train_model(anna)
-    assert model.calibration["goal_gate"] == "progress" and model.calibration["goal_weight"] > 0
+    assert model.calibration["goal_gate"] == "rest" and model.calibration["goal_weight"] > 0
     off = dataclasses.replace(model, calibration=model.calibration | {"goal_weight": 0.0})
     for m in (model, off):
         method = DefaultMethod().use_model(m)
@@ -111,9 +111,10 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
                 np.testing.assert_allclose(pred.proba, expected, rtol=1e-9, atol=1e-12)
 
 
-def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -> None:
+def test_the_rest_gate_does_not_depend_on_speed(movements: list[Movement]) -> None:
     """The same path at two speeds: the phase-gated goal term differs at the same place, the
-    progress-gated one does not (only the shape evidence differs)."""
+    rest-gated one does not (only the shape evidence differs): the same progress, arrival and
+    rest point (up to the speed's 60 ms lag, which spans less of a slower path)."""
     trajs = [resample(m.t, m.xyz, 100.0) for m in movements]
     model = MovementModel.fit(trajs, [m.label for m in movements])
     x = trajs[0]
@@ -123,25 +124,26 @@ def test_the_progress_gate_does_not_depend_on_speed(movements: list[Movement]) -
     method = DefaultMethod(calibrated=False).use_model(model)
     fast, = method.prefix_readouts(x, [n])
     slowed, = method.prefix_readouts(slow, [n_slow])
-    np.testing.assert_allclose(slowed[2], fast[2], atol=1e-9)
-    assert slowed[3] == pytest.approx(fast[3])
-    for gate, same in (("progress", True), ("phase", False)):
+    np.testing.assert_allclose(slowed.distances, fast.distances, atol=1e-9)
+    assert slowed.travelled == pytest.approx(fast.travelled)
+    assert abs(slowed.arrival - fast.arrival) < 0.02
+    np.testing.assert_allclose(slowed.rest_distances, fast.rest_distances, atol=0.005)
+    for gate, same in (("rest", True), ("phase", False)):
         goal = GoalTerm(10.0, 4.0, 0.03, gate)
-        term = calibration.log_posteriors([fast], goal)[0] - \
-            calibration.log_posteriors([fast], GoalTerm())[0]
-        term_slow = calibration.log_posteriors([slowed], goal)[0] - \
-            calibration.log_posteriors([slowed], GoalTerm())[0]
-        # (the rest point moves by a few mm: the speed's 60 ms lag spans less of a slower path)
-        close = np.allclose(term, term_slow, rtol=0.05, atol=0.01 * np.abs(term).max())
-        assert close == same, gate
+        terms = []
+        for r in (fast, slowed):
+            r = r._replace(rest_distances=r.distances)  # the rest point's lag checked above
+            terms.append(calibration.log_posteriors([r], goal)[0]
+                         - calibration.log_posteriors([r], GoalTerm())[0])
+        assert np.allclose(*terms, rtol=0.05) == same, gate
 
 
-def test_the_progress_gate_opens_where_the_hand_comes_to_rest_near_an_end_point() -> None:
+def test_the_rest_gate_opens_where_the_hand_comes_to_rest_near_an_end_point() -> None:
     """With one training person the goal term counts where the hand is near an end point (even
     4 cm short of it, as the next person may stop) and at rest there; not where it passes near
     one at speed, nor where it slows down far from all of them."""
     weight, power, scale = calibration.ONE_PERSON_GOAL
-    goal = GoalTerm(weight, power, scale * 0.01, "progress")
+    goal = GoalTerm(weight, power, scale * 0.01, "rest")
     shape = np.zeros(2)
 
     def term(distances, travelled, arrival):
@@ -155,11 +157,11 @@ def test_the_progress_gate_opens_where_the_hand_comes_to_rest_near_an_end_point(
     assert term([0.20, 0.28], 0.05, 1.0) < 0.1 * term([0.04, 0.12], 0.1, 1.0)  # far, slow
 
 
-def test_the_progress_gate_reads_where_the_hand_will_rest() -> None:
-    """A slowing hand passing near class 0's end point, whose rest point lies at class 1's: the
-    goal term no longer names class 0 (either class fits); at rest it names the nearer."""
+def test_the_rest_gate_reads_where_the_hand_will_rest() -> None:
+    """A slowing hand 4 cm from class 0's end point whose rest point lies at class 1's: the goal
+    term no longer names class 0 (either class fits); resting where it is, it names class 0."""
     weight, power, scale = calibration.ONE_PERSON_GOAL
-    goal = GoalTerm(weight, power, scale * 0.01, "progress")
+    goal = GoalTerm(weight, power, scale * 0.01, "rest")
     near0 = np.array([0.04, 0.12])  # 4 cm from class 0's end point, 12 cm from class 1's
 
     def term(rest_distances):
@@ -167,7 +169,7 @@ def test_the_progress_gate_reads_where_the_hand_will_rest() -> None:
                        PathTerm())
         return post[0] - post[1]
 
-    assert term(near0) > 5.0  # at rest here: class 0
+    assert term(near0) > 5.0  # resting where it is: class 0
     assert abs(term(np.array([0.12, 0.01]))) < 0.2 * term(near0)  # will rest at class 1
 
 

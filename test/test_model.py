@@ -201,10 +201,25 @@ def test_calibration_round_trip_and_bad_values(tmp_path: Path,
     path = tmp_path / "calibrated.npz"
     calibrated.save(path)
     assert MovementModel.load(path).calibration == {"temperature": 0.4, "scheme": "3-fold"}
-    for bad in ("{not json", "[1, 2]", '{"temperature": -1}', '{"temperature": "hot"}'):
+    for bad in ("{not json", "[1, 2]", '{"temperature": -1}', '{"temperature": "hot"}',
+                '{"temperature": 1, "goal_gate": "sideways"}'):
         broken = rewrite(path, tmp_path / "bad.npz", calibration=bad)
         with pytest.raises(ModelError, match=re.escape(f"{broken}: field 'calibration'")):
             MovementModel.load(broken)
+
+
+def test_a_one_person_model_of_the_old_gate_asks_to_be_retrained(
+        tmp_path: Path, table_model: MovementModel) -> None:
+    """A one-person model calibrated for the earlier 'progress' gate (whose weight and power
+    meant another formula) is refused with the file's name, not read with another meaning."""
+    old = dataclasses.replace(table_model, calibration={
+        "temperature": 1.0, "goal_weight": 10.0, "goal_power": 16.0, "goal_scale_m": 0.03,
+        "goal_gate": "progress", "scheme": "3-fold"})
+    path = tmp_path / "old.npz"
+    old.save(path)
+    with pytest.raises(ModelError, match=re.escape(f"{path}: field 'calibration': goal gate "
+                                                   "'progress'") + ".*retrain"):
+        MovementModel.load(path)
 
 
 def test_wrong_format(tmp_path: Path, model_file: Path) -> None:

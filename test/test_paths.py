@@ -30,7 +30,8 @@ def test_any_chunking_gives_the_same_record(chunks: list[int], seed: int) -> Non
         parts.extend(x[at:at + k])
         at += k
     np.testing.assert_array_equal(parts.positions, whole.positions)
-    np.testing.assert_array_equal(parts.log_speeds, whole.log_speeds)
+    # (the one-sample path takes math.log, the batch numpy's vectorised log: 1 ulp apart)
+    np.testing.assert_allclose(parts.log_speeds, whole.log_speeds, rtol=0, atol=1e-12)
     assert parts.reach == whole.reach
     np.testing.assert_allclose(parts.rest_point, whole.rest_point, atol=1e-12)
 
@@ -97,9 +98,26 @@ def test_the_rest_point_is_where_a_slowing_hand_will_stop() -> None:
     rec.extend(x[:30])  # speeding up
     ahead = rec.rest_point - x[29]
     assert np.linalg.norm(ahead) == pytest.approx(np.linalg.norm(x[29] - x[0]))
+    heading = x[29] - x[23]
+    assert ahead @ heading / np.linalg.norm(ahead) / np.linalg.norm(heading) > 0.999
     for n in (60, 70, 80):  # slowing down, 10 to 2 cm short of the end point
         rec.extend(x[rec.count:n])
         assert np.linalg.norm(rec.rest_point - x[-1]) < 0.5 * np.linalg.norm(x[n - 1] - x[-1])
     rec.extend(x[90:])
     rec.extend(np.repeat(x[-1:], 10, axis=0))
     np.testing.assert_allclose(rec.rest_point, x[-1], atol=1e-12)
+
+
+def test_the_rest_point_lies_along_the_heading_not_the_way_from_the_start() -> None:
+    """A reach that turns a corner: past the corner the rest point lies ahead along the second
+    leg, not along the line from the start."""
+    first = reach_along((1.0, 0.0, 0.0), 0.15, 51)
+    second = reach_along((0.0, 1.0, 0.0), 0.15, 61)[1:] - reach_along((0.0, 1.0, 0.0), 0.15, 61)[0]
+    x = np.concatenate([first, first[-1] + second])
+    rec = PathRecorder(100.0)
+    rec.extend(x[:51 + 40])  # on the second leg, slowing down
+    ahead = rec.rest_point - x[51 + 39]
+    assert np.linalg.norm(ahead) > 0.005
+    assert abs(ahead[0]) < 0.05 * np.linalg.norm(ahead)  # along +y, the second leg
+    assert ahead[1] > 0
+    np.testing.assert_allclose(rec.rest_point[1], x[-1][1], atol=0.03)

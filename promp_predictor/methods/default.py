@@ -254,9 +254,9 @@ class DefaultStream(Stream):
     def predict(self) -> Prediction:
         m = self.method
         # Skip what the model's terms do not read: the path term off, the goal term not
-        # gated by the progress (the only reader of the rest point).
+        # gated by the rest gate (the only reader of the rest point).
         readout = self.readout(paths=m.path_.weight > 0.0,
-                               rest=m.goal_.weight > 0.0 and m.goal_.gate == "progress")
+                               rest=m.goal_.weight > 0.0 and m.goal_.gate == "rest")
         joint, phases = readout.joint, readout.phases
         log_post = class_log_posterior(readout, m.goal_, m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)

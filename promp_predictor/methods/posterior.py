@@ -11,7 +11,7 @@ training data (``calibration.py``), with ``w = 0`` (shape only) among the choice
 While the hand is on its way, the *path term* (``PathTerm``) adds the time-free evidence of
 ``paths.py``, its weight chosen with the goal term's.
 
-With the ``progress`` gate ``ẑ^γ`` is instead ``g^γ (a min(1, r / 2 cm)²)^2``: ``g`` the spatial
+With the ``rest`` gate ``ẑ^γ`` is instead ``g^γ (a min(1, r / 2 cm)²)^2``: ``g`` the spatial
 progress ``r / (r + min_c d_c)``, ``r`` the distance travelled from the start in a straight line
 (how far the hand is on its way to the nearest end point, whatever its speed: the posterior phase
 is wrong by the ratio of two persons' speeds), and ``a`` the arrival ``1 - v / v_peak`` (the hand
@@ -42,7 +42,8 @@ class Readout(NamedTuple):
     travelled: float  # its distance to the start, m
     path_distances: np.ndarray  # the classes' path distances (C,), ``paths.py``
     arrival: float  # 1 - speed / peak speed so far (``paths.PathRecorder.arrival``)
-    rest_distances: np.ndarray  # distance of where the hand will rest to each end point (C,), m
+    rest_distances: np.ndarray  # of where the hand will rest to each end point (C,), m; the
+    # hand's own ``distances`` when the readout skips the rest point
 
 
 @dataclass(frozen=True)
@@ -71,8 +72,8 @@ class GoalTerm:
                    float(calibration["goal_scale_m"]), str(calibration.get("goal_gate", "phase")))
 
 
-GATES = ("phase", "progress")
-ARRIVAL_POWER = 2.0  # the progress gate is progress^γ (fade-in · arrival)^2 (module docstring)
+GATES = ("phase", "rest")
+ARRIVAL_POWER = 2.0  # the rest gate is progress^γ (fade-in · arrival)^2 (module docstring)
 # The path term grows in as (r / PATH_FADE_IN_M)^2 over the first centimetres (r: distance from
 # the start): before, direction and speed are mostly the hand's tremor and the onset's.
 PATH_FADE_IN_M = 0.02
@@ -127,7 +128,7 @@ def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
     progress = spatial_progress(travelled, distances)
     fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
     if goal.weight > 0.0:
-        if goal.gate == "progress":  # near an end point, or will rest there; and slowing
+        if goal.gate == "rest":  # near an end point, or will rest there; and slowing
             distances = np.minimum(distances, rest_distances)
             rest = fade_in * np.asarray(arrival)[..., None]
             reach = spatial_progress(travelled, distances)**goal.power * rest**ARRIVAL_POWER
