@@ -278,12 +278,10 @@ def _calibration(data: dict, path: Path) -> dict:
     if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
         raise ModelError(f"{path}: field 'calibration': temperature {tau!r} is not a positive "
                          "number")
-    from .methods.posterior import GATES
+    from .methods.posterior import check_gate
 
-    gate = calibration.get("goal_gate", "phase")
-    if gate == "progress":  # the one-person gate before the rest point: its numbers mean other
-        raise ModelError(f"{path}: field 'calibration': goal gate 'progress' is the one-person "
-                         "gate of an earlier version; retrain the model (promp-predictor train)")
-    if gate not in GATES:
-        raise ModelError(f"{path}: field 'calibration': goal gate {gate!r} is not one of {GATES}")
+    try:
+        check_gate(calibration.get("goal_gate", "phase"))
+    except ValueError as exc:
+        raise ModelError(f"{path}: field 'calibration': {exc}") from None
     return calibration

@@ -118,6 +118,13 @@ class PathRecorder:
         return 1.0 - self.speed / self.peak_speed if self.peak_speed > 0.0 else 0.0
 
     @property
+    def newest(self) -> np.ndarray:
+        """The newest sample (absolute)."""
+        if self.count == 0:
+            raise ValueError("no samples recorded")
+        return self._recent[-1]
+
+    @property
     def rest_point(self) -> np.ndarray:
         """Where the hand will come to rest if it goes on as it heads now and its speed falls as
         a minimum-jerk reach's does: past the peak speed the arrival ``a`` gives the reach's
@@ -125,9 +132,7 @@ class PathRecorder:
         covered; the hand is ``r`` from its start, so it has ``r (1 / s - 1)`` to go. The newest
         sample itself once at rest (``a = 1``); ``r`` ahead at and before the peak (``a = 0``:
         at least as far again)."""
-        if self.count == 0:
-            raise ValueError("no samples recorded")
-        x, y, z = self._recent[-1].tolist()
+        x, y, z = self.newest.tolist()
         hx, hy, hz = self._heading
         norm = math.sqrt(hx * hx + hy * hy + hz * hz)
         if norm == 0.0:

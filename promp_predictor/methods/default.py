@@ -171,7 +171,6 @@ class DefaultStream(Stream):
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
         self.n = 0
-        self.last = np.zeros(N_DOF)
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
         table = method.gain_table_
@@ -195,7 +194,6 @@ class DefaultStream(Stream):
         points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
         if len(points) == 0:
             return
-        self.last = points[-1].copy()
         self.path.extend(points)
         if self.n == 0:
             self._start()
@@ -242,12 +240,12 @@ class DefaultStream(Stream):
         m = self.method
         if self.n == 0:
             raise ValueError("no samples in the stream")
-        distances = np.sqrt(((m.model_.end_points - self.last) ** 2).sum(axis=1))
-        travelled = float(np.sqrt(((self.last - self.origin) ** 2).sum()))
+        newest = self.path.newest
+        distances = _distances(m.model_.end_points, newest)
+        travelled = float(np.sqrt(((newest - self.origin) ** 2).sum()))
         index = m.model_.paths if paths else None
         path_d = index.distances(self.path) if index is not None else np.zeros(len(distances))
-        rest_d = (np.sqrt(((m.model_.end_points - self.path.rest_point) ** 2).sum(axis=1))
-                  if rest else distances)
+        rest_d = _distances(m.model_.end_points, self.path.rest_point) if rest else distances
         return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
                        travelled, path_d, self.path.arrival, rest_d)
 
@@ -255,8 +253,7 @@ class DefaultStream(Stream):
         m = self.method
         # Skip what the model's terms do not read: the path term off, the goal term not
         # gated by the rest gate (the only reader of the rest point).
-        readout = self.readout(paths=m.path_.weight > 0.0,
-                               rest=m.goal_.weight > 0.0 and m.goal_.gate == "rest")
+        readout = self.readout(paths=m.path_.weight > 0.0, rest=m.goal_.reads("rest"))
         joint, phases = readout.joint, readout.phases
         log_post = class_log_posterior(readout, m.goal_, m.path_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
@@ -269,3 +266,8 @@ class DefaultStream(Stream):
         weights = self.bank.mean[f * n_classes + c, k].reshape(N_DOF, b)
         path = self.origin + basis(z, b) @ weights.T
         return Prediction(proba, m._decide(proba, c), path[-1], path)
+
+
+def _distances(end_points: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Distance of ``point`` to each end point (C,)."""
+    return np.sqrt(((end_points - point) ** 2).sum(axis=1))

@@ -57,8 +57,11 @@ class GoalTerm:
     gate: str = "phase"
 
     def __post_init__(self) -> None:
-        if self.gate not in GATES:
-            raise ValueError(f"goal gate must be one of {GATES}, got {self.gate!r}")
+        check_gate(self.gate)
+
+    def reads(self, gate: str) -> bool:
+        """Whether the term is on and gated by ``gate`` (what a readout must then hold)."""
+        return self.weight > 0.0 and self.gate == gate
 
     def to_dict(self) -> dict:
         return {"goal_weight": self.weight, "goal_power": self.power,
@@ -73,6 +76,16 @@ class GoalTerm:
 
 
 GATES = ("phase", "rest")
+
+
+def check_gate(gate: str) -> None:
+    """ValueError unless ``gate`` is one of ``GATES``; ``progress``, the one-person gate before
+    the rest point, is named as such (its weight and power meant another formula)."""
+    if gate == "progress":
+        raise ValueError("goal gate 'progress' is the one-person gate of an earlier version; "
+                         "retrain the model (promp-predictor train)")
+    if gate not in GATES:
+        raise ValueError(f"goal gate {gate!r} is not one of {GATES}")
 ARRIVAL_POWER = 2.0  # the rest gate is progress^γ (fade-in · arrival)^2 (module docstring)
 # The path term grows in as (r / PATH_FADE_IN_M)^2 over the first centimetres (r: distance from
 # the start): before, direction and speed are mostly the hand's tremor and the onset's.
@@ -145,7 +158,7 @@ def class_log_posterior(readout: Readout, goal: GoalTerm,
                         path: PathTerm = PathTerm()) -> np.ndarray:
     """Unnormalised log p(c | x) (C,) of one readout."""
     r = readout
-    phases = r.phases if goal.weight > 0.0 and goal.gate == "phase" else None
+    phases = r.phases if goal.reads("phase") else None
     return combine(*shape_evidence(r.joint, phases), r.distances, r.travelled,
                    r.path_distances, r.arrival, r.rest_distances, goal, path)
 
