@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from .constants import NONE_LABEL, NS
 from .params import DEFAULT_PARAMS
-from .passes import folded, pass_starts
+from .passes import folded, pass_span, pass_starts
 from .report import online_report
 
 Segment = tuple[int, int, str]
@@ -141,7 +141,7 @@ def pass_offsets(passes: Sequence[ReplayPass]) -> list[int]:
     (its stamps and movements) plus a second."""
     bounds = [v for p in passes for v in (*p.published, *p.stamps)]
     bounds += [v for p in passes for a, b, _ in p.segments for v in (a, b)]
-    span = max(bounds) - min(bounds) + NS if bounds else NS
+    span = pass_span(bounds)
     return [k * span for k in range(len(passes))]
 
 
