@@ -19,8 +19,12 @@ temperature never sharpens: ``T >= 1``. Nor can they show how far the next perso
 and speed differ, so they never ask for the goal term (near the goal a nearest-end-point rule then
 beats the shape model for the next person). With one person the goal term is therefore fixed,
 ``ONE_PERSON_GOAL``, gated by the spatial progress and the arrival (``posterior.py``), which do not
-depend on the person's speed; only the temperature is fitted. Measured on a 20 Hz, 6-target,
-one-person-train synthetic proxy and on the 12 one-person-train pairs of ``icub_heights`` (README).
+depend on the person's speed. What the folds of one person do show is where the objects are:
+whether the nearest end point names the right one half-way (objects in different directions from
+the start) or a wrong one (an object on the way to another). So the near term
+(``posterior.NearTerm``) is chosen on them, from ``NEAR_CHOICES`` ("off" first), with the
+temperature. Measured on 20 Hz, 6-target, one-person-train synthetic proxies (several table
+layouts) and on the 12 one-person-train pairs of ``icub_heights`` (README).
 """
 
 from __future__ import annotations
@@ -50,6 +54,14 @@ ONE_PERSON_GOAL = (30.0, 4.0, 3.0)
 # time course differs).
 PATH_CHOICES = ((0.0, 1.0), (3.0, 1.0), (10.0, 1.0), (30.0, 1.0))
 ONE_PERSON_PATH = (3.0, 1.0)
+# Near terms tried with one training person (weight, power of the spatial progress;
+# ``methods/posterior.NearTerm``), "off" first: whether the nearest end point can be trusted
+# half-way is a matter of where the objects are, which that person's folds do show. With several
+# persons the phase-gated goal term, chosen on their folds, is the one that opens half-way.
+# Its scale: a multiple of the end points' spread.
+NEAR_CHOICES = ((0.0, 2.0), *((w, p) for w in (1.0, 3.0, 10.0, 30.0, 100.0)
+                             for p in (1.0, 2.0, 4.0, 8.0, 16.0)))
+NEAR_SCALE = 3.0
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
@@ -101,8 +113,8 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
            one_person: bool = False) -> dict:
     """The goal term, path term and temperature with the lowest held-out NLL (see the module
     docstring); with ``one_person`` the goal and path terms are ``ONE_PERSON_GOAL`` and
-    ``ONE_PERSON_PATH`` and only the temperature is fitted."""
-    from .methods.posterior import GoalTerm, PathTerm, combine
+    ``ONE_PERSON_PATH``, and then the near term (and temperature) with the lowest NLL."""
+    from .methods.posterior import GoalTerm, NearTerm, PathTerm, combine
 
     goals = ([(*ONE_PERSON_GOAL, "rest")] if one_person
              else [(*c, "phase") for c in GOAL_CHOICES])
@@ -114,9 +126,16 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
         for path in (PathTerm(*p) for p in paths):
             temperature, nll = fit_temperature(combine(*ev, goal, path), truth)
             if not best or nll < best["nll"]:
-                best = {"temperature": temperature, **goal.to_dict(), **path.to_dict(),
-                        "nll": nll}
-    return best
+                best = {"temperature": temperature, "nll": nll, "goal": goal, "path": path}
+    goal, path = best.pop("goal"), best.pop("path")
+    best["near"] = NearTerm()
+    nears = NEAR_CHOICES[1:] if one_person else ()
+    for near in (NearTerm(w, p, NEAR_SCALE * spread) for w, p in nears):
+        temperature, nll = fit_temperature(combine(*ev, goal, path, near), truth)
+        if nll < best["nll"]:
+            best = {"temperature": temperature, "nll": nll, "near": near}
+    return {"temperature": best["temperature"], **goal.to_dict(), **path.to_dict(),
+            **best.pop("near").to_dict(), "nll": best["nll"]}
 
 
 def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
@@ -133,11 +152,11 @@ def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
             np.array([r.rest_distances for r in readouts]))
 
 
-def log_posteriors(readouts: list[Readout], goal, path=None) -> np.ndarray:
+def log_posteriors(readouts: list[Readout], goal, path=None, near=None) -> np.ndarray:
     """``posterior.class_log_posterior`` of every readout: (n, C)."""
-    from .methods.posterior import PathTerm, combine
+    from .methods.posterior import NearTerm, PathTerm, combine
 
-    return combine(*evidence(readouts), goal, path or PathTerm())
+    return combine(*evidence(readouts), goal, path or PathTerm(), near or NearTerm())
 
 
 def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

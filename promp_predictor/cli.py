@@ -105,7 +105,8 @@ def cmd_train(args) -> None:
     cal = model.calibration
     if cal:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
-              f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}")
+              f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}, "
+              f"near weight {cal.get('near_weight', 0.0):g}")
 
 
 def cmd_evaluate(args) -> None:

@@ -12,7 +12,7 @@ import pytest
 from promp_predictor import calibration, evaluate, reference, synth
 from promp_predictor.dataset import Movement, resample
 from promp_predictor.methods import DefaultMethod
-from promp_predictor.methods.posterior import GoalTerm, PathTerm, combine
+from promp_predictor.methods.posterior import GoalTerm, NearTerm, PathTerm, Readout, combine
 from promp_predictor.model import MovementModel
 from promp_predictor.plots import plot_reliability
 
@@ -92,22 +92,25 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
 def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -> None:
     """``predict`` skips what a model's terms do not read (path distances, the rest point), so
     its probabilities must equal those the calibration computes from full readouts: for a
-    one-person model (progress-gated goal term) and for a goal term forced off."""
+    one-person model (progress-gated goal term), for a goal term forced off and for a near term
+    forced on."""
     from promp_predictor.methods.posterior import calibrated_proba, class_log_posterior
 
     anna = [m for m in movements if m.person == "anna"]
     model = calibration.train_model(anna)
     assert model.calibration["goal_gate"] == "rest" and model.calibration["goal_weight"] > 0
     off = dataclasses.replace(model, calibration=model.calibration | {"goal_weight": 0.0})
-    for m in (model, off):
+    near = dataclasses.replace(model, calibration=model.calibration
+                               | NearTerm(10.0, 2.0, 0.05).to_dict())
+    for m in (model, off, near):
         method = DefaultMethod().use_model(m)
         for mov in movements[::9]:
             x = resample(mov.t, mov.xyz, 100.0)
             lengths = [int(f * len(x)) for f in (0.3, 0.6, 0.9)]
             for pred, ro in zip(method.predict_prefixes(x, lengths),
                                 method.prefix_readouts(x, lengths)):
-                expected = calibrated_proba(class_log_posterior(ro, method.goal_, method.path_),
-                                            method.calibration_temperature_)
+                log_post = class_log_posterior(ro, method.goal_, method.path_, method.near_)
+                expected = calibrated_proba(log_post, method.calibration_temperature_)
                 np.testing.assert_allclose(pred.proba, expected, rtol=1e-9, atol=1e-12)
 
 
@@ -171,6 +174,54 @@ def test_the_rest_gate_reads_where_the_hand_will_rest() -> None:
 
     assert term(near0) > 5.0  # resting where it is: class 0
     assert abs(term(np.array([0.12, 0.01]))) < 0.2 * term(near0)  # will rest at class 1
+
+
+def test_the_near_term_is_the_nearest_end_point_gated_by_the_progress_alone() -> None:
+    """``-u g^κ d_c² / (2 σ²)``, ``g = r / (r + min d)``: at full speed as at rest, off when its
+    weight is 0 (a model calibrated before it: no near keys)."""
+    near = NearTerm(10.0, 2.0, 0.05)
+    d, travelled = np.array([0.04, 0.12, 0.2]), 0.12
+    g = travelled / (travelled + 0.04)
+    expected = -10.0 * g**2 * 0.5 * (d / 0.05) ** 2
+    for arrival in (0.0, 1.0):
+        post = combine(np.zeros(3), 0.5, d, travelled, np.zeros(3), arrival, d, GoalTerm(),
+                       PathTerm(), near)
+        np.testing.assert_allclose(post, expected, rtol=1e-9)
+    assert NearTerm.from_dict({"temperature": 1.0}) == NearTerm() and NearTerm().weight == 0.0
+    assert NearTerm.from_dict(near.to_dict()) == near
+    plain = combine(np.zeros(3), 0.5, d, travelled, np.zeros(3), 0.0, d, GoalTerm(), PathTerm())
+    np.testing.assert_array_equal(plain, np.zeros(3))
+
+
+def fabricated_readouts(nearest_is_true: bool, n: int = 300) -> tuple[list[Readout], np.ndarray]:
+    """Half-way readouts of 3 classes whose shape evidence is a noisy vote for the true class;
+    the nearest end point is the true one (objects in different directions from the start), or
+    a wrong one (an object on the way to the true one)."""
+    rng = np.random.default_rng(1)
+    truth = rng.integers(0, 3, n)
+    out = []
+    for c in truth:
+        shape = rng.normal(scale=1.0, size=3)
+        shape[c] += 1.0
+        d = rng.uniform(0.15, 0.3, 3)
+        near = c if nearest_is_true else (c + 1) % 3
+        d[near] = rng.uniform(0.02, 0.08)
+        joint = np.log(np.full((1, 3, 2), 0.5)) + shape[None, :, None]
+        out.append(Readout(joint, np.zeros(2), d, 0.15, np.zeros(3), 0.0, d))
+    return out, truth
+
+
+def test_one_person_folds_choose_the_near_term_where_the_nearest_object_tells() -> None:
+    """The near term is chosen on the folds where the nearest end point half-way is the true
+    one, left off where it is one on the way; never offered to the folds of several persons."""
+    tells, truth = fabricated_readouts(True)
+    chosen = calibration.choose(tells, truth, 0.01, one_person=True)
+    assert chosen["near_weight"] > 0.0
+    assert chosen["near_scale_m"] == pytest.approx(calibration.NEAR_SCALE * 0.01)
+    assert (chosen["near_weight"], chosen["near_power"]) in calibration.NEAR_CHOICES
+    misleads, truth = fabricated_readouts(False)
+    assert calibration.choose(misleads, truth, 0.01, one_person=True)["near_weight"] == 0.0
+    assert calibration.choose(tells, truth, 0.01, one_person=False)["near_weight"] == 0.0
 
 
 def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:

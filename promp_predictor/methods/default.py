@@ -36,7 +36,7 @@ from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
-from .posterior import GoalTerm, PathTerm, Readout, calibrated_proba, class_log_posterior
+from .posterior import GoalTerm, NearTerm, PathTerm, Readout, calibrated_proba, class_log_posterior
 
 FRAMES = ("relative", "absolute")
 
@@ -99,6 +99,7 @@ class DefaultMethod(Method):
         self.calibration_temperature_ = float(cal.get("temperature", 1.0))
         self.goal_ = GoalTerm.from_dict(cal)
         self.path_ = PathTerm.from_dict(cal)
+        self.near_ = NearTerm.from_dict(cal)
         # The covariance half of every update depends on the sample index only: precompute it
         # once (gain_table.py) unless that table would be larger than max_table_mb.
         n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
@@ -255,7 +256,7 @@ class DefaultStream(Stream):
         # gated by the rest gate (the only reader of the rest point).
         readout = self.readout(paths=m.path_.weight > 0.0, rest=m.goal_.reads("rest"))
         joint, phases = readout.joint, readout.phases
-        log_post = class_log_posterior(readout, m.goal_, m.path_)
+        log_post = class_log_posterior(readout, m.goal_, m.path_, m.near_)
         proba = calibrated_proba(log_post, m.calibration_temperature_)
         c = int(np.argmax(proba))
         f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])

@@ -20,8 +20,15 @@ fast there, and one that slows down on its way (a via point) is far from every e
 There ``d_c`` is also the nearer of the hand's distance and its rest point's
 (``paths.PathRecorder.rest_point``: where a slowing hand will stop), so that a hand slowing down
 near one end point on its way to another fits both. Calibration uses it with one training
-person, where the folds cannot choose a goal term (``calibration.ONE_PERSON_GOAL``). Last the
-calibration temperature ``T``: ``p ∝ exp(log p(c | x) / T)``.
+person, where the folds cannot choose a goal term (``calibration.ONE_PERSON_GOAL``).
+
+The *near term* (``NearTerm``) adds ``-u g^κ d_c² / (2 σ_n²)``: the nearest-end-point evidence
+of the ``euclidean`` baseline, gated only by the spatial progress ``g``, so that it can count
+half-way, while the hand is still fast. Whether it helps depends on where the objects are (it
+does when they lie in different directions from the start, it misleads when one lies on the way
+to another), not on the person, so held-out folds can show it even with one person: ``u`` and
+``κ`` are chosen on them (``calibration.NEAR_CHOICES``, "off" first). Last the calibration
+temperature ``T``: ``p ∝ exp(log p(c | x) / T)``.
 """
 
 from __future__ import annotations
@@ -112,6 +119,27 @@ class PathTerm:
         return cls(float(calibration["path_weight"]), float(calibration["path_power"]))
 
 
+@dataclass(frozen=True)
+class NearTerm:
+    """Weight ``u`` (0: off), power ``κ`` of the spatial progress and length scale ``σ_n`` (m) of
+    the near term: ``-u g^κ d_c² / (2 σ_n²)`` (module docstring)."""
+
+    weight: float = 0.0
+    power: float = 2.0
+    scale_m: float = 0.03
+
+    def to_dict(self) -> dict:
+        return {"near_weight": self.weight, "near_power": self.power,
+                "near_scale_m": self.scale_m}
+
+    @classmethod
+    def from_dict(cls, calibration: dict) -> NearTerm:
+        if "near_weight" not in calibration:  # a model calibrated before the near term
+            return cls()
+        return cls(float(calibration["near_weight"]), float(calibration["near_power"]),
+                   float(calibration["near_scale_m"]))
+
+
 def shape_evidence(joint: np.ndarray, phases: np.ndarray | None) -> tuple[np.ndarray, float]:
     """From ``joint`` (F, C, K) and the newest sample's phase under each duration (K,): the shape
     evidence log p(c, x) summed over frames and durations (C,), and the posterior mean phase
@@ -134,33 +162,37 @@ def spatial_progress(travelled: np.ndarray | float, distances: np.ndarray) -> np
 def combine(shape: np.ndarray, phase: np.ndarray | float, distances: np.ndarray,
             travelled: np.ndarray | float, path_distances: np.ndarray,
             arrival: np.ndarray | float, rest_distances: np.ndarray, goal: GoalTerm,
-            path: PathTerm) -> np.ndarray:
-    """Unnormalised log p(c | x): the shape evidence (..., C) with the goal and path terms; any
-    leading dimensions (one readout, or many at once in ``calibration.py``)."""
+            path: PathTerm, near: NearTerm = NearTerm()) -> np.ndarray:
+    """Unnormalised log p(c | x): the shape evidence (..., C) with the goal, path and near
+    terms; any leading dimensions (one readout, or many at once in ``calibration.py``)."""
     log_post = shape
     progress = spatial_progress(travelled, distances)
     fade_in = np.minimum(1.0, np.asarray(travelled)[..., None] / PATH_FADE_IN_M) ** 2
     if goal.weight > 0.0:
+        goal_d = distances
         if goal.gate == "rest":  # near an end point, or will rest there; and slowing
-            distances = np.minimum(distances, rest_distances)
+            goal_d = np.minimum(distances, rest_distances)
             rest = fade_in * np.asarray(arrival)[..., None]
-            reach = spatial_progress(travelled, distances)**goal.power * rest**ARRIVAL_POWER
+            reach = spatial_progress(travelled, goal_d)**goal.power * rest**ARRIVAL_POWER
         else:
             reach = np.asarray(phase)[..., None] ** goal.power
-        log_post = log_post - goal.weight * reach * 0.5 * (distances / goal.scale_m) ** 2
+        log_post = log_post - goal.weight * reach * 0.5 * (goal_d / goal.scale_m) ** 2
     if path.weight > 0.0:
         log_post = log_post - (path.weight * (1.0 - progress) ** path.power * fade_in
                                * path_distances)
+    if near.weight > 0.0:
+        log_post = log_post - (near.weight * progress**near.power * 0.5
+                               * (distances / near.scale_m) ** 2)
     return log_post
 
 
-def class_log_posterior(readout: Readout, goal: GoalTerm,
-                        path: PathTerm = PathTerm()) -> np.ndarray:
+def class_log_posterior(readout: Readout, goal: GoalTerm, path: PathTerm = PathTerm(),
+                        near: NearTerm = NearTerm()) -> np.ndarray:
     """Unnormalised log p(c | x) (C,) of one readout."""
     r = readout
     phases = r.phases if goal.reads("phase") else None
     return combine(*shape_evidence(r.joint, phases), r.distances, r.travelled,
-                   r.path_distances, r.arrival, r.rest_distances, goal, path)
+                   r.path_distances, r.arrival, r.rest_distances, goal, path, near)
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
