@@ -15,13 +15,19 @@ from collections.abc import Sequence
 from .constants import NS
 
 
+def is_time_reset(stamp: int, latest: int, max_gap_ns: int) -> bool:
+    """Whether ``stamp`` starts a new pass: more than ``max_gap_ns`` earlier than ``latest``, the
+    latest stamp of the pass so far (the rule the segmenter applies pose by pose)."""
+    return stamp < latest - max_gap_ns
+
+
 def pass_starts(stamps: Sequence[int], max_gap_ns: int) -> list[int]:
-    """Where each pass of ``stamps`` (in the order sent) begins: 0, then each stamp more than
-    ``max_gap_ns`` earlier than the latest stamp of its pass (a time reset)."""
+    """Where each pass of ``stamps`` (in the order sent) begins: 0, then each time reset
+    (``is_time_reset``)."""
     starts: list[int] = [0]
     latest = stamps[0] if len(stamps) else 0
     for i, stamp in enumerate(stamps):
-        if stamp < latest - max_gap_ns:
+        if is_time_reset(stamp, latest, max_gap_ns):
             starts.append(i)
             latest = stamp
         latest = max(latest, stamp)

@@ -49,6 +49,7 @@ import numpy as np
 from .constants import NS
 from .model import DEFAULT_RATE_HZ
 from .params import PARAMS, check_values
+from .passes import is_time_reset
 
 REJECTIONS = ("nonfinite", "stamp_zero", "stamp_duplicate", "stamp_backwards", "frame_id", "jump")
 COUNTERS = (*REJECTIONS, "accepted", "resets", "gaps_filled", "gap_resets", "time_resets",
@@ -149,9 +150,11 @@ class Segmenter:
         if not self._frame:
             self._frame = frame_id
         p = p.copy()
-        if self._last_x is None or abs(stamp_ns - self.last_stamp_ns) > self._gap_ns:
+        # Accepted stamps of a movement only go forward, so the last is the latest of the pass.
+        back = self._last_x is not None and is_time_reset(stamp_ns, self.last_stamp_ns,
+                                                          self._gap_ns)
+        if self._last_x is None or back or stamp_ns - self.last_stamp_ns > self._gap_ns:
             if self._last_x is not None:
-                back = stamp_ns < self.last_stamp_ns
                 self.counts["time_resets" if back else "gap_resets"] += 1
             self._hist_t.clear()
             self._hist_x.clear()

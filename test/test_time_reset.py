@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rosbags.rosbag2 import Writer
 
 from promp_predictor import bagfile, synth
@@ -177,3 +179,21 @@ def test_ground_truth_overlapping_within_one_pass_is_a_one_line_error(
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and str(overlapping) in err
     assert "label 'LT'" in err and "starts before 'Box'" in err
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(-3_000, 400), min_size=1, max_size=60))
+def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int]) -> None:
+    """Stamps that step forward and back by any amount (a still hand, so that only time
+    decides): the segmenter's time resets are where ``passes.pass_starts`` starts a pass."""
+    from promp_predictor.passes import pass_starts
+
+    stamps = list(S0 + np.cumsum(steps_ms) * 1_000_000)
+    segmenter = Segmenter(SegmenterConfig())
+    resets = []
+    for i, stamp in enumerate(stamps):
+        before = segmenter.counts["time_resets"]
+        segmenter.push(int(stamp), "world", (0.0, 0.0, 0.0))
+        if segmenter.counts["time_resets"] > before:
+            resets.append(i)
+    assert resets == pass_starts(stamps, round(SegmenterConfig().max_gap * NS))[1:]
