@@ -15,16 +15,18 @@ this only its training persons.
 With one person only, the folds show how reliable the model is for *that* person, which overstates
 it for the next one (on a synthetic one-person-train/other-person-test set the raw probabilities
 are already over-confident, and the folds ask to sharpen them 3 to 5 times). So there the
-temperature never sharpens: ``T >= 1``. Nor can they show how far the next person's end points
-and speed differ, so they never ask for the goal term (near the goal a nearest-end-point rule then
-beats the shape model for the next person). With one person the goal term is therefore fixed,
-``ONE_PERSON_GOAL``, gated by the spatial progress and the arrival (``posterior.py``), which do not
-depend on the person's speed. What the folds of one person do show is where the objects are:
-whether the nearest end point names the right one half-way (objects in different directions from
-the start) or a wrong one (an object on the way to another). So the near term
-(``posterior.NearTerm``) is chosen on them, from ``NEAR_CHOICES`` ("off" first), with the
-temperature. Measured on 20 Hz, 6-target, one-person-train synthetic proxies (several table
-layouts) and on the 12 one-person-train pairs of ``icub_heights`` (README).
+temperature never sharpens, ``T >= 1``, and it may change on the way, from ``T_0`` at the start
+to ``T_1`` at an end point (``fit_progress_temperature``). Nor can those folds show how far the
+next person's end points and speed differ, so they never ask for the goal term (near the goal a
+nearest-end-point rule then beats the shape model for the next person). With one person the goal
+term is therefore fixed, ``ONE_PERSON_GOAL``, gated by the spatial progress and the arrival
+(``posterior.py``), which do not depend on the person's speed. What the folds of one person do
+show is where the objects are: whether the nearest end point names the right one half-way
+(objects in different directions from the start) or a wrong one (an object on the way to
+another). So the near term (``posterior.NearTerm``) is chosen on them, from ``NEAR_CHOICES``
+("off" first), each choice compared at the temperatures it would be given. Measured on 20 Hz,
+6-target, one-person-train synthetic proxies (several table layouts) and on the 12
+one-person-train pairs of ``icub_heights`` (README).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import minimize, minimize_scalar
 
 from .methods.posterior import Readout
 from .model import MovementModel
@@ -62,6 +64,9 @@ ONE_PERSON_PATH = (3.0, 1.0)
 NEAR_CHOICES = ((0.0, 2.0), *((w, p) for w in (1.0, 3.0, 10.0, 30.0, 100.0)
                              for p in (1.0, 2.0, 4.0, 8.0, 16.0)))
 NEAR_SCALE = 3.0
+# ... and kept only where the folds show it: its held-out gain in NLL per movement at least this
+# many standard errors above 0 (else it is a tilt of the folds, not a fact of the layout).
+NEAR_MIN_Z = 1.0
 
 
 def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[np.ndarray]:
@@ -110,32 +115,77 @@ def end_spread(trajs: Sequence[np.ndarray], labels: np.ndarray) -> float:
 
 
 def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
-           one_person: bool = False) -> dict:
+           one_person: bool = False, movement: np.ndarray | None = None) -> dict:
     """The goal term, path term and temperature with the lowest held-out NLL (see the module
     docstring); with ``one_person`` the goal and path terms are ``ONE_PERSON_GOAL`` and
-    ``ONE_PERSON_PATH``, and then the near term (and temperature) with the lowest NLL."""
-    from .methods.posterior import GoalTerm, NearTerm, PathTerm, combine
+    ``ONE_PERSON_PATH``, then the near term with the lowest NLL, each compared at the
+    temperatures it would be given: at the start and at an end point (``fit_progress_temperature``),
+    never below 1; the near term is kept if its gain per held-out movement (``movement``: the
+    movement of each readout, else each its own) is ``NEAR_MIN_Z`` standard errors above 0. With
+    several persons the temperature is the same at every progress."""
+    from .methods.posterior import GoalTerm, NearTerm, PathTerm, combine, spatial_progress
 
     goals = ([(*ONE_PERSON_GOAL, "rest")] if one_person
              else [(*c, "phase") for c in GOAL_CHOICES])
     paths = [ONE_PERSON_PATH] if one_person else PATH_CHOICES
     ev = evidence(readouts)
+    progress = spatial_progress(ev[3], ev[2])
+
+    def fitted(log_post: np.ndarray) -> tuple[tuple[float, float], float]:
+        if one_person:
+            start, end, nll = fit_progress_temperature(log_post, progress, truth, floor=1.0)
+            return (start, end), nll
+        temperature, nll = fit_temperature(log_post, truth)
+        return (temperature, temperature), nll
+
     best: dict = {}
     for weight, power, scale, gate in goals:
         goal = GoalTerm(weight, power, scale * spread, gate)
         for path in (PathTerm(*p) for p in paths):
-            temperature, nll = fit_temperature(combine(*ev, goal, path), truth)
+            temperatures, nll = fitted(combine(*ev, goal, path))
             if not best or nll < best["nll"]:
-                best = {"temperature": temperature, "nll": nll, "goal": goal, "path": path}
-    goal, path = best.pop("goal"), best.pop("path")
-    best["near"] = NearTerm()
-    nears = NEAR_CHOICES[1:] if one_person else ()
+                best = {"temperatures": temperatures, "nll": nll, "goal": goal, "path": path,
+                        "near": NearTerm()}
+    goal, path = best["goal"], best["path"]
+    off = best.copy()
+    nears = [(w, p) for w, p in NEAR_CHOICES if w > 0.0] if one_person else []
     for near in (NearTerm(w, p, NEAR_SCALE * spread) for w, p in nears):
-        temperature, nll = fit_temperature(combine(*ev, goal, path, near), truth)
+        temperatures, nll = fitted(combine(*ev, goal, path, near))
         if nll < best["nll"]:
-            best = {"temperature": temperature, "nll": nll, "near": near}
-    return {"temperature": best["temperature"], **goal.to_dict(), **path.to_dict(),
-            **best.pop("near").to_dict(), "nll": best["nll"]}
+            best |= {"temperatures": temperatures, "nll": nll, "near": near}
+    if best["near"].weight > 0.0:
+        gain = (nll_each(combine(*ev, goal, path), off["temperatures"], progress, truth)
+                - nll_each(combine(*ev, goal, path, best["near"]), best["temperatures"],
+                           progress, truth))
+        if standard_errors(gain, movement) < NEAR_MIN_Z:
+            best = off
+    (start, end), near = best["temperatures"], best["near"]
+    chosen = {"temperature": start, "temperature_end": end, **goal.to_dict(), **path.to_dict(),
+              **near.to_dict(), "nll": best["nll"]}
+    if one_person:  # the one temperature the folds ask for, below the floor or not
+        chosen["fitted_temperature"] = fit_temperature(combine(*ev, goal, path, near), truth)[0]
+    return chosen
+
+
+def nll_each(log_post: np.ndarray, temperatures: tuple[float, float], progress: np.ndarray,
+             truth: np.ndarray) -> np.ndarray:
+    """The NLL of each readout's true class (n,) at the temperatures ``(T_0, T_1)``."""
+    start, end = temperatures
+    z = log_post / (start * (end / start) ** progress)
+    z = z - z.max(axis=1, keepdims=True)
+    return np.log(np.exp(z).sum(axis=1)) - z[np.arange(len(truth)), truth]
+
+
+def standard_errors(gain: np.ndarray, movement: np.ndarray | None) -> float:
+    """How many standard errors the mean gain per movement lies above 0 (each readout its own
+    movement when ``movement`` is None)."""
+    if movement is not None:
+        _, index = np.unique(movement, return_inverse=True)
+        gain = np.bincount(index, gain) / np.bincount(index)
+    if len(gain) < 2:
+        return 0.0
+    se = gain.std(ddof=1) / math.sqrt(len(gain))
+    return float(gain.mean() / se) if se > 0 else (math.inf if gain.mean() > 0 else 0.0)
 
 
 def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
@@ -173,6 +223,24 @@ def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, fl
     return float(math.exp(result.x)), float(result.fun)
 
 
+def fit_progress_temperature(log_proba: np.ndarray, progress: np.ndarray, truth: np.ndarray,
+                             floor: float = 0.0) -> tuple[float, float, float]:
+    """``T_0`` and ``T_1`` minimising the mean NLL of ``softmax(log_proba / T(g))`` at the true
+    classes, ``T(g) = T_0^(1-g) T_1^g`` (``posterior.temperature_at``; ``progress`` (n, 1) the
+    spatial progress ``g``), both within ``TEMPERATURE_BOUNDS`` and at least ``floor``; and that
+    NLL."""
+    def nll(log_t: np.ndarray) -> float:
+        z = log_proba / np.exp(log_t[0] + (log_t[1] - log_t[0]) * progress)
+        z = z - z.max(axis=1, keepdims=True)
+        log_norm = np.log(np.exp(z).sum(axis=1))
+        return float(np.mean(log_norm - z[np.arange(len(truth)), truth]))
+
+    lo, hi = (math.log(max(b, floor)) for b in TEMPERATURE_BOUNDS)
+    x0 = float(np.clip(0.0, lo, hi))
+    result = minimize(nll, np.array([x0, x0]), method="L-BFGS-B", bounds=[(lo, hi)] * 2)
+    return float(math.exp(result.x[0])), float(math.exp(result.x[1])), float(result.fun)
+
+
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],
               groups: Sequence[str] | None = None, params: dict | None = None) -> MovementModel:
     """``model`` (learned from exactly these movements) with its calibration learned from them.
@@ -196,10 +264,8 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
               else f"{ONE_PERSON_FOLDS}-fold")
     calibration = choose(readouts, np.array(truth), end_spread(trajs, labels),
-                         one_person=scheme != "leave-one-person-out")
-    if scheme != "leave-one-person-out":
-        calibration["fitted_temperature"] = calibration["temperature"]
-        calibration["temperature"] = max(1.0, calibration["temperature"])
+                         one_person=scheme != "leave-one-person-out",
+                         movement=np.arange(len(truth)) // len(FRACTIONS))
     calibration |= {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
                     "fractions": list(FRACTIONS)}
     return dataclasses.replace(model, calibration=calibration)

@@ -106,7 +106,7 @@ def cmd_train(args) -> None:
     if cal:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
               f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}, "
-              f"near weight {cal.get('near_weight', 0.0):g}")
+              f"near weight {cal.get('near_weight', 0.0):g} (power {cal.get('near_power', 0.0):g})")
 
 
 def cmd_evaluate(args) -> None:

@@ -265,7 +265,8 @@ class MovementModel:
 
 
 def _calibration(data: dict, path: Path) -> dict:
-    """The ``calibration`` field of a version-2 file: a JSON object of finite positive numbers."""
+    """The ``calibration`` field of a version-2 file: a JSON object of finite positive numbers
+    (``TERM_KEYS``)."""
     if "calibration" not in data:
         raise ModelError(f"{path}: field 'calibration' missing")
     try:
@@ -274,10 +275,24 @@ def _calibration(data: dict, path: Path) -> dict:
         raise ModelError(f"{path}: field 'calibration' is not JSON: {exc}") from None
     if not isinstance(calibration, dict):
         raise ModelError(f"{path}: field 'calibration' is not a JSON object")
-    tau = calibration.get("temperature")
-    if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau) and tau > 0):
-        raise ModelError(f"{path}: field 'calibration': temperature {tau!r} is not a positive "
-                         "number")
+    for key in ("temperature", "temperature_end"):
+        tau = calibration.get(key)
+        if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau)
+                                    and tau > 0):
+            raise ModelError(f"{path}: field 'calibration': {key} {tau!r} is not a positive "
+                             "number")
+    for prefix, keys in TERM_KEYS.items():
+        present = [k for k in keys if f"{prefix}_{k}" in calibration]
+        if present and len(present) < len(keys):
+            missing = ", ".join(f"{prefix}_{k}" for k in keys if k not in present)
+            raise ModelError(f"{path}: field 'calibration': {missing} missing")
+        for k in present:
+            value = calibration[f"{prefix}_{k}"]
+            least = 0.0 if k != "scale_m" else np.nextafter(0.0, 1.0)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= least):
+                kind = "positive" if k == "scale_m" else "non-negative"
+                raise ModelError(f"{path}: field 'calibration': {prefix}_{k} {value!r} is not a "
+                                 f"{kind} number")
     from .methods.posterior import check_gate
 
     try:
@@ -285,3 +300,9 @@ def _calibration(data: dict, path: Path) -> dict:
     except ValueError as exc:
         raise ModelError(f"{path}: field 'calibration': {exc}") from None
     return calibration
+
+
+# The class-posterior terms of a calibration (``methods/posterior.py``): all of a term's keys or
+# none (a model calibrated before the term), each a finite number, >= 0 (scales > 0).
+TERM_KEYS = {"goal": ("weight", "power", "scale_m"), "path": ("weight", "power"),
+             "near": ("weight", "power", "scale_m")}

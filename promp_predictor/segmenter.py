@@ -192,7 +192,8 @@ class Segmenter:
         if self._last_x is not None:
             if stamp_ns == self.last_stamp_ns:
                 return "stamp_duplicate"
-            if self.last_stamp_ns - self._gap_ns <= stamp_ns < self.last_stamp_ns:
+            if stamp_ns < self.last_stamp_ns and not is_time_reset(
+                    stamp_ns, self.last_stamp_ns, self._gap_ns):
                 return "stamp_backwards"  # further back is a time reset
         if self._frame and frame_id != self._frame:
             return "frame_id"

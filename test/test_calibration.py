@@ -80,7 +80,8 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     one = calibration.train_model(anna).calibration
     assert one["scheme"] == f"{calibration.ONE_PERSON_FOLDS}-fold"
     assert one["folds"] == calibration.ONE_PERSON_FOLDS
-    assert one["temperature"] == max(1.0, one["fitted_temperature"])  # never sharper
+    assert one["temperature"] >= 1.0 and one["temperature_end"] >= 1.0  # never sharper
+    assert "fitted_temperature" in one and cal["temperature_end"] == cal["temperature"]
     # ... and its goal term is the fixed one, gated by the spatial progress.
     weight, power, scale = calibration.ONE_PERSON_GOAL
     assert (one["goal_weight"], one["goal_power"], one["goal_gate"]) == (weight, power, "rest")
@@ -94,7 +95,11 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
     its probabilities must equal those the calibration computes from full readouts: for a
     one-person model (progress-gated goal term), for a goal term forced off and for a near term
     forced on."""
-    from promp_predictor.methods.posterior import calibrated_proba, class_log_posterior
+    from promp_predictor.methods.posterior import (
+        calibrated_proba,
+        class_log_posterior,
+        temperature_at,
+    )
 
     anna = [m for m in movements if m.person == "anna"]
     model = calibration.train_model(anna)
@@ -102,6 +107,9 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
     off = dataclasses.replace(model, calibration=model.calibration | {"goal_weight": 0.0})
     near = dataclasses.replace(model, calibration=model.calibration
                                | NearTerm(10.0, 2.0, 0.05).to_dict())
+    x = resample(movements[0].t, movements[0].xyz, 100.0)[:40]
+    assert not np.allclose(DefaultMethod().use_model(near).predict_one(x).proba,
+                           DefaultMethod().use_model(model).predict_one(x).proba)
     for m in (model, off, near):
         method = DefaultMethod().use_model(m)
         for mov in movements[::9]:
@@ -109,8 +117,13 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
             lengths = [int(f * len(x)) for f in (0.3, 0.6, 0.9)]
             for pred, ro in zip(method.predict_prefixes(x, lengths),
                                 method.prefix_readouts(x, lengths)):
-                log_post = class_log_posterior(ro, method.goal_, method.path_, method.near_)
-                expected = calibrated_proba(log_post, method.calibration_temperature_)
+                log_post = class_log_posterior(ro, GoalTerm.from_dict(m.calibration),
+                                               PathTerm.from_dict(m.calibration),
+                                               NearTerm.from_dict(m.calibration))
+                temperature = temperature_at(m.calibration["temperature"],
+                                             m.calibration["temperature_end"], ro.travelled,
+                                             ro.distances)
+                expected = calibrated_proba(log_post, temperature)
                 np.testing.assert_allclose(pred.proba, expected, rtol=1e-9, atol=1e-12)
 
 
@@ -193,35 +206,73 @@ def test_the_near_term_is_the_nearest_end_point_gated_by_the_progress_alone() ->
     np.testing.assert_array_equal(plain, np.zeros(3))
 
 
-def fabricated_readouts(nearest_is_true: bool, n: int = 300) -> tuple[list[Readout], np.ndarray]:
-    """Half-way readouts of 3 classes whose shape evidence is a noisy vote for the true class;
-    the nearest end point is the true one (objects in different directions from the start), or
-    a wrong one (an object on the way to the true one)."""
+def fabricated_readouts(nearest: float, n: int = 300) -> tuple[list[Readout], np.ndarray]:
+    """Half-way readouts of 3 classes whose shape evidence is a noisy vote for the true class,
+    at a progress of 0.5 to 0.75; the nearest end point is the true one with probability
+    ``nearest`` (objects in different directions from the start), else a wrong one (an object on
+    the way to the true one), the distances overlapping."""
     rng = np.random.default_rng(1)
     truth = rng.integers(0, 3, n)
     out = []
     for c in truth:
         shape = rng.normal(scale=1.0, size=3)
         shape[c] += 1.0
-        d = rng.uniform(0.15, 0.3, 3)
-        near = c if nearest_is_true else (c + 1) % 3
-        d[near] = rng.uniform(0.02, 0.08)
+        d = rng.uniform(0.12, 0.3, 3)
+        near = c if rng.random() < nearest else (c + 1) % 3
+        d[near] = rng.uniform(0.02, 0.14)
         joint = np.log(np.full((1, 3, 2), 0.5)) + shape[None, :, None]
         out.append(Readout(joint, np.zeros(2), d, 0.15, np.zeros(3), 0.0, d))
     return out, truth
 
 
 def test_one_person_folds_choose_the_near_term_where_the_nearest_object_tells() -> None:
-    """The near term is chosen on the folds where the nearest end point half-way is the true
-    one, left off where it is one on the way; never offered to the folds of several persons."""
-    tells, truth = fabricated_readouts(True)
+    """The near term is chosen on the folds where the nearest end point half-way is mostly the
+    true one, at the temperatures it is then given; left off where it is mostly one on the way;
+    never offered to the folds of several persons."""
+    from promp_predictor.methods.posterior import spatial_progress
+
+    tells, truth = fabricated_readouts(0.8)
     chosen = calibration.choose(tells, truth, 0.01, one_person=True)
     assert chosen["near_weight"] > 0.0
     assert chosen["near_scale_m"] == pytest.approx(calibration.NEAR_SCALE * 0.01)
     assert (chosen["near_weight"], chosen["near_power"]) in calibration.NEAR_CHOICES
-    misleads, truth = fabricated_readouts(False)
-    assert calibration.choose(misleads, truth, 0.01, one_person=True)["near_weight"] == 0.0
-    assert calibration.choose(tells, truth, 0.01, one_person=False)["near_weight"] == 0.0
+    ev = calibration.evidence(tells)
+    log_post = combine(*ev, GoalTerm.from_dict(chosen), PathTerm.from_dict(chosen),
+                       NearTerm.from_dict(chosen))
+    start, end, nll = calibration.fit_progress_temperature(
+        log_post, spatial_progress(ev[3], ev[2]), truth, floor=1.0)
+    assert (chosen["temperature"], chosen["temperature_end"]) == pytest.approx((start, end))
+    assert chosen["nll"] == pytest.approx(nll)
+    misleads, wrong = fabricated_readouts(0.2)
+    assert calibration.choose(misleads, wrong, 0.01, one_person=True)["near_weight"] == 0.0
+    several = calibration.choose(tells, truth, 0.01, one_person=False)
+    assert several["near_weight"] == 0.0
+    assert several["temperature_end"] == several["temperature"]
+
+
+def test_the_near_term_needs_a_gain_the_folds_show(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The gain per held-out movement must stand ``NEAR_MIN_Z`` standard errors above 0: noise
+    around 0 does not, a steady gain does; a movement's readouts count once; ``choose`` keeps
+    the term off when its gain does not stand out enough."""
+    tells, truth = fabricated_readouts(0.8)
+    movement = np.arange(len(truth)) // 3
+    assert calibration.choose(tells, truth, 0.01, True, movement)["near_weight"] > 0.0
+    monkeypatch.setattr(calibration, "NEAR_MIN_Z", 1e9)
+    assert calibration.choose(tells, truth, 0.01, True, movement)["near_weight"] == 0.0
+    monkeypatch.undo()
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 0.1, 700)
+    assert calibration.standard_errors(noise, None) < calibration.NEAR_MIN_Z
+    steady = 0.05 + rng.normal(0.0, 0.1, 700)
+    assert calibration.standard_errors(steady, None) > calibration.NEAR_MIN_Z
+    movement = np.arange(700) // 7  # 100 movements of 7 readouts
+    grouped = np.repeat(rng.normal(0.02, 0.1, 100), 7)
+    per_movement = rng.normal(0.02, 0.1, 100)
+    assert calibration.standard_errors(grouped, movement) == pytest.approx(
+        calibration.standard_errors(grouped[::7], None))
+    assert calibration.standard_errors(grouped, movement) < calibration.standard_errors(
+        grouped, None)
+    assert np.isfinite(calibration.standard_errors(per_movement, None))
 
 
 def test_the_path_term_does_not_depend_on_speed(movements: list[Movement]) -> None:
@@ -274,6 +325,38 @@ def test_fit_temperature_recovers_an_overconfidence() -> None:
     temperature, nll = calibration.fit_temperature(3.0 * z, truth)
     assert 2.7 < temperature < 3.3
     assert nll < calibration.fit_temperature(3.0 * z, truth)[1] + 1e-12
+
+
+def test_fit_progress_temperature_recovers_a_confidence_that_changes_on_the_way() -> None:
+    """Labels drawn from softmax(z); the model reports z T(g) with T 0.5 at the start and 3 at an
+    end point (log-linear in the progress g): the fit finds both, and the floor holds."""
+    rng = np.random.default_rng(0)
+    z = rng.normal(scale=2.0, size=(6000, 4))
+    g = rng.uniform(0.0, 1.0, size=(6000, 1))
+    p = np.exp(z) / np.exp(z).sum(axis=1, keepdims=True)
+    truth = np.array([rng.choice(4, p=row) for row in p])
+    reported = z * 0.5 ** (1 - g) * 3.0**g
+    start, end, nll = calibration.fit_progress_temperature(reported, g, truth)
+    assert 0.45 < start < 0.55 and 2.7 < end < 3.3
+    assert nll < calibration.fit_temperature(reported, truth)[1]  # better than one T
+    start, end, _ = calibration.fit_progress_temperature(reported, g, truth, floor=1.0)
+    assert start == pytest.approx(1.0) and end > 1.5
+
+
+def test_a_model_without_an_end_temperature_has_one_temperature(movements) -> None:
+    """A model file calibrated before the temperature could change with the progress has one
+    ``temperature``: it applies everywhere."""
+    trajs = [resample(m.t, m.xyz, 100.0) for m in movements]
+    model = MovementModel.fit(trajs, [m.label for m in movements])
+    old = DefaultMethod().use_model(dataclasses.replace(model, calibration={"temperature": 0.7}))
+    for x in (trajs[0][:20], trajs[0]):
+        ro, = old.prefix_readouts(x, [len(x)])
+        assert old.temperature_at(ro).item() == pytest.approx(0.7)
+    new = DefaultMethod().use_model(dataclasses.replace(
+        model, calibration={"temperature": 0.7, "temperature_end": 2.8}))
+    start, = new.prefix_readouts(trajs[0][:2], [2])
+    end, = new.prefix_readouts(trajs[0], [len(trajs[0])])
+    assert new.temperature_at(start).item() < 0.8 and new.temperature_at(end).item() > 2.0
 
 
 def test_ece_brier_and_the_reliability_diagram(movements: list[Movement], tmp_path) -> None:

@@ -202,7 +202,13 @@ def test_calibration_round_trip_and_bad_values(tmp_path: Path,
     calibrated.save(path)
     assert MovementModel.load(path).calibration == {"temperature": 0.4, "scheme": "3-fold"}
     for bad in ("{not json", "[1, 2]", '{"temperature": -1}', '{"temperature": "hot"}',
-                '{"temperature": 1, "goal_gate": "sideways"}'):
+                '{"temperature": 1, "goal_gate": "sideways"}',
+                '{"temperature": 1, "temperature_end": 0}',
+                '{"temperature": 1, "near_weight": 3, "near_power": 2}',
+                '{"temperature": 1, "near_weight": -1, "near_power": 2, "near_scale_m": 0.03}',
+                '{"temperature": 1, "near_weight": 1, "near_power": 2, "near_scale_m": 0}',
+                '{"temperature": 1, "goal_weight": "x", "goal_power": 2, "goal_scale_m": 0.03}',
+                '{"temperature": 1, "path_weight": NaN, "path_power": 1}'):
         broken = rewrite(path, tmp_path / "bad.npz", calibration=bad)
         with pytest.raises(ModelError, match=re.escape(f"{broken}: field 'calibration'")):
             MovementModel.load(broken)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rosbags.rosbag2 import Writer
 
@@ -182,10 +182,14 @@ def test_ground_truth_overlapping_within_one_pass_is_a_one_line_error(
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.lists(st.integers(-3_000, 400), min_size=1, max_size=60))
+@given(st.lists(st.integers(-3_000, 1_500), min_size=1, max_size=60))
+@example([0, -500])  # exactly max_gap back: a stamp rejected as backwards, not a reset
+@example([0, 100, -600])
+@example([0, 700, -501])
 def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int]) -> None:
-    """Stamps that step forward and back by any amount (a still hand, so that only time
-    decides): the segmenter's time resets are where ``passes.pass_starts`` starts a pass."""
+    """Stamps that step forward (also past ``max_gap``) and back by any amount (a still hand,
+    so that only time decides): the segmenter's time resets are where ``passes.pass_starts``
+    starts a pass."""
     from promp_predictor.passes import pass_starts
 
     stamps = list(S0 + np.cumsum(steps_ms) * 1_000_000)
@@ -197,3 +201,17 @@ def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int
         if segmenter.counts["time_resets"] > before:
             resets.append(i)
     assert resets == pass_starts(stamps, round(SegmenterConfig().max_gap * NS))[1:]
+
+
+def test_a_time_reset_is_a_step_back_of_more_than_max_gap() -> None:
+    from promp_predictor.passes import is_time_reset
+
+    gap = round(SegmenterConfig().max_gap * NS)
+    assert not is_time_reset(S0 - gap, S0, gap)  # exactly max_gap back: backwards, rejected
+    assert is_time_reset(S0 - gap - 1, S0, gap)
+    assert not is_time_reset(S0 + 10 * gap, S0, gap)  # forward: a gap, not a reset
+    segmenter = Segmenter(SegmenterConfig())
+    segmenter.push(S0, "world", (0.0, 0.0, 0.0))
+    assert segmenter.push(S0 - gap, "world", (0.0, 0.0, 0.0)) == "stamp_backwards"
+    assert segmenter.push(S0 - gap - 1, "world", (0.0, 0.0, 0.0)) is None
+    assert segmenter.counts["time_resets"] == 1

@@ -36,7 +36,15 @@ from ..promp import N_DOF, basis
 from .base import Method, Prediction, Stream
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
-from .posterior import GoalTerm, NearTerm, PathTerm, Readout, calibrated_proba, class_log_posterior
+from .posterior import (
+    GoalTerm,
+    NearTerm,
+    PathTerm,
+    Readout,
+    calibrated_proba,
+    class_log_posterior,
+    temperature_at,
+)
 
 FRAMES = ("relative", "absolute")
 
@@ -97,6 +105,8 @@ class DefaultMethod(Method):
         # What the calibration learned (calibration.py); none when uncalibrated.
         cal = model.calibration if self.calibrated else {}
         self.calibration_temperature_ = float(cal.get("temperature", 1.0))
+        self.calibration_temperature_end_ = float(cal.get("temperature_end",
+                                                          self.calibration_temperature_))
         self.goal_ = GoalTerm.from_dict(cal)
         self.path_ = PathTerm.from_dict(cal)
         self.near_ = NearTerm.from_dict(cal)
@@ -153,6 +163,11 @@ class DefaultMethod(Method):
             out.append(stream.readout() if raw else stream.predict())
         order = np.argsort(np.argsort(lengths))
         return [out[i] for i in order]
+
+    def temperature_at(self, readout: Readout) -> np.ndarray:
+        """The calibration temperature where ``readout`` is (``posterior.temperature_at``)."""
+        return temperature_at(self.calibration_temperature_, self.calibration_temperature_end_,
+                              readout.travelled, readout.distances)
 
     def phases(self, i: int | np.ndarray) -> np.ndarray:
         """Phase of sample ``i`` under every candidate duration: (K,) (or broadcast with i)."""
@@ -257,7 +272,7 @@ class DefaultStream(Stream):
         readout = self.readout(paths=m.path_.weight > 0.0, rest=m.goal_.reads("rest"))
         joint, phases = readout.joint, readout.phases
         log_post = class_log_posterior(readout, m.goal_, m.path_, m.near_)
-        proba = calibrated_proba(log_post, m.calibration_temperature_)
+        proba = calibrated_proba(log_post, m.temperature_at(readout))
         c = int(np.argmax(proba))
         f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])
         z_now = float(phases[k])

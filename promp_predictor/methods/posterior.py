@@ -28,7 +28,8 @@ half-way, while the hand is still fast. Whether it helps depends on where the ob
 does when they lie in different directions from the start, it misleads when one lies on the way
 to another), not on the person, so held-out folds can show it even with one person: ``u`` and
 ``κ`` are chosen on them (``calibration.NEAR_CHOICES``, "off" first). Last the calibration
-temperature ``T``: ``p ∝ exp(log p(c | x) / T)``.
+temperature ``T``: ``p ∝ exp(log p(c | x) / T)``, which may change with the spatial progress
+(``temperature_at``).
 """
 
 from __future__ import annotations
@@ -195,7 +196,15 @@ def class_log_posterior(readout: Readout, goal: GoalTerm, path: PathTerm = PathT
                    r.path_distances, r.arrival, r.rest_distances, goal, path, near)
 
 
-def calibrated_proba(log_post: np.ndarray, temperature: float) -> np.ndarray:
+def temperature_at(temperature: float, temperature_end: float,
+                   travelled: np.ndarray | float, distances: np.ndarray) -> np.ndarray:
+    """The calibration temperature at the spatial progress ``g`` (..., 1): ``T_0`` at the start,
+    ``T_1`` at an end point, log-linear between, ``T_0^(1-g) T_1^g``."""
+    g = spatial_progress(travelled, distances)
+    return temperature * (temperature_end / temperature) ** g
+
+
+def calibrated_proba(log_post: np.ndarray, temperature: float | np.ndarray) -> np.ndarray:
     """``softmax(log_post / T)``."""
     z = log_post / temperature
     proba = np.exp(z - z.max())
