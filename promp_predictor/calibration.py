@@ -9,8 +9,8 @@ several persons, else ``ONE_PERSON_FOLDS``-fold over its movements. Each fold tr
 the rest and reads out its held-out movements cut to ``FRACTIONS``. For every goal term of
 ``GOAL_CHOICES`` (the first is "off") the temperature ``T`` (``p ∝ exp(log p / T)``, which keeps
 the most probable class) minimises the negative log likelihood (NLL) of the true classes; the
-pair with the lowest NLL is kept. The test person is never seen: ``leave_one_person_out`` hands
-this only its training persons.
+pair with the lowest NLL is kept (with the path term's choices too). The test person is never
+seen: ``leave_one_person_out`` hands this only its training persons.
 
 With one person only, the folds show how reliable the model is for *that* person, which overstates
 it for the next one (on a synthetic one-person-train/other-person-test set the raw probabilities
@@ -169,9 +169,11 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
 
 def nll_each(log_post: np.ndarray, temperatures: tuple[float, float], progress: np.ndarray,
              truth: np.ndarray) -> np.ndarray:
-    """The NLL of each readout's true class (n,) at the temperatures ``(T_0, T_1)``."""
-    start, end = temperatures
-    z = log_post / (start * (end / start) ** progress)
+    """The NLL of each readout's true class (n,) at the temperatures ``(T_0, T_1)``
+    (``posterior.progress_temperature``; ``progress`` (n, 1))."""
+    from .methods.posterior import progress_temperature
+
+    z = log_post / progress_temperature(*temperatures, progress)
     z = z - z.max(axis=1, keepdims=True)
     return np.log(np.exp(z).sum(axis=1)) - z[np.arange(len(truth)), truth]
 
@@ -229,11 +231,10 @@ def fit_progress_temperature(log_proba: np.ndarray, progress: np.ndarray, truth:
     classes, ``T(g) = T_0^(1-g) T_1^g`` (``posterior.temperature_at``; ``progress`` (n, 1) the
     spatial progress ``g``), both within ``TEMPERATURE_BOUNDS`` and at least ``floor``; and that
     NLL."""
+    progress = np.asarray(progress).reshape(len(truth), 1)
+
     def nll(log_t: np.ndarray) -> float:
-        z = log_proba / np.exp(log_t[0] + (log_t[1] - log_t[0]) * progress)
-        z = z - z.max(axis=1, keepdims=True)
-        log_norm = np.log(np.exp(z).sum(axis=1))
-        return float(np.mean(log_norm - z[np.arange(len(truth)), truth]))
+        return float(np.mean(nll_each(log_proba, tuple(np.exp(log_t)), progress, truth)))
 
     lo, hi = (math.log(max(b, floor)) for b in TEMPERATURE_BOUNDS)
     x0 = float(np.clip(0.0, lo, hi))

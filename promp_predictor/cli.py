@@ -105,8 +105,15 @@ def cmd_train(args) -> None:
     cal = model.calibration
     if cal:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
-              f"temperature {cal['temperature']:.3g}, goal weight {cal['goal_weight']:g}, "
+              f"temperature {temperature_text(cal)}, goal weight {cal['goal_weight']:g}, "
               f"near weight {cal.get('near_weight', 0.0):g} (power {cal.get('near_power', 0.0):g})")
+
+
+def temperature_text(calibration: dict) -> str:
+    """``T`` or ``T_0 -> T_1`` (at the start, at an end point) when they differ."""
+    start = calibration["temperature"]
+    end = calibration.get("temperature_end", start)
+    return f"{start:.3g}" if end == start else f"{start:.3g} -> {end:.3g}"
 
 
 def cmd_evaluate(args) -> None:

@@ -265,8 +265,9 @@ class MovementModel:
 
 
 def _calibration(data: dict, path: Path) -> dict:
-    """The ``calibration`` field of a version-2 file: a JSON object of finite positive numbers
-    (``TERM_KEYS``)."""
+    """The ``calibration`` field of a version-2 file: a JSON object; its temperatures finite
+    positive numbers, its terms' weights and powers finite and >= 0, scales > 0 (``TERM_KEYS``),
+    its goal gate one of ``posterior.GATES``."""
     if "calibration" not in data:
         raise ModelError(f"{path}: field 'calibration' missing")
     try:
@@ -277,10 +278,12 @@ def _calibration(data: dict, path: Path) -> dict:
         raise ModelError(f"{path}: field 'calibration' is not a JSON object")
     for key in ("temperature", "temperature_end"):
         tau = calibration.get(key)
-        if tau is not None and not (isinstance(tau, (int, float)) and np.isfinite(tau)
-                                    and tau > 0):
+        if tau is not None and not (_is_number(tau) and tau > 0):
             raise ModelError(f"{path}: field 'calibration': {key} {tau!r} is not a positive "
                              "number")
+    if "temperature_end" in calibration and "temperature" not in calibration:
+        raise ModelError(f"{path}: field 'calibration': temperature missing (there is a "
+                         "temperature_end)")
     for prefix, keys in TERM_KEYS.items():
         present = [k for k in keys if f"{prefix}_{k}" in calibration]
         if present and len(present) < len(keys):
@@ -289,7 +292,7 @@ def _calibration(data: dict, path: Path) -> dict:
         for k in present:
             value = calibration[f"{prefix}_{k}"]
             least = 0.0 if k != "scale_m" else np.nextafter(0.0, 1.0)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= least):
+            if not (_is_number(value) and value >= least):
                 kind = "positive" if k == "scale_m" else "non-negative"
                 raise ModelError(f"{path}: field 'calibration': {prefix}_{k} {value!r} is not a "
                                  f"{kind} number")
@@ -300,6 +303,12 @@ def _calibration(data: dict, path: Path) -> dict:
     except ValueError as exc:
         raise ModelError(f"{path}: field 'calibration': {exc}") from None
     return calibration
+
+
+def _is_number(value) -> bool:
+    """A finite JSON number (not ``true``/``false``)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and bool(np.isfinite(value)))
 
 
 # The class-posterior terms of a calibration (``methods/posterior.py``): all of a term's keys or

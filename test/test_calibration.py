@@ -250,6 +250,45 @@ def test_one_person_folds_choose_the_near_term_where_the_nearest_object_tells() 
     assert several["temperature_end"] == several["temperature"]
 
 
+def test_the_near_terms_gain_is_against_off_at_offs_own_temperatures(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The gain ``choose`` tests is the held-out NLL without the term (at the temperatures it
+    would then get) minus that with it."""
+    from promp_predictor.methods.posterior import spatial_progress
+
+    tells, truth = fabricated_readouts(0.8)
+    seen = []
+    real = calibration.standard_errors
+    monkeypatch.setattr(calibration, "standard_errors",
+                        lambda gain, groups: seen.append((gain, groups)) or real(gain, groups))
+    movement = np.arange(len(truth)) // 2
+    chosen = calibration.choose(tells, truth, 0.01, one_person=True, movement=movement)
+    assert chosen["near_weight"] > 0.0 and len(seen) == 1 and seen[0][1] is movement
+    seen = [gain for gain, _ in seen]
+    ev = calibration.evidence(tells)
+    off = calibration.fit_progress_temperature(
+        combine(*ev, GoalTerm.from_dict(chosen), PathTerm.from_dict(chosen)),
+        spatial_progress(ev[3], ev[2]), truth, floor=1.0)[2]
+    assert seen[0].mean() == pytest.approx(off - chosen["nll"], rel=1e-6)
+
+
+def test_calibrate_hands_choose_each_movements_readouts_together(
+        movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each held-out movement gives ``len(FRACTIONS)`` consecutive readouts, one class: the
+    near term's gain is counted per movement."""
+    calls = []
+    real = calibration.choose
+    monkeypatch.setattr(calibration, "choose",
+                        lambda *a, **k: calls.append((a, k)) or real(*a, **k))
+    calibration.train_model([m for m in movements if m.person == "anna"])
+    (_, truth, _), kwargs = calls[0]
+    movement = kwargs["movement"]
+    k = len(calibration.FRACTIONS)
+    assert len(truth) == len(movement) and np.all(np.bincount(movement) == k)
+    np.testing.assert_array_equal(movement, np.arange(len(truth)) // k)
+    assert all(len(set(truth[movement == i])) == 1 for i in range(movement.max() + 1))
+
+
 def test_the_near_term_needs_a_gain_the_folds_show(monkeypatch: pytest.MonkeyPatch) -> None:
     """The gain per held-out movement must stand ``NEAR_MIN_Z`` standard errors above 0: noise
     around 0 does not, a steady gain does; a movement's readouts count once; ``choose`` keeps

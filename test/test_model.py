@@ -201,6 +201,21 @@ def test_calibration_round_trip_and_bad_values(tmp_path: Path,
     path = tmp_path / "calibrated.npz"
     calibrated.save(path)
     assert MovementModel.load(path).calibration == {"temperature": 0.4, "scheme": "3-fold"}
+    # What train writes for one person (start and end temperatures, a rest gate, a near term)
+    # and hand-written integers, a term that is off, all load as they were.
+    good = {"temperature": 1, "temperature_end": 3.5, "goal_weight": 30, "goal_power": 4,
+            "goal_scale_m": 0.03, "goal_gate": "rest", "path_weight": 0, "path_power": 1,
+            "near_weight": 0, "near_power": 2, "near_scale_m": 0.05, "scheme": "3-fold"}
+    dataclasses.replace(table_model, calibration=good).save(tmp_path / "good.npz")
+    assert MovementModel.load(tmp_path / "good.npz").calibration == good
+    for bad, field in (('{"temperature": 1, "near_weight": 3, "near_power": 2}',
+                        "near_scale_m missing"),
+                       ('{"temperature_end": 2}', "temperature missing"),
+                       ('{"temperature": 1, "path_weight": true, "path_power": 1}',
+                        "path_weight True is not a non-negative number")):
+        broken = rewrite(path, tmp_path / "bad.npz", calibration=bad)
+        with pytest.raises(ModelError, match=re.escape(f"{broken}: field 'calibration': {field}")):
+            MovementModel.load(broken)
     for bad in ("{not json", "[1, 2]", '{"temperature": -1}', '{"temperature": "hot"}',
                 '{"temperature": 1, "goal_gate": "sideways"}',
                 '{"temperature": 1, "temperature_end": 0}',

@@ -186,6 +186,7 @@ def test_ground_truth_overlapping_within_one_pass_is_a_one_line_error(
 @example([0, -500])  # exactly max_gap back: a stamp rejected as backwards, not a reset
 @example([0, 100, -600])
 @example([0, 700, -501])
+@example([0, 500, 501])  # forward by exactly max_gap, then by more: a gap, never a reset
 def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int]) -> None:
     """Stamps that step forward (also past ``max_gap``) and back by any amount (a still hand,
     so that only time decides): the segmenter's time resets are where ``passes.pass_starts``
@@ -215,3 +216,11 @@ def test_a_time_reset_is_a_step_back_of_more_than_max_gap() -> None:
     assert segmenter.push(S0 - gap, "world", (0.0, 0.0, 0.0)) == "stamp_backwards"
     assert segmenter.push(S0 - gap - 1, "world", (0.0, 0.0, 0.0)) is None
     assert segmenter.counts["time_resets"] == 1
+
+
+def test_a_gap_is_a_step_forward_of_more_than_max_gap() -> None:
+    gap = round(SegmenterConfig().max_gap * NS)
+    segmenter = Segmenter(SegmenterConfig())
+    for stamp in (S0, S0 + gap, S0 + 2 * gap + 1):
+        assert segmenter.push(stamp, "world", (0.0, 0.0, 0.0)) is None
+    assert segmenter.counts["gap_resets"] == 1 and segmenter.counts["time_resets"] == 0

@@ -196,16 +196,22 @@ def class_log_posterior(readout: Readout, goal: GoalTerm, path: PathTerm = PathT
                    r.path_distances, r.arrival, r.rest_distances, goal, path, near)
 
 
+def progress_temperature(temperature: float, temperature_end: float,
+                         progress: np.ndarray) -> np.ndarray:
+    """The calibration temperature at the spatial progress ``g`` (``progress``, (..., 1)):
+    ``T_0`` at the start, ``T_1`` at an end point, log-linear between, ``T_0^(1-g) T_1^g``."""
+    return temperature * (temperature_end / temperature) ** progress
+
+
 def temperature_at(temperature: float, temperature_end: float,
                    travelled: np.ndarray | float, distances: np.ndarray) -> np.ndarray:
-    """The calibration temperature at the spatial progress ``g`` (..., 1): ``T_0`` at the start,
-    ``T_1`` at an end point, log-linear between, ``T_0^(1-g) T_1^g``."""
-    g = spatial_progress(travelled, distances)
-    return temperature * (temperature_end / temperature) ** g
+    """``progress_temperature`` where the hand is (..., 1)."""
+    return progress_temperature(temperature, temperature_end,
+                                spatial_progress(travelled, distances))
 
 
 def calibrated_proba(log_post: np.ndarray, temperature: float | np.ndarray) -> np.ndarray:
-    """``softmax(log_post / T)``."""
+    """``softmax(log_post / T)`` over the classes (the last axis)."""
     z = log_post / temperature
-    proba = np.exp(z - z.max())
-    return proba / proba.sum()
+    proba = np.exp(z - z.max(axis=-1, keepdims=True))
+    return proba / proba.sum(axis=-1, keepdims=True)
