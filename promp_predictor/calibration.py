@@ -142,28 +142,30 @@ def choose(readouts: list[Readout], truth: np.ndarray, spread: float,
     for weight, power, scale, gate in goals:
         goal = GoalTerm(weight, power, scale * spread, gate)
         for path in (PathTerm(*p) for p in paths):
-            temperatures, nll = fitted(combine(*ev, goal, path))
+            log_post = combine(*ev, goal, path)
+            temperatures, nll = fitted(log_post)
             if not best or nll < best["nll"]:
                 best = {"temperatures": temperatures, "nll": nll, "goal": goal, "path": path,
-                        "near": NearTerm()}
+                        "near": NearTerm(), "log_post": log_post}
     goal, path = best["goal"], best["path"]
     off = best.copy()
     nears = [(w, p) for w, p in NEAR_CHOICES if w > 0.0] if one_person else []
     for near in (NearTerm(w, p, NEAR_SCALE * spread) for w, p in nears):
-        temperatures, nll = fitted(combine(*ev, goal, path, near))
+        log_post = combine(*ev, goal, path, near)
+        temperatures, nll = fitted(log_post)
         if nll < best["nll"]:
-            best |= {"temperatures": temperatures, "nll": nll, "near": near}
+            best |= {"temperatures": temperatures, "nll": nll, "near": near,
+                     "log_post": log_post}
     if best["near"].weight > 0.0:
-        gain = (nll_each(combine(*ev, goal, path), off["temperatures"], progress, truth)
-                - nll_each(combine(*ev, goal, path, best["near"]), best["temperatures"],
-                           progress, truth))
+        gain = (nll_each(off["log_post"], off["temperatures"], progress, truth)
+                - nll_each(best["log_post"], best["temperatures"], progress, truth))
         if standard_errors(gain, movement) < NEAR_MIN_Z:
             best = off
     (start, end), near = best["temperatures"], best["near"]
     chosen = {"temperature": start, "temperature_end": end, **goal.to_dict(), **path.to_dict(),
               **near.to_dict(), "nll": best["nll"]}
     if one_person:  # the one temperature the folds ask for, below the floor or not
-        chosen["fitted_temperature"] = fit_temperature(combine(*ev, goal, path, near), truth)[0]
+        chosen["fitted_temperature"] = fit_temperature(best["log_post"], truth)[0]
     return chosen
 
 

@@ -291,9 +291,9 @@ def _calibration(data: dict, path: Path) -> dict:
             raise ModelError(f"{path}: field 'calibration': {missing} missing")
         for k in present:
             value = calibration[f"{prefix}_{k}"]
-            least = 0.0 if k != "scale_m" else np.nextafter(0.0, 1.0)
-            if not (_is_number(value) and value >= least):
-                kind = "positive" if k == "scale_m" else "non-negative"
+            scale = k == "scale_m"
+            if not (_is_number(value) and (value > 0 if scale else value >= 0)):
+                kind = "positive" if scale else "non-negative"
                 raise ModelError(f"{path}: field 'calibration': {prefix}_{k} {value!r} is not a "
                                  f"{kind} number")
     from .methods.posterior import check_gate

@@ -390,7 +390,7 @@ def test_a_model_without_an_end_temperature_has_one_temperature(movements) -> No
     old = DefaultMethod().use_model(dataclasses.replace(model, calibration={"temperature": 0.7}))
     for x in (trajs[0][:20], trajs[0]):
         ro, = old.prefix_readouts(x, [len(x)])
-        assert old.temperature_at(ro).item() == pytest.approx(0.7)
+        assert float(np.squeeze(old.temperature_at(ro))) == pytest.approx(0.7)
     new = DefaultMethod().use_model(dataclasses.replace(
         model, calibration={"temperature": 0.7, "temperature_end": 2.8}))
     start, = new.prefix_readouts(trajs[0][:2], [2])

@@ -164,10 +164,13 @@ class DefaultMethod(Method):
         order = np.argsort(np.argsort(lengths))
         return [out[i] for i in order]
 
-    def temperature_at(self, readout: Readout) -> np.ndarray:
-        """The calibration temperature where ``readout`` is (``posterior.temperature_at``)."""
-        return temperature_at(self.calibration_temperature_, self.calibration_temperature_end_,
-                              readout.travelled, readout.distances)
+    def temperature_at(self, readout: Readout) -> float | np.ndarray:
+        """The calibration temperature where ``readout`` is (``posterior.temperature_at``); the
+        one temperature of a model whose start and end temperatures are the same."""
+        start, end = self.calibration_temperature_, self.calibration_temperature_end_
+        if end == start:
+            return start
+        return temperature_at(start, end, readout.travelled, readout.distances)
 
     def phases(self, i: int | np.ndarray) -> np.ndarray:
         """Phase of sample ``i`` under every candidate duration: (K,) (or broadcast with i)."""
