@@ -169,7 +169,8 @@ def evaluate(
                 raise ValueError(f"method {name} learns from the training movements: use "
                                  "leave-one-person-out (--lopo) or give them (--train)")
             answers = knn_dtw_answers([resample(m.t, m.xyz, model.rate_hz) for m in train],
-                                      [m.label for m in train], trajs, fractions, classes)
+                                      [m.label for m in train], trajs, fractions, classes,
+                                      told_fraction=name == "aeon_knn_dtw")
             if advance is not None:
                 advance(len(trajs))
         else:

@@ -3,10 +3,12 @@
 ``aeon_knn_dtw``: aeon's ``KNeighborsTimeSeriesClassifier`` (1-NN, DTW), the kind of classifier a
 user might pick instead of ours. Unlike ``default`` it is told the observed fraction: for every
 fraction it is trained on the training movements cut to that fraction, made start-relative and
-resampled to ``N_POINTS`` points, and classifies the test movements cut the same way. It needs the
-training movements themselves (not a model file), so it runs in ``evaluate --lopo`` or with
-``evaluate --train``. aeon is a benchmark-only dependency (``requirements-bench.txt``), imported
-only here.
+resampled to ``N_POINTS`` points, and classifies the test movements cut the same way.
+``aeon_knn_dtw_cuts`` is the same classifier told nothing, as ``default``: it is trained once on
+every training movement cut at each of ``CUTS`` (10% to 100% of it), so that a partial movement
+goes to the class of the nearest cut of any length. Both need the training movements themselves
+(not a model file), so they run in ``evaluate --lopo`` or with ``evaluate --train``. aeon is a
+benchmark-only dependency (``requirements-bench.txt``), imported only here.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-REFERENCE_METHODS = ("aeon_knn_dtw",)
+REFERENCE_METHODS = ("aeon_knn_dtw", "aeon_knn_dtw_cuts")
 N_POINTS = 30
+CUTS = tuple(np.round(np.linspace(0.1, 1.0, 37), 3))  # aeon_knn_dtw_cuts: 10%, 12.5% ... 100%
 
 
 class ReferenceUnavailable(ValueError):
@@ -43,15 +46,22 @@ def series(x: np.ndarray, n: int, points: int = N_POINTS) -> np.ndarray:
 
 def knn_dtw_answers(train: Sequence[np.ndarray], train_labels: Sequence[str],
                     test: Sequence[np.ndarray], fractions: Sequence[float],
-                    classes: Sequence[str]) -> list[list[tuple[str, np.ndarray]]]:
-    """(label, probabilities in the order of ``classes``) [test movement][fraction]."""
+                    classes: Sequence[str], told_fraction: bool = True,
+                    ) -> list[list[tuple[str, np.ndarray]]]:
+    """(label, probabilities in the order of ``classes``) [test movement][fraction] of
+    ``aeon_knn_dtw`` (``told_fraction``) or ``aeon_knn_dtw_cuts``."""
     from .evaluate import cut_length
 
     out: list[list] = [[] for _ in test]
-    for f in fractions:
+    if not told_fraction:
         clf = _classifier()
-        clf.fit(np.stack([series(x, cut_length(len(x), f)) for x in train]),
-                np.asarray(train_labels))
+        clf.fit(np.stack([series(x, cut_length(len(x), c)) for x in train for c in CUTS]),
+                np.repeat(np.asarray(train_labels), len(CUTS)))
+    for f in fractions:
+        if told_fraction:
+            clf = _classifier()
+            clf.fit(np.stack([series(x, cut_length(len(x), f)) for x in train]),
+                    np.asarray(train_labels))
         proba = clf.predict_proba(np.stack([series(x, cut_length(len(x), f)) for x in test]))
         order = [list(clf.classes_).index(c) if c in clf.classes_ else -1 for c in classes]
         for i, row in enumerate(proba):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -431,7 +432,45 @@ def test_the_peer_aeon_knn_dtw(movements: list[Movement]) -> None:
     train = [m for m in movements if m.person != "dmitri"]
     test = [m for m in movements if m.person == "dmitri"]
     model = MovementModel.from_movements(train)
-    results = evaluate.evaluate(model, test, ["aeon_knn_dtw"], fractions=(1.0, 0.3), train=train)
-    assert results["aeon_knn_dtw"]["1.0"]["accuracy"] >= 0.9
+    peers = ["aeon_knn_dtw", "aeon_knn_dtw_cuts"]
+    results = evaluate.evaluate(model, test, peers, fractions=(1.0, 0.3), train=train)
+    for peer in peers:
+        assert results[peer]["1.0"]["accuracy"] >= 0.9
     with pytest.raises(ValueError, match="learns from the training movements"):
         evaluate.evaluate(model, test, ["aeon_knn_dtw"], fractions=(1.0,))
+
+
+class _NearestSeries:
+    """A stand-in for aeon's 1-NN DTW: 1-NN by the Euclidean distance of the whole series; the
+    sizes of the training sets it was fitted on go to ``fitted``."""
+
+    fitted: ClassVar[list[int]] = []
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> _NearestSeries:
+        self.X, self.classes_ = X, np.unique(y)
+        self.y = np.searchsorted(self.classes_, y)
+        _NearestSeries.fitted.append(len(X))
+        return self
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        d = ((X[:, None] - self.X[None]) ** 2).sum(axis=(2, 3))
+        return np.eye(len(self.classes_))[self.y[d.argmin(axis=1)]]
+
+
+def test_the_peer_told_nothing_matches_every_cut(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(reference, "_classifier", _NearestSeries)
+    monkeypatch.setattr(_NearestSeries, "fitted", [])
+    s = np.linspace(0.0, 1.0, 101)[:, None]
+    far = s * [0.4, 0.0, 0.0]  # a long reach along x
+    near = s * [0.2, 0.05, 0.0]  # a short one, a little to the side
+    train, labels = [far, near], ["far", "near"]
+    # A person who starts slowly (position ~ time squared) has covered a quarter of the long
+    # reach at half its time: told 50%, the peer compares with the 50% cuts, and the short
+    # reach's (0.1 m along x) is the nearer; told nothing, it finds the long reach's 25% cut.
+    test = [s**2 * [0.4, 0.0, 0.0]]
+    told = reference.knn_dtw_answers(train, labels, test, [0.5], ["far", "near"])
+    cuts = reference.knn_dtw_answers(train, labels, test, [0.5, 0.3], ["far", "near"],
+                                     told_fraction=False)
+    assert _NearestSeries.fitted == [2, 2 * len(reference.CUTS)]  # once, every cut of each
+    assert told[0][0][0] == "near" and cuts[0][0][0] == "far"
+    assert len(cuts[0]) == 2 and cuts[0][1][1].sum() == pytest.approx(1.0)
