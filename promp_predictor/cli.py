@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
                                   "the reliability diagram (NAME_reliability.png)")
     s.add_argument("--train", help="the training dataset, for the reference methods "
-                                   "(aeon_knn_dtw) when not --lopo")
+                                   "(aeon_knn_dtw, aeon_knn_dtw_cuts) when not --lopo")
     rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 
