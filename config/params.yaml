@@ -18,7 +18,7 @@ promp_predictor:
     threshold: 0.8
     # --- segmentation: a change restarts the segmenter (the movement under way is dropped) ---
     # A movement ends (and the next one starts at the rest position) once the wrist has stayed
-    # within reset_distance (m) for reset_time (s).
+    # within reset_distance (m) for reset_time (s, >= 0.05).
     reset_time: 0.3
     reset_distance: 0.05
     # Poses within this distance (m) of the rest position (tremor averaged) still count as "not
@@ -26,8 +26,8 @@ promp_predictor:
     onset_distance: 0.005
     # Samples (at the model's rate) a movement needs before the first prediction (>= 1).
     min_points: 3
-    # A gap (s) between poses longer than this starts a new movement; shorter gaps (dropped
-    # frames) are interpolated.
+    # A gap (s, >= 0.05) between poses longer than this starts a new movement; shorter gaps
+    # (dropped frames) are interpolated.
     max_gap: 0.5
     # Speed (m/s) between consecutive poses above which a pose is rejected as a jump (marker
     # swap or glitch).

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -47,6 +48,62 @@ def float_list(option: str, high: float):
 
 parse_fractions = float_list("--fractions", 1.0)
 parse_rates = float_list("--rate-hz", 10000.0)
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def sample_rate(text: str) -> float:
+    """An argparse type: a sample rate in Hz, in (0, 10000]."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 < value <= 10000.0:
+        raise argparse.ArgumentTypeError(f"must be a rate in Hz in (0, 10000], got {text!r}")
+    return value
+
+
+def method_params(text: str) -> dict[str, dict]:
+    """An argparse type: ``--params``, a JSON object of method name -> object of parameters,
+    each a parameter that the method takes."""
+    import inspect
+
+    from .methods import METHODS
+    from .reference import REFERENCE_METHODS
+
+    try:
+        params = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON: {exc}") from None
+    if not isinstance(params, dict):
+        raise argparse.ArgumentTypeError(
+            f'must be a JSON object of method -> parameters, e.g. {{"default": {{...}}}}, '
+            f"got {text!r}")
+    for name, values in params.items():
+        if name in REFERENCE_METHODS:
+            raise argparse.ArgumentTypeError(f"method {name!r} takes no parameters")
+        if name not in METHODS:
+            raise argparse.ArgumentTypeError(
+                f"unknown method {name!r}; choose from {', '.join(METHODS)}")
+        if not isinstance(values, dict):
+            raise argparse.ArgumentTypeError(f"{name}: parameters must be a JSON object, "
+                                             f"got {values!r}")
+        known = [k for k in inspect.signature(METHODS[name]).parameters if k != "self"]
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise argparse.ArgumentTypeError(
+                f"{name}: unknown parameter(s) {', '.join(unknown)}; it takes "
+                f"{', '.join(known)}")
+    return params
 
 
 def domain_id(text: str) -> int:
@@ -119,7 +176,7 @@ def temperature_text(calibration: dict) -> str:
 def cmd_evaluate(args) -> None:
     from . import evaluate, tables
 
-    params = json.loads(args.params) if args.params else {}
+    params = dict(args.params or {})
     if args.threshold is not None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
@@ -296,9 +353,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("train", help="learn a model from a dataset")
     s.add_argument("dataset")
     s.add_argument("--output", "-o", required=True, help="model file to write (.npz)")
-    s.add_argument("--n-basis", type=int, default=None,
+    s.add_argument("--n-basis", type=positive_int, default=None,
                    help="basis functions per DOF (default: chosen from the data)")
-    s.add_argument("--rate", type=float, default=100.0, help="sample rate in Hz (default 100)")
+    s.add_argument("--rate", type=sample_rate, default=100.0,
+                   help="sample rate in Hz (default 100)")
     s.add_argument("--force", action="store_true", help="overwrite an existing model")
     s.set_defaults(func=cmd_train)
 
@@ -311,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                    default=parse_fractions("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
     s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
     s.add_argument("--threshold", type=float, help="override every method's threshold")
-    s.add_argument("--params", help='JSON of method parameters, e.g. {"default": {...}}')
+    s.add_argument("--params", type=method_params,
+                   help='JSON of method parameters, e.g. {"default": {...}}')
     s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
     s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
@@ -11,7 +12,7 @@ import numpy as np
 from .calibration import train_model
 from .dataset import Movement, resample
 from .methods import Method, make_method
-from .model import MovementModel
+from .model import MIN_CLASS_MOVEMENTS, ModelError, MovementModel
 from .reference import REFERENCE_METHODS, knn_dtw_answers
 
 PAPER_FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
@@ -197,10 +198,19 @@ def leave_one_person_out(
     for person in persons:
         train = [m for m in movements if m.person != person]
         test = [m for m in movements if m.person == person]
+        counts = Counter(m.label for m in train)
+        thin = sorted(c for c, k in counts.items() if k < MIN_CLASS_MOVEMENTS)
+        if thin:  # too few to learn: this fold's model has no such class (its tests are wrong)
+            train = [m for m in train if m.label not in thin]
         if progress:
-            progress(f"fold {person}: train {len(train)}, test {len(test)}")
+            progress(f"fold {person}: train {len(train)}, test {len(test)}"
+                     + (f"; class(es) {', '.join(thin)} left out: fewer than "
+                        f"{MIN_CLASS_MOVEMENTS} training movements" if thin else ""))
         # Everything learned, the calibration included, sees the training persons only.
-        model = train_model(train, params=(params or {}).get("default"))
+        try:
+            model = train_model(train, params=(params or {}).get("default"))
+        except ModelError as exc:
+            raise ModelError(f"fold {person} (trained without that person): {exc}") from None
         fold = evaluate(model, test, methods, fractions, params, jobs, train=train,
                         advance=advance)
         for name, per_fraction in fold.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import zipfile
 import zlib
 from collections.abc import Sequence
@@ -28,6 +29,9 @@ DEFAULT_RATE_HZ = 100.0
 # relative ProMPs therefore learn from every demonstration started this much earlier (rest
 # samples before it) and later (its first samples dropped) too, in seconds.
 ONSET_SHIFTS_S = (-0.02, 0.0, 0.02)
+
+
+MIN_CLASS_MOVEMENTS = 2  # demonstrations a class needs (a mean and a covariance)
 
 
 class ModelError(ValueError):
@@ -121,8 +125,9 @@ class MovementModel:
         absolute, relative, durations, ends = [], [], [], []
         for label in classes:
             demos = [x for x, lab in zip(trajs, labels) if lab == label]
-            if len(demos) < 2:
-                raise ModelError(f"class {label!r}: {len(demos)} demonstration(s), need >= 2")
+            if len(demos) < MIN_CLASS_MOVEMENTS:
+                raise ModelError(f"class {label!r}: {len(demos)} demonstration(s), need >= "
+                                 f"{MIN_CLASS_MOVEMENTS}")
             absolute.append(ProMP.fit(demos, n_basis))
             relative.append(ProMP.fit([s - s[0] for d in demos
                                        for s in onset_shifted(d, rate_hz)], n_basis))
@@ -151,8 +156,14 @@ class MovementModel:
         n_basis: int | None = DEFAULT_N_BASIS,
         metadata: dict | None = None,
     ) -> MovementModel:
-        """Learn from loaded dataset movements, resampled to ``rate_hz``."""
+        """Learn from loaded dataset movements, resampled to ``rate_hz``; a movement too short
+        for that rate is an error naming its file."""
         trajs = [resample(m.t, m.xyz, rate_hz) for m in movements]
+        for m, x in zip(movements, trajs):
+            if len(x) < 3:
+                raise ModelError(
+                    f"{m.source or m.label}: {float(m.t[-1] - m.t[0]):.3g} s long, "
+                    f"{len(x)} sample(s) at {rate_hz:g} Hz; a movement needs at least 3")
         return cls.fit(trajs, [m.label for m in movements], rate_hz, n_basis, metadata)
 
     # ----- file -----
@@ -211,36 +222,64 @@ class MovementModel:
                 raise ModelError(f"{path}: field {key!r} missing")
             return data[key]
 
+        def number(key: str, kind: type, low: float) -> float | int:
+            value = need(key)
+            try:
+                out = kind(value.item()) if value.shape == () else None
+            except (TypeError, ValueError, OverflowError):
+                out = None
+            if out is None or not math.isfinite(out) or out < low or (
+                    kind is int and out != value.item()):
+                what = "an integer" if kind is int else "a number"
+                raise ModelError(f"{path}: field {key!r} must be {what} >= {low:g}, "
+                                 f"got {value!r}")
+            return out
+
         if str(need("format")) != FORMAT:
             raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
-        version = int(need("version"))
+        version = number("version", int, 1)
         if version not in READABLE_VERSIONS:
             raise ModelError(f"{path}: model version {version}, this code reads versions "
                              f"{', '.join(map(str, READABLE_VERSIONS))}")
-        classes = tuple(str(c) for c in need("classes"))
+        names = need("classes")
+        classes = tuple(str(c) for c in names) if names.ndim == 1 else ()
+        if len(classes) < 2 or len(set(classes)) != len(classes) or not all(classes):
+            raise ModelError(f"{path}: field 'classes' must name 2 or more distinct classes, "
+                             f"got {names!r}")
         n = len(classes)
         counts = need("duration_counts").astype(int)
         values = need("durations")
         if len(counts) != n or counts.sum() != len(values):
             raise ModelError(f"{path}: field 'durations' does not match {n} classes")
+        if not np.all(np.isfinite(values) & (values > 0)):
+            raise ModelError(f"{path}: field 'durations' holds values that are not positive")
         promps = {}
         for name in ("absolute", "relative"):
             mu, cov, noise = (need(f"{name}_{k}") for k in ("mu_w", "cov_w", "noise_var"))
             d = mu.shape[-1] if mu.ndim == 2 else -1
             if mu.shape[0] != n or cov.shape != (n, d, d) or noise.shape != (n, N_DOF) or (
-                d % N_DOF
+                d % N_DOF or d < N_DOF
             ):
                 raise ModelError(f"{path}: field '{name}' has inconsistent shapes")
-            if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
+            if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))
+                    and np.all(np.isfinite(noise))):
                 raise ModelError(f"{path}: field '{name}' holds non-finite values")
+            if np.any(noise < 0) or not all(_positive_definite(c) for c in cov):
+                raise ModelError(f"{path}: field '{name}': a covariance is not positive "
+                                 "definite or a noise variance is negative")
             promps[name] = tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
         end_points = need("end_points")
         if end_points.shape != (n, N_DOF):
             raise ModelError(f"{path}: field 'end_points' has shape {end_points.shape}")
+        if not np.all(np.isfinite(end_points)):
+            raise ModelError(f"{path}: field 'end_points' holds non-finite values")
         try:
             metadata = json.loads(str(need("metadata")))
         except json.JSONDecodeError as exc:
             raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
+        rate_hz = number("rate_hz", float, 0.0)
+        if rate_hz <= 0.0:
+            raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
         calibration = _calibration(data, path) if version >= 2 else {}
         paths = None
         if version >= 3:
@@ -252,16 +291,27 @@ class MovementModel:
                 raise ModelError(f"{path}: {exc}") from None
         return cls(
             classes=classes,
-            rate_hz=float(need("rate_hz")),
+            rate_hz=rate_hz,
             absolute=promps["absolute"],
             relative=promps["relative"],
             durations=tuple(np.split(values, np.cumsum(counts)[:-1])),
             end_points=end_points,
-            template_len=int(need("template_len")),
+            template_len=number("template_len", int, 1),
             metadata=metadata,
             calibration=calibration,
             paths=paths,
         )
+
+
+def _positive_definite(cov: np.ndarray) -> bool:
+    """Whether ``cov`` is symmetric and positive definite (a Cholesky factor exists)."""
+    if not np.allclose(cov, cov.T, rtol=1e-9, atol=0.0):
+        return False
+    try:
+        np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _calibration(data: dict, path: Path) -> dict:

@@ -71,7 +71,11 @@ def _known(method_name: str) -> None:
 
 def _make(method_name: str, model: MovementModel) -> Method:
     _known(method_name)
-    return make_method(method_name, model)
+    try:
+        return make_method(method_name, model)
+    except Exception as exc:  # a model that loads but that the method cannot use
+        raise ModelError(f"the {method_name} method cannot be built with this model: "
+                         f"{type(exc).__name__}: {exc}") from None
 
 
 def warm_up(method: Method) -> Method:

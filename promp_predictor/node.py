@@ -57,7 +57,7 @@ from .constants import NODE_NAME, NS, POSE_TOPIC
 from .fault_log import FaultLog
 from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
-from .model_loading import ModelChange, load_active
+from .model_loading import ActiveModel, ModelChange, load_active
 from .model_swap import ModelSwap, pin_mmap_threshold
 from .node_outputs import ERRORS, Publishers, diagnostic_array, health
 from .node_params import declare_parameters, prepare_change, proposed
@@ -105,6 +105,7 @@ class PredictorNode(Node):
         self._stats = NodeStats()
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
+        self._reverting = False  # True while the node sets its parameters back itself
         self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
         self._diag_time = time.monotonic()
 
@@ -120,6 +121,7 @@ class PredictorNode(Node):
             raise StartupError(f"cannot load the model: {exc}") from None
         except ValueError as exc:
             raise StartupError(str(exc)) from None
+        self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
         self._publish = Publishers(self)
         self._log_model("using")
         self._swap_guard = self.create_guard_condition(self._swap_in)
@@ -216,11 +218,11 @@ class PredictorNode(Node):
         """Validate; load a new model here so that a bad one is refused. Nothing is applied."""
         self._prepared = None
         names = {p.name for p in params if p.name in PARAMS}  # e.g. use_sim_time: not ours
-        if not names:
+        if not names or self._reverting:
             return SetParametersResult(successful=True)
-        try:
+        try:  # a method change applies to the newest model asked for, swapped in yet or not
             self._prepared = prepare_change(self._values, proposed(self._values, params),
-                                            names, self._active)
+                                            names, self._target)
         except (ModelError, OSError) as exc:
             reason = f"model not changed: {exc}"
         except (ValueError, TypeError) as exc:
@@ -233,6 +235,8 @@ class PredictorNode(Node):
     def _post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
         old, self._values = self._values, proposed(self._values, params)
+        if self._prepared is not None:
+            self._target = self._prepared
         self._swap.request(self._prepared)  # None: no change; else swapped in by _swap_in
         if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
             self._reconfigure()
@@ -248,12 +252,28 @@ class PredictorNode(Node):
         built = self._swap.take()
         if isinstance(built, Exception):  # counted as model_errors; the old model stays
             self._worker_error("model", built)
+            self._revert_model_parameters()
         elif built is not None:  # the next snapshot uses it; the old model is let go
             rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
             self._stats.add("model_swaps")
             self._log_model("switched to")
             if rate_changed:
                 self._reconfigure()
+
+    def _revert_model_parameters(self) -> None:
+        """After a model change that could not be built: ``model_path`` and ``method`` name the
+        model that is running again, and later method changes apply to it."""
+        a, self._target = self._active, self._active
+        if (self._values["model_path"], self._values["method"]) == (a.path, a.method_name):
+            return
+        self._reverting = True
+        try:
+            self.set_parameters([Parameter("model_path", value=a.path),
+                                 Parameter("method", value=a.method_name)])
+        finally:
+            self._reverting = False
+        self.get_logger().warning(f"parameters set back to the running model: model_path "
+                                  f"{a.path}, method {a.method_name}")
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:

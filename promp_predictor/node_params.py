@@ -9,10 +9,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .model_loading import ActiveModel, ModelChange, load_model
-from .params import PARAMS, ParamSpec, check_values
+from .params import PARAMS, ROS_OWN, ParamSpec, check_values
 from .segmenter import segmenter_config
-
-ROS_OWN = {"use_sim_time", "start_type_description_service"}
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

@@ -8,7 +8,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .constants import NODE_NAME
-from .params import DEFAULT_PARAMS, check_params
+from .params import DEFAULT_PARAMS, ROS_OWN, check_params
 
 
 def load_params(path: str | Path | None, node_name: str = NODE_NAME,
@@ -16,7 +16,8 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
     """Parameters from a ROS parameter file (``node_name: ros__parameters: {...}``; the ``/**``
     wildcard and ``/node_name`` keys count too, the node's own entry winning), over
     ``DEFAULT_PARAMS``. None gives the defaults. ``extra_keys`` are accepted as they are (the
-    node's own parameters); any other unknown key is an error naming the file.
+    node's own parameters) and ROS's own (``params.ROS_OWN``, e.g. ``use_sim_time``) are left
+    out, as the node leaves them to ROS; any other unknown key is an error naming the file.
     """
     if path is None:
         return dict(DEFAULT_PARAMS)
@@ -44,4 +45,5 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
         if not isinstance(inner, dict) or set(entry) != {"ros__parameters"}:
             raise ValueError(f"{path}: {key!r} must hold exactly a 'ros__parameters' mapping")
         params.update(inner)
+    params = {k: v for k, v in params.items() if k not in ROS_OWN}  # ROS's, as the node does
     return check_params(params, str(path), extra_keys)

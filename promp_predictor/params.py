@@ -58,6 +58,12 @@ class ParamSpec:
         return None
 
 
+# The shortest reset_time and max_gap: several frames of a 20-100 Hz sensor (shorter, every pose
+# is a gap or a rest, and nothing is ever predicted).
+MIN_WINDOW_S = 0.05
+# ROS's own parameters of every node: the node and the parameter files leave them to ROS.
+ROS_OWN = frozenset({"use_sim_time", "start_type_description_service"})
+
 _SPECS = (
     ParamSpec("model_path", "", "model file (.npz); empty: the demo model shipped with the "
               "package"),
@@ -66,14 +72,14 @@ _SPECS = (
     ParamSpec("threshold", 0.8, "minimum class probability to publish a label, else 'None'",
               0.0, 1.0),
     ParamSpec("reset_time", 0.3, "s of stillness (within reset_distance) that end a movement",
-              0.0, 60.0, positive=True),
+              MIN_WINDOW_S, 60.0),
     ParamSpec("reset_distance", 0.05, "m: radius of stillness for reset_time", 0.0, 10.0,
               positive=True),
     ParamSpec("onset_distance", 0.005, "m around the rest position where a movement starts",
               0.0, 10.0),
     ParamSpec("min_points", 3, "samples of a movement before the first prediction", 1, 100000),
     ParamSpec("max_gap", 0.5, "s: a longer gap between poses starts a new movement, and a "
-              "longer step back in time is a time reset", 0.0, 60.0, positive=True),
+              "longer step back in time is a time reset", MIN_WINDOW_S, 60.0),
     ParamSpec("max_speed", 10.0, "m/s: a faster jump between poses is rejected", 0.0, 1000.0,
               positive=True),
     ParamSpec("frame_id", "", "accepted header frame_id; empty: the first frame seen"),

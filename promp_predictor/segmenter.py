@@ -5,8 +5,11 @@ rate give the same movements. Pure core: no rclpy. The rules of ``Segmenter``:
 
 - Validation first: a pose with non-finite xyz, a zero stamp, the stamp of the last
   accepted pose (duplicate) or one up to ``max_gap`` earlier (backwards), another frame
-  than the expected one, or a jump faster than ``max_speed`` from the last accepted pose is
-  rejected: ``push`` returns the reason, it is counted and the state is left untouched.
+  than the expected one, or a jump faster than ``max_speed`` from the last accepted pose
+  (within ``max_gap`` of it) is rejected: ``push`` returns the reason, it is counted and the
+  state is left untouched. A pose more than ``max_gap`` after the last accepted one is not
+  checked for a jump: it starts a new movement (below), so that one wild pose accepted first
+  (after a start or a reset) holds up the stream for ``max_gap`` at most.
 - Grid: accepted poses are linearly interpolated onto the ``rate_hz`` grid that starts at
   the movement's first pose, so dropped frames are filled in (``gaps_filled`` counts the
   samples) and are not a reset. A gap longer than ``max_gap`` starts a new movement
@@ -197,7 +200,8 @@ class Segmenter:
                 return "stamp_backwards"  # further back is a time reset
         if self._frame and frame_id != self._frame:
             return "frame_id"
-        if self._last_x is not None and stamp_ns > self.last_stamp_ns:
+        if self._last_x is not None and self.last_stamp_ns < stamp_ns <= (
+                self.last_stamp_ns + self._gap_ns):  # after a longer gap: a new movement
             dt = (stamp_ns - self.last_stamp_ns) / NS
             if float(np.linalg.norm(p - self._last_x)) > self.config.max_speed * dt:
                 return "jump"

@@ -61,6 +61,24 @@ def test_the_held_out_person_never_reaches_what_train_chooses(
     assert results["default"]["1.0"]["accuracy"] > 0.9
 
 
+def test_a_class_too_thin_in_a_fold_is_left_out_of_that_fold(
+        movements: list[Movement]) -> None:
+    """LB kept for two persons only, one movement each: the folds of those two persons train
+    on one LB movement, too few to learn, so their models leave LB out and say so; every LB
+    test movement is still scored (as wrong there), and the run goes on."""
+    lb = [m for m in movements if m.label == "LB"]
+    kept = [next(m for m in lb if m.person == p) for p in ("anna", "ben")]
+    data = [m for m in movements if m.label != "LB"] + kept
+    said: list[str] = []
+    results = evaluate.leave_one_person_out(data, ["euclidean"], fractions=(1.0,),
+                                            progress=said.append)
+    thin = [s for s in said if "LB left out" in s]
+    assert [s.split(":")[0] for s in thin] == ["fold anna", "fold ben"], said
+    per_class = results["euclidean"]["1.0"]["per_class"]
+    assert per_class["LB"] == {"correct": 0, "total": 2}
+    assert per_class["BC"]["total"] == COUNTS["BC"]
+
+
 def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movement],
                                                          tmp_path) -> None:
     model = calibration.train_model(movements)

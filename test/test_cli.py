@@ -82,6 +82,22 @@ def test_synth_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert "give OUT" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--n-basis", "0"], "--n-basis: must be an integer >= 1, got '0'"),
+    (["--n-basis", "-3"], "--n-basis: must be an integer >= 1"),
+    (["--rate", "-5"], "--rate: must be a rate in Hz in (0, 10000], got '-5'"),
+    (["--rate", "nan"], "--rate: must be a rate in Hz"),
+])
+def test_train_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     args: list[str], message: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", str(tmp_path), "-o", str(tmp_path / "m.npz"), *args])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: promp-predictor train" in err and message in err
+    assert not (tmp_path / "m.npz").exists()
+
+
 def test_train_writes_a_model_and_refuses_to_overwrite(
         data: Path, model_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     model = MovementModel.load(model_path)
@@ -190,6 +206,11 @@ def test_evaluate_lopo_needs_two_persons(tmp_path: Path,
     (["--fractions", "1.0,1.5"], "--fractions: values must be in (0, 1]"),
     (["--fractions", "0"], "--fractions: values must be in (0, 1]"),
     (["--fractions", "half"], "--fractions: 'half' is not a comma list"),
+    (["--params", '{"default": {"foo": 1}}'], "default: unknown parameter(s) foo; it takes"),
+    (["--params", "[1]"], "must be a JSON object of method -> parameters"),
+    (["--params", '{"svm": {}}'], "unknown method 'svm'"),
+    (["--params", '{"default": 3}'], "default: parameters must be a JSON object"),
+    (["--params", "{"], "--params: not JSON"),
 ])
 def test_evaluate_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         args: list[str], message: str) -> None:

@@ -281,6 +281,29 @@ def test_inconsistent_fields(tmp_path: Path, model_file: Path) -> None:
         MovementModel.load(path)
 
 
+@pytest.mark.parametrize(("field", "value", "words"), [
+    ("end_points", "nan", "'end_points' holds non-finite"),
+    ("classes", np.array("abc"), "'classes' must name 2 or more distinct"),
+    ("classes", np.array(["Box", "Box", "LB", "LT"]), "'classes' must name 2 or more distinct"),
+    ("version", np.array("abc"), "'version' must be an integer >= 1"),
+    ("rate_hz", np.array(0.0), "'rate_hz' must be > 0"),
+    ("rate_hz", np.array(np.nan), "'rate_hz' must be a number"),
+    ("template_len", np.array(-1), "'template_len' must be an integer >= 1"),
+    ("durations", "negative", "'durations' holds values that are not positive"),
+    ("relative_cov_w", "negative", "'relative': a covariance is not positive definite"),
+    ("absolute_noise_var", "negative", "'absolute': a covariance is not positive definite or a "
+                                       "noise variance is negative"),
+])
+def test_values_that_would_break_predictions_are_named(tmp_path: Path, model_file: Path,
+                                                        field: str, value, words: str) -> None:
+    arrays = arrays_of(model_file)
+    if isinstance(value, str):
+        value = arrays[field] * (np.nan if value == "nan" else -1.0)
+    path = rewrite(model_file, tmp_path / "bad.npz", **{field: value})
+    with pytest.raises(ModelError, match=re.escape(f"{path}: field {words}")):
+        MovementModel.load(path)
+
+
 def test_a_npy_file_is_not_a_model(tmp_path: Path) -> None:
     path = tmp_path / "array.npy"
     np.save(path, np.zeros(3))
@@ -314,6 +337,15 @@ def test_fit_errors() -> None:
         MovementModel.fit([x[0], np.ones((6, 2)), *x[2:]], ["a", "a", "b", "b"])
     with pytest.raises(ModelError, match=re.escape("trajectory 3: shape (2, 3)")):
         MovementModel.fit([*x[:3], np.ones((2, 3))], ["a", "a", "b", "b"])
+
+
+def test_a_movement_too_short_for_the_rate_names_its_file() -> None:
+    movements = synth.table_set(9, {"Box": 3, "LT": 3})
+    short = dataclasses.replace(movements[1], t=np.array([0.0, 0.002, 0.004]),
+                                xyz=movements[1].xyz[:3], source="data/Box/anna_1.csv")
+    with pytest.raises(ModelError, match=re.escape("data/Box/anna_1.csv: 0.004 s long, 1 "
+                                                   "sample(s) at 100 Hz")):
+        MovementModel.from_movements([movements[0], short, *movements[2:]])
 
 
 def test_from_movements_resamples() -> None:

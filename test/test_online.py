@@ -192,6 +192,18 @@ def test_each_rejection_is_counted_and_leaves_state(reason: str) -> None:
     assert same_state(state(seg), state(ref))
 
 
+def test_a_wild_first_pose_holds_the_stream_up_for_max_gap_at_most() -> None:
+    xyz, _ = reach()
+    ts = stamps(len(xyz))
+    seg = Segmenter()  # max_gap 0.5 s, poses every DT
+    assert seg.push(ts[0] - DT, "world", [1e12, 0.0, 0.0]) is None  # nothing to check it by
+    reasons = [seg.push(t, "world", x) for t, x in zip(ts, xyz)]
+    gap = round(seg.config.max_gap * 1e9 / DT)
+    assert set(reasons[:gap]) == {"jump"}  # within max_gap of the wild pose
+    assert set(reasons[gap:]) == {None} and seg.counts["gap_resets"] == 1
+    assert np.abs(seg.points()).max() < 10.0  # the new movement holds good poses only
+
+
 def test_expected_frame_from_config() -> None:
     seg = Segmenter(SegmenterConfig(frame_id="world"))
     assert seg.push(S0, "other", [0.0, 0.0, 0.0]) == "frame_id"
@@ -325,6 +337,9 @@ def test_load_params(tmp_path: Path) -> None:
     assert params["model_path"] == "m.npz" and params["reset_time"] == 0.3
     assert load_params(None) == DEFAULT_PARAMS
     assert load_params(path, "other")["threshold"] == 0.5
+    path.write_text("promp_predictor:\n  ros__parameters:\n    use_sim_time: false\n"
+                    "    threshold: 0.6\n")  # ROS's own, as the node takes it
+    assert load_params(path) == {**DEFAULT_PARAMS, "threshold": 0.6}
     config = segmenter_config(params, 120.0)
     assert config.rate_hz == 120.0 and config.min_points == 4
 

@@ -58,6 +58,7 @@ def test_segmenter_config_takes_its_defaults_and_rules_from_the_schema() -> None
     ("threshold", "0.5", "threshold must be a number"), ("min_points", 2.5, "an integer"),
     ("min_points", True, "min_points must be an integer"), ("method", "svm", "must be one of"),
     ("frame_id", 3, "must be a string"), ("reset_distance", 0.0, "must be > 0"),
+    ("max_gap", 0.005, "max_gap must be in [0.05"), ("reset_time", 0.01, "reset_time must be in"),
 ])
 def test_check_value_says_why(name: str, value: object, words: str) -> None:
     reason = check_value(name, value)

@@ -1,0 +1,93 @@
+"""The node's model changes in-process (its own rclpy context and DDS domain, on loopback): a
+method set together with a model file applies to that model, and a model whose method cannot be
+built leaves the running one and sets the parameters back to it."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from promp_predictor import model_loading, synth
+from promp_predictor.model import MovementModel
+from promp_predictor.node import PredictorNode
+
+
+@pytest.fixture(scope="module")
+def model_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("change_models")
+    paths = {"table": root / "table.npz", "five": root / "five.npz"}
+    MovementModel.from_movements(
+        synth.table_set(0, dict.fromkeys(synth.TABLE_LABELS, 10))).save(paths["table"])
+    MovementModel.from_movements(synth.five_set(0, 6)).save(paths["five"])
+    return paths
+
+
+@pytest.fixture
+def running(domain_id: int, model_files: dict[str, Path]):
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = PredictorNode(context=context, parameter_overrides=[
+        Parameter("model_path", value=str(model_files["table"]))])
+    node.start()
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        node.stop()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor: SingleThreadedExecutor, cond, what: str, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_a_method_set_with_a_model_file_applies_to_that_model(
+        running, model_files: dict[str, Path]) -> None:
+    node, executor = running
+    five = str(model_files["five"])
+    results = node.set_parameters([Parameter("model_path", value=five),
+                                   Parameter("method", value="euclidean")])
+    assert all(r.successful for r in results), results
+    spin_until(executor, lambda: node._active.path == five
+               and node._active.method_name == "euclidean", "five under euclidean")
+    assert node.get_parameter("model_path").value == five
+    assert node.get_parameter("method").value == "euclidean"
+
+
+def test_a_model_whose_method_cannot_be_built_is_set_back(
+        running, model_files: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    node, executor = running
+    real = model_loading.make_method
+
+    def make(name: str, model: MovementModel):
+        if name == "paper":
+            raise ZeroDivisionError("division by zero")
+        return real(name, model)
+
+    monkeypatch.setattr(model_loading, "make_method", make)
+    table = node._active.path
+    (result,) = node.set_parameters([Parameter("method", value="paper")])
+    assert result.successful  # the file reads; the build fails off the executor thread
+    spin_until(executor, lambda: node._stats.total("model_errors") == 1, "the error")
+    assert node._active.path == table and node._active.method_name == "default"
+    assert node.get_parameter("method").value == "default"
+    assert node.get_parameter("model_path").value == table
+    # a later method change applies to the model that runs
+    (result,) = node.set_parameters([Parameter("method", value="euclidean")])
+    assert result.successful
+    spin_until(executor, lambda: node._active.method_name == "euclidean", "euclidean")
+    assert node._active.path == table
