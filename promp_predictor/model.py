@@ -217,74 +217,37 @@ class MovementModel:
 
     @classmethod
     def _from_arrays(cls, data: dict, path: Path) -> MovementModel:
-        def need(key: str) -> np.ndarray:
-            if key not in data:
-                raise ModelError(f"{path}: field {key!r} missing")
-            return data[key]
-
-        def number(key: str, kind: type, low: float) -> float | int:
-            value = need(key)
-            try:
-                out = kind(value.item()) if value.shape == () else None
-            except (TypeError, ValueError, OverflowError):
-                out = None
-            if out is None or not math.isfinite(out) or out < low or (
-                    kind is int and out != value.item()):
-                what = "an integer" if kind is int else "a number"
-                raise ModelError(f"{path}: field {key!r} must be {what} >= {low:g}, "
-                                 f"got {value!r}")
-            return out
-
-        if str(need("format")) != FORMAT:
+        f = _Fields(data, path)
+        if str(f.need("format")) != FORMAT:
             raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
-        version = number("version", int, 1)
+        version = f.number("version", int, 1)
         if version not in READABLE_VERSIONS:
             raise ModelError(f"{path}: model version {version}, this code reads versions "
                              f"{', '.join(map(str, READABLE_VERSIONS))}")
-        names = need("classes")
-        classes = tuple(str(c) for c in names) if names.ndim == 1 else ()
-        if len(classes) < 2 or len(set(classes)) != len(classes) or not all(classes):
-            raise ModelError(f"{path}: field 'classes' must name 2 or more distinct classes, "
-                             f"got {names!r}")
+        classes = f.classes()
         n = len(classes)
-        counts = need("duration_counts").astype(int)
-        values = need("durations")
+        counts = f.need("duration_counts").astype(int)
+        values = f.need("durations")
         if len(counts) != n or counts.sum() != len(values):
             raise ModelError(f"{path}: field 'durations' does not match {n} classes")
         if not np.all(np.isfinite(values) & (values > 0)):
             raise ModelError(f"{path}: field 'durations' holds values that are not positive")
-        promps = {}
-        for name in ("absolute", "relative"):
-            mu, cov, noise = (need(f"{name}_{k}") for k in ("mu_w", "cov_w", "noise_var"))
-            d = mu.shape[-1] if mu.ndim == 2 else -1
-            if mu.shape[0] != n or cov.shape != (n, d, d) or noise.shape != (n, N_DOF) or (
-                d % N_DOF or d < N_DOF
-            ):
-                raise ModelError(f"{path}: field '{name}' has inconsistent shapes")
-            if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))
-                    and np.all(np.isfinite(noise))):
-                raise ModelError(f"{path}: field '{name}' holds non-finite values")
-            if np.any(noise < 0) or not all(_positive_definite(c) for c in cov):
-                raise ModelError(f"{path}: field '{name}': a covariance is not positive "
-                                 "definite or a noise variance is negative")
-            promps[name] = tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
-        end_points = need("end_points")
+        end_points = f.need("end_points")
         if end_points.shape != (n, N_DOF):
             raise ModelError(f"{path}: field 'end_points' has shape {end_points.shape}")
         if not np.all(np.isfinite(end_points)):
             raise ModelError(f"{path}: field 'end_points' holds non-finite values")
         try:
-            metadata = json.loads(str(need("metadata")))
+            metadata = json.loads(str(f.need("metadata")))
         except json.JSONDecodeError as exc:
             raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
-        rate_hz = number("rate_hz", float, 0.0)
+        rate_hz = f.number("rate_hz", float, 0.0)
         if rate_hz <= 0.0:
             raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
-        calibration = _calibration(data, path) if version >= 2 else {}
         paths = None
         if version >= 3:
-            fields = {k: need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
-                                           "path_labels", "path_step_m")}
+            fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
+                                             "path_labels", "path_step_m")}
             try:
                 paths = PathIndex.from_arrays(fields, n)
             except ValueError as exc:
@@ -292,15 +255,67 @@ class MovementModel:
         return cls(
             classes=classes,
             rate_hz=rate_hz,
-            absolute=promps["absolute"],
-            relative=promps["relative"],
+            absolute=f.promps("absolute", n),
+            relative=f.promps("relative", n),
             durations=tuple(np.split(values, np.cumsum(counts)[:-1])),
             end_points=end_points,
-            template_len=number("template_len", int, 1),
+            template_len=f.number("template_len", int, 1),
             metadata=metadata,
-            calibration=calibration,
+            calibration=_calibration(data, path) if version >= 2 else {},
             paths=paths,
         )
+
+
+class _Fields:
+    """The arrays of a model file (``data``, read from ``path``), checked as they are taken:
+    every error names the file and the field."""
+
+    def __init__(self, data: dict, path: Path) -> None:
+        self.data, self.path = data, path
+
+    def need(self, key: str) -> np.ndarray:
+        if key not in self.data:
+            raise ModelError(f"{self.path}: field {key!r} missing")
+        return self.data[key]
+
+    def number(self, key: str, kind: type, low: float) -> float | int:
+        """A scalar field of ``kind`` (int or float), finite and >= ``low``."""
+        value = self.need(key)
+        try:
+            out = kind(value.item()) if value.shape == () else None
+        except (TypeError, ValueError, OverflowError):
+            out = None
+        if out is None or not math.isfinite(out) or out < low or (
+                kind is int and out != value.item()):
+            what = "an integer" if kind is int else "a number"
+            raise ModelError(f"{self.path}: field {key!r} must be {what} >= {low:g}, "
+                             f"got {value!r}")
+        return out
+
+    def classes(self) -> tuple[str, ...]:
+        names = self.need("classes")
+        classes = tuple(str(c) for c in names) if names.ndim == 1 else ()
+        if len(classes) < 2 or len(set(classes)) != len(classes) or not all(classes):
+            raise ModelError(f"{self.path}: field 'classes' must name 2 or more distinct "
+                             f"classes, got {names!r}")
+        return classes
+
+    def promps(self, name: str, n: int) -> tuple[ProMP, ...]:
+        """The ``n`` ProMPs of frame ``name``: shapes consistent, values finite, covariances
+        positive definite, noise variances >= 0."""
+        mu, cov, noise = (self.need(f"{name}_{k}") for k in ("mu_w", "cov_w", "noise_var"))
+        d = mu.shape[-1] if mu.ndim == 2 else -1
+        if mu.shape[0] != n or cov.shape != (n, d, d) or noise.shape != (n, N_DOF) or (
+            d % N_DOF or d < N_DOF
+        ):
+            raise ModelError(f"{self.path}: field '{name}' has inconsistent shapes")
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))
+                and np.all(np.isfinite(noise))):
+            raise ModelError(f"{self.path}: field '{name}' holds non-finite values")
+        if np.any(noise < 0) or not all(_positive_definite(c) for c in cov):
+            raise ModelError(f"{self.path}: field '{name}': a covariance is not positive "
+                             "definite or a noise variance is negative")
+        return tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
 
 
 def _positive_definite(cov: np.ndarray) -> bool:

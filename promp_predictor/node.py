@@ -59,7 +59,7 @@ from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
 from .model_loading import ActiveModel, ModelChange, load_active
 from .model_swap import ModelSwap, pin_mmap_threshold
-from .node_outputs import ERRORS, Publishers, diagnostic_array, health
+from .node_outputs import Publishers, diagnostic_array, diagnostic_values, health
 from .node_params import declare_parameters, prepare_change, proposed
 from .node_stats import NodeStats
 from .params import PARAMS
@@ -167,23 +167,16 @@ class PredictorNode(Node):
             self._stats.add("rejected")
             self.get_logger().warning(
                 f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, position "
-                f"({p.x}, {p.y}, {p.z}); rejections so far: {self._rejections()}",
+                f"({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}",
                 throttle_duration_sec=LOG_THROTTLE_S)
             return
         if seg.counts["time_resets"] != time_resets:
-            self.get_logger().warning(
-                f"time reset: stamp {stamp_ns} ns is more than max_gap before the previous pose "
-                f"(a bag played again or looped, a clock set back); a new movement starts "
-                f"there; time resets so far: {seg.counts['time_resets']}",
-                throttle_duration_sec=LOG_THROTTLE_S)
+            self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
+                                      throttle_duration_sec=LOG_THROTTLE_S)
         if seg.ready:
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
                                     self._active.method, self._values["threshold"], frame_id,
                                     received))
-
-    def _rejections(self) -> str:
-        counts = self._segmenter.counts
-        return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
 
     # ----- worker thread -----
     def _work(self) -> None:
@@ -262,37 +255,22 @@ class PredictorNode(Node):
 
     def _revert_model_parameters(self) -> None:
         """After a model change that could not be built: ``model_path`` and ``method`` name the
-        model that is running again, and later method changes apply to it."""
-        a, self._target = self._active, self._active
-        if (self._values["model_path"], self._values["method"]) == (a.path, a.method_name):
-            return
-        self._reverting = True
+        model that runs again, and later method changes apply to it."""
+        a, self._target, self._reverting = self._active, self._active, True
         try:
             self.set_parameters([Parameter("model_path", value=a.path),
                                  Parameter("method", value=a.method_name)])
         finally:
             self._reverting = False
-        self.get_logger().warning(f"parameters set back to the running model: model_path "
-                                  f"{a.path}, method {a.method_name}")
+        self.get_logger().warning(f"parameters set back to model_path {a.path}, method "
+                                  f"{a.method_name}")
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:
         stats, now = self._stats.take_window(), time.monotonic()
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
-        a, lat = self._active, stats.latencies_ms
-        values = {
-            "input_rate_hz": stats.window.get("received", 0) / elapsed,
-            "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
-            "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
-            "latency_max_ms": max(lat) if lat else 0.0,
-            "received": stats.totals.get("received", 0),
-            **self._segmenter.counts,
-            "slot_overwrites": self._slot.overwritten,
-            **{k: stats.totals.get(k, 0) for k in ("predictions", "model_swaps", *ERRORS)},
-            "movement_id": self._segmenter.movement_id,
-            "model_path": a.path, "method": a.method_name, "classes": ",".join(a.classes),
-            "threshold": self._values["threshold"],
-        }
+        values = diagnostic_values(stats, elapsed, self._segmenter, self._slot.overwritten,
+                                   self._active, self._values["threshold"])
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
         self._publish.diagnostics(diagnostic_array(
@@ -313,6 +291,16 @@ class PredictorNode(Node):
                 # and returns at once (and it is a daemon)
                 pass
             self._worker = None
+
+
+TIME_RESET = ("time reset: stamp {} ns is more than max_gap before the previous pose (a bag "
+              "played again or looped, a clock set back); a new movement starts there; time "
+              "resets so far: {}")
+
+
+def rejections(counts: dict[str, int]) -> str:
+    """The segmenter's rejections so far, e.g. ``jump=3, nonfinite=1`` (or ``none``)."""
+    return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
 
 
 def main(args: list[str] | None = None) -> int:

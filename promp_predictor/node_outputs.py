@@ -120,6 +120,27 @@ def health(stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
     return DiagnosticStatus.OK, "receiving poses"
 
 
+def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwrites: int,
+                      active, threshold: float) -> dict:
+    """The values of one diagnostics status: rates and latencies of the window of ``elapsed``
+    s, the totals and the segmenter's counts, the active model (``model_loading.ActiveModel``)
+    and the threshold."""
+    lat = stats.latencies_ms
+    return {
+        "input_rate_hz": stats.window.get("received", 0) / elapsed,
+        "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
+        "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
+        "latency_max_ms": max(lat) if lat else 0.0,
+        "received": stats.totals.get("received", 0),
+        **segmenter.counts,
+        "slot_overwrites": slot_overwrites,
+        **{k: stats.totals.get(k, 0) for k in ("predictions", "model_swaps", *ERRORS)},
+        "movement_id": segmenter.movement_id,
+        "model_path": active.path, "method": active.method_name,
+        "classes": ",".join(active.classes), "threshold": threshold,
+    }
+
+
 def diagnostic_array(name: str, level_message: tuple[bytes, str], values: dict,
                      stamp) -> DiagnosticArray:
     """One status ``<name>: prediction`` (``name``: the node's namespace and name, so that two
