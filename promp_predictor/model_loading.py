@@ -51,11 +51,13 @@ def load_active(model_path: str, method_name: str) -> ActiveModel:
 
 @dataclass(frozen=True)
 class ModelChange:
-    """A model read and checked, whose method is still to be built (``build_active``)."""
+    """A model read and checked, whose method is still to be built (``build_active``);
+    ``model_path``: the parameter as set ("" for the demo model), ``path`` the file read."""
 
     path: str
     model: MovementModel
     method_name: str
+    model_path: str = ""
 
 
 def build_active(path: str, model: MovementModel, method_name: str) -> ActiveModel:

@@ -103,8 +103,8 @@ def pin_mmap_threshold(nbytes: int = MMAP_THRESHOLD_BYTES) -> bool:
 class ModelSwap:
     """A model change built on a ``BackgroundBuilder`` and handed back: ``request`` a change,
     ``notify`` is called (from the builder thread) once it is built or failed, and ``take`` (on
-    the thread that swaps models in) returns the built ``ActiveModel``, the exception that
-    stopped it, or None. The newest result wins."""
+    the thread that swaps models in) returns the change with the built ``ActiveModel`` or the
+    exception that stopped it, or None. The newest result wins."""
 
     def __init__(self, notify: Callable[[], None]) -> None:
         self._notify = notify
@@ -118,9 +118,9 @@ class ModelSwap:
 
         return build_active(change.path, change.model, change.method_name)
 
-    def _done(self, _change, active, error: Exception | None) -> None:
+    def _done(self, change, active, error: Exception | None) -> None:
         with self._lock:
-            self._result = active if error is None else error
+            self._result = (change, active if error is None else error)
         self._notify()
 
     def request(self, change) -> None:
@@ -129,7 +129,8 @@ class ModelSwap:
             self._builder.request(change)
 
     def take(self):
-        """The newest result since the last call (ActiveModel or Exception), or None."""
+        """The newest result since the last call, ``(change, ActiveModel or Exception)``, or
+        None."""
         with self._lock:
             result, self._result = self._result, None
         return result

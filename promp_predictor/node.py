@@ -122,6 +122,7 @@ class PredictorNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
+        self._active_param = self._values["model_path"]  # the parameter that named it
         self._publish = Publishers(self)
         self._log_model("using")
         self._swap_guard = self.create_guard_condition(self._swap_in)
@@ -242,28 +243,29 @@ class PredictorNode(Node):
         self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
 
     def _swap_in(self) -> None:  # executor thread, once a model change is built
-        built = self._swap.take()
+        change, built = self._swap.take() or (None, None)
         if isinstance(built, Exception):  # counted as model_errors; the old model stays
             self._worker_error("model", built)
-            self._revert_model_parameters()
+            if change is self._target:  # not when a newer change is on its way
+                self._revert_model_parameters()
         elif built is not None:  # the next snapshot uses it; the old model is let go
             rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
+            self._active_param = change.model_path
             self._stats.add("model_swaps")
             self._log_model("switched to")
             if rate_changed:
                 self._reconfigure()
 
     def _revert_model_parameters(self) -> None:
-        """After a model change that could not be built: ``model_path`` and ``method`` name the
-        model that runs again, and later method changes apply to it."""
+        """After a model change that failed to build: the parameters name the running model."""
         a, self._target, self._reverting = self._active, self._active, True
-        try:
-            self.set_parameters([Parameter("model_path", value=a.path),
+        try:  # model_path as it was set for that model ("" for the demo model)
+            self.set_parameters([Parameter("model_path", value=self._active_param),
                                  Parameter("method", value=a.method_name)])
         finally:
             self._reverting = False
-        self.get_logger().warning(f"parameters set back to model_path {a.path}, method "
-                                  f"{a.method_name}")
+        self.get_logger().warning(f"parameters set back to model_path {self._active_param!r}, "
+                                  f"method {a.method_name}")
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:

@@ -62,8 +62,8 @@ def prepare_change(values: dict, new: dict, names: set[str],
         raise ValueError(reason)
     change = None
     if "model_path" in names:
-        change = ModelChange(*load_model(new["model_path"]), new["method"])
+        change = ModelChange(*load_model(new["model_path"]), new["method"], new["model_path"])
     elif new["method"] != values["method"]:
-        change = ModelChange(active.path, active.model, new["method"])
+        change = ModelChange(active.path, active.model, new["method"], values["model_path"])
     segmenter_config(new, (change or active).model.rate_hz)
     return change

@@ -475,6 +475,20 @@ class _NearestSeries:
         return np.eye(len(self.classes_))[self.y[d.argmin(axis=1)]]
 
 
+def test_evaluate_runs_each_peer_as_named(movements: list[Movement],
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(reference, "_classifier", _NearestSeries)
+    monkeypatch.setattr(_NearestSeries, "fitted", [])
+    train = [m for m in movements if m.person != "dmitri"]
+    test = [m for m in movements if m.person == "dmitri"]
+    model = MovementModel.from_movements(train)
+    results = evaluate.evaluate(model, test, ["aeon_knn_dtw", "aeon_knn_dtw_cuts"],
+                                fractions=(1.0, 0.5), train=train)
+    n = len(train)
+    assert _NearestSeries.fitted == [n, n, n * len(reference.CUTS)]  # per fraction; once
+    assert results["aeon_knn_dtw"]["1.0"]["accuracy"] >= 0.9
+
+
 def test_the_peer_told_nothing_matches_every_cut(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(reference, "_classifier", _NearestSeries)
     monkeypatch.setattr(_NearestSeries, "fitted", [])

@@ -29,13 +29,15 @@ def model_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return paths
 
 
-@pytest.fixture
-def running(domain_id: int, model_files: dict[str, Path]):
+@pytest.fixture(params=["table", "demo"])
+def running(request: pytest.FixtureRequest, domain_id: int, model_files: dict[str, Path]):
+    """The node in-process, with the table model or with model_path "" (the demo model)."""
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
+    path = str(model_files["table"]) if request.param == "table" else ""
     node = PredictorNode(context=context, parameter_overrides=[
-        Parameter("model_path", value=str(model_files["table"]))])
+        Parameter("model_path", value=path)])
     node.start()
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
@@ -79,15 +81,42 @@ def test_a_model_whose_method_cannot_be_built_is_set_back(
         return real(name, model)
 
     monkeypatch.setattr(model_loading, "make_method", make)
-    table = node._active.path
+    table, param = node._active.path, node.get_parameter("model_path").value
     (result,) = node.set_parameters([Parameter("method", value="paper")])
     assert result.successful  # the file reads; the build fails off the executor thread
     spin_until(executor, lambda: node._stats.total("model_errors") == 1, "the error")
     assert node._active.path == table and node._active.method_name == "default"
     assert node.get_parameter("method").value == "default"
-    assert node.get_parameter("model_path").value == table
+    assert node.get_parameter("model_path").value == param  # as set: "" stays ""
     # a later method change applies to the model that runs
     (result,) = node.set_parameters([Parameter("method", value="euclidean")])
     assert result.successful
     spin_until(executor, lambda: node._active.method_name == "euclidean", "euclidean")
     assert node._active.path == table
+
+
+def test_a_failed_build_behind_a_newer_change_sets_nothing_back(
+        running, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The failure of an older change arrives while a newer one is being built: the parameters
+    keep naming the newer one, which is swapped in."""
+    node, executor = running
+    real = model_loading.make_method
+
+    def make(name: str, model: MovementModel):
+        if name == "paper":
+            raise ZeroDivisionError("division by zero")
+        time.sleep(1.0)  # the newer change is still being built when the failure is taken
+        return real(name, model)
+
+    monkeypatch.setattr(model_loading, "make_method", make)
+    (result,) = node.set_parameters([Parameter("method", value="paper")])
+    assert result.successful
+    deadline = time.monotonic() + 30.0
+    while node._swap._result is None:  # failed on the builder; not yet taken (no spin)
+        assert time.monotonic() < deadline, "the build did not fail"
+        time.sleep(0.01)
+    (result,) = node.set_parameters([Parameter("method", value="euclidean")])
+    assert result.successful
+    spin_until(executor, lambda: node._active.method_name == "euclidean", "euclidean")
+    assert node._stats.total("model_errors") == 1
+    assert node.get_parameter("method").value == "euclidean"
