@@ -9,33 +9,26 @@ from pathlib import Path
 
 import pytest
 import rclpy
+import test_node_faults
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from promp_predictor import model_loading, synth
+from promp_predictor import model_loading
 from promp_predictor.model import MovementModel
 from promp_predictor.node import PredictorNode
 
-
-@pytest.fixture(scope="module")
-def model_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("change_models")
-    paths = {"table": root / "table.npz", "five": root / "five.npz"}
-    MovementModel.from_movements(
-        synth.table_set(0, dict.fromkeys(synth.TABLE_LABELS, 10))).save(paths["table"])
-    MovementModel.from_movements(synth.five_set(0, 6)).save(paths["five"])
-    return paths
+models = test_node_faults.models  # the table and five-trajectory model files
 
 
 @pytest.fixture(params=["table", "demo"])
-def running(request: pytest.FixtureRequest, domain_id: int, model_files: dict[str, Path]):
+def running(request: pytest.FixtureRequest, domain_id: int, models: dict[str, Path]):
     """The node in-process, with the table model or with model_path "" (the demo model)."""
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
-    path = str(model_files["table"]) if request.param == "table" else ""
+    path = str(models["table"]) if request.param == "table" else ""
     node = PredictorNode(context=context, parameter_overrides=[
         Parameter("model_path", value=path)])
     node.start()
@@ -58,9 +51,9 @@ def spin_until(executor: SingleThreadedExecutor, cond, what: str, timeout: float
 
 
 def test_a_method_set_with_a_model_file_applies_to_that_model(
-        running, model_files: dict[str, Path]) -> None:
+        running, models: dict[str, Path]) -> None:
     node, executor = running
-    five = str(model_files["five"])
+    five = str(models["five"])
     results = node.set_parameters([Parameter("model_path", value=five),
                                    Parameter("method", value="euclidean")])
     assert all(r.successful for r in results), results
@@ -71,7 +64,7 @@ def test_a_method_set_with_a_model_file_applies_to_that_model(
 
 
 def test_a_model_whose_method_cannot_be_built_is_set_back(
-        running, model_files: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+        running, monkeypatch: pytest.MonkeyPatch) -> None:
     node, executor = running
     real = model_loading.make_method
 
