@@ -23,7 +23,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from .dataset import write_movement
+from .dataset import MIN_SAMPLES, write_movement
 from .params import DEFAULT_PARAMS
 from .passes import unrolled
 from .synth import Recording, continuous_stream
@@ -344,9 +344,9 @@ def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_ga
             raise ValueError(f"{bag.path}: label {label!r} at bag time {onset} ns cannot be a "
                              "class folder name")
         lo, hi = np.searchsorted(stamps, onset, "left"), np.searchsorted(stamps, end, "right")
-        if hi - lo < 3:
+        if hi - lo < MIN_SAMPLES:
             raise ValueError(f"{bag.path}: movement {label!r} at bag time {onset} ns has "
-                             f"{hi - lo} pose(s), a movement needs at least 3")
+                             f"{hi - lo} pose(s), a movement needs at least {MIN_SAMPLES}")
         out.append((label, (stamps[lo:hi] - stamps[lo]) / NS, xyz[lo:hi]))
     return out
 

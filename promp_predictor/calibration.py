@@ -39,7 +39,7 @@ import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
 from .methods.posterior import Readout
-from .model import MovementModel
+from .model import MIN_CLASS_MOVEMENTS, MovementModel
 
 FRACTIONS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 ONE_PERSON_FOLDS = 3
@@ -92,7 +92,7 @@ def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.nda
 
     train = np.setdiff1d(np.arange(len(trajs)), test)
     train_labels = labels[train]
-    if any((train_labels == c).sum() < 2 for c in model.classes):
+    if any((train_labels == c).sum() < MIN_CLASS_MOVEMENTS for c in model.classes):
         return [], []  # a class this fold cannot learn: it would only add noise
     fold_model = MovementModel.fit([trajs[i] for i in train], list(train_labels),
                                    rate_hz=model.rate_hz, n_basis=model.n_basis)
@@ -206,11 +206,11 @@ def evidence(readouts: list[Readout]) -> tuple[np.ndarray, ...]:
             np.array([r.rest_distances for r in readouts]))
 
 
-def log_posteriors(readouts: list[Readout], goal, path=None, near=None) -> np.ndarray:
-    """``posterior.class_log_posterior`` of every readout: (n, C)."""
-    from .methods.posterior import NearTerm, PathTerm, combine
+def log_posteriors(readouts: list[Readout], goal, path=None) -> np.ndarray:
+    """``posterior.class_log_posterior`` of every readout (no near term): (n, C)."""
+    from .methods.posterior import PathTerm, combine
 
-    return combine(*evidence(readouts), goal, path or PathTerm(), near or NearTerm())
+    return combine(*evidence(readouts), goal, path or PathTerm())
 
 
 def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:

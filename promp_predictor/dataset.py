@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 HEADER = ("t", "x", "y", "z")
+MIN_SAMPLES = 3  # samples a movement needs (to learn from, or to predict)
 
 
 class DatasetError(ValueError):
@@ -86,8 +87,9 @@ def read_movement(path: str | Path, label: str | None = None) -> Movement:
                 f"(previous sample at {values[-1][0]})"
             )
         values.append(parsed)
-    if len(values) < 3:
-        raise DatasetError(f"{path}: {len(values)} sample(s), a movement needs at least 3")
+    if len(values) < MIN_SAMPLES:
+        raise DatasetError(f"{path}: {len(values)} sample(s), a movement needs at least "
+                           f"{MIN_SAMPLES}")
     data = np.asarray(values, dtype=float)
     return Movement(label=label, person=person_of(path.name), t=data[:, 0], xyz=data[:, 1:4],
                     source=str(path))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import Movement, atomic_write_bytes, resample
+from .dataset import MIN_SAMPLES, Movement, atomic_write_bytes, resample
 from .paths import PathIndex
 from .promp import N_DOF, ProMP, fit_weights
 
@@ -118,8 +118,9 @@ class MovementModel:
             raise ModelError(f"need at least 2 classes to classify, got {list(classes)}")
         trajs = [np.asarray(x, dtype=float) for x in trajectories]
         for i, x in enumerate(trajs):
-            if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < 3:
-                raise ModelError(f"trajectory {i}: shape {x.shape}, expected (n>=3, 3)")
+            if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < MIN_SAMPLES:
+                raise ModelError(f"trajectory {i}: shape {x.shape}, expected "
+                                 f"(n>={MIN_SAMPLES}, {N_DOF})")
         if n_basis is None:
             n_basis = choose_n_basis(trajs, labels)
         absolute, relative, durations, ends = [], [], [], []
@@ -160,10 +161,11 @@ class MovementModel:
         for that rate is an error naming its file."""
         trajs = [resample(m.t, m.xyz, rate_hz) for m in movements]
         for m, x in zip(movements, trajs):
-            if len(x) < 3:
+            if len(x) < MIN_SAMPLES:
                 raise ModelError(
                     f"{m.source or m.label}: {float(m.t[-1] - m.t[0]):.3g} s long, "
-                    f"{len(x)} sample(s) at {rate_hz:g} Hz; a movement needs at least 3")
+                    f"{len(x)} sample(s) at {rate_hz:g} Hz; a movement needs at least "
+                    f"{MIN_SAMPLES}")
         return cls.fit(trajs, [m.label for m in movements], rate_hz, n_basis, metadata)
 
     # ----- file -----

@@ -26,12 +26,14 @@ def load_model(model_path: str | Path | None) -> tuple[str, MovementModel]:
 
 @dataclass(frozen=True)
 class ActiveModel:
-    """The model in use: swapped as a whole, so a snapshot sees one consistent set."""
+    """The model in use: swapped as a whole, so a snapshot sees one consistent set;
+    ``model_path``: the parameter that named it ("" for the demo model), ``path`` the file."""
 
     path: str
     method_name: str
     model: MovementModel
     method: Method
+    model_path: str
 
     @property
     def classes(self) -> tuple[str, ...]:
@@ -40,13 +42,13 @@ class ActiveModel:
     def with_method(self, method_name: str) -> ActiveModel:
         """The same model under another method (built and warmed up). Raises ModelError."""
         return ActiveModel(self.path, method_name, self.model,
-                           warm_up(_make(method_name, self.model)))
+                           warm_up(_make(method_name, self.model)), self.model_path)
 
 
 def load_active(model_path: str, method_name: str) -> ActiveModel:
     """Load a model file ("" = the demo model) and build the method. Raises ModelError."""
     _known(method_name)  # an unknown method fails before the file is read
-    return build_active(*load_model(model_path), method_name)
+    return build_active(*load_model(model_path), method_name, model_path)
 
 
 @dataclass(frozen=True)
@@ -57,13 +59,15 @@ class ModelChange:
     path: str
     model: MovementModel
     method_name: str
-    model_path: str = ""
+    model_path: str
 
 
-def build_active(path: str, model: MovementModel, method_name: str) -> ActiveModel:
-    """``model`` (read from ``path``) under ``method_name``, built and warmed up (the slow part:
-    the default method's gain table). Raises ModelError."""
-    return ActiveModel(path, method_name, model, warm_up(_make(method_name, model)))
+def build_active(path: str, model: MovementModel, method_name: str,
+                 model_path: str) -> ActiveModel:
+    """``model`` (read from ``path``, named by the parameter ``model_path``) under
+    ``method_name``, built and warmed up (the slow part: the default method's gain table).
+    Raises ModelError."""
+    return ActiveModel(path, method_name, model, warm_up(_make(method_name, model)), model_path)
 
 
 def _known(method_name: str) -> None:

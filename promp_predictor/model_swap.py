@@ -116,7 +116,7 @@ class ModelSwap:
     def _build(change):
         from .model_loading import build_active
 
-        return build_active(change.path, change.model, change.method_name)
+        return build_active(change.path, change.model, change.method_name, change.model_path)
 
     def _done(self, change, active, error: Exception | None) -> None:
         with self._lock:

@@ -122,7 +122,6 @@ class PredictorNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
-        self._active_param = self._values["model_path"]  # the parameter that named it
         self._publish = Publishers(self)
         self._log_model("using")
         self._swap_guard = self.create_guard_condition(self._swap_in)
@@ -250,7 +249,6 @@ class PredictorNode(Node):
                 self._revert_model_parameters()
         elif built is not None:  # the next snapshot uses it; the old model is let go
             rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
-            self._active_param = change.model_path
             self._stats.add("model_swaps")
             self._log_model("switched to")
             if rate_changed:
@@ -260,11 +258,11 @@ class PredictorNode(Node):
         """After a model change that failed to build: the parameters name the running model."""
         a, self._target, self._reverting = self._active, self._active, True
         try:  # model_path as it was set for that model ("" for the demo model)
-            self.set_parameters([Parameter("model_path", value=self._active_param),
+            self.set_parameters([Parameter("model_path", value=a.model_path),
                                  Parameter("method", value=a.method_name)])
         finally:
             self._reverting = False
-        self.get_logger().warning(f"parameters set back to model_path {self._active_param!r}, "
+        self.get_logger().warning(f"parameters set back to model_path {a.model_path!r}, "
                                   f"method {a.method_name}")
 
     # ----- diagnostics (executor thread) -----

@@ -64,6 +64,6 @@ def prepare_change(values: dict, new: dict, names: set[str],
     if "model_path" in names:
         change = ModelChange(*load_model(new["model_path"]), new["method"], new["model_path"])
     elif new["method"] != values["method"]:
-        change = ModelChange(active.path, active.model, new["method"], values["model_path"])
+        change = ModelChange(active.path, active.model, new["method"], active.model_path)
     segmenter_config(new, (change or active).model.rate_hz)
     return change

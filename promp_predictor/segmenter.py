@@ -156,7 +156,7 @@ class Segmenter:
         # Accepted stamps of a movement only go forward, so the last is the latest of the pass.
         back = self._last_x is not None and is_time_reset(stamp_ns, self.last_stamp_ns,
                                                           self._gap_ns)
-        if self._last_x is None or back or stamp_ns - self.last_stamp_ns > self._gap_ns:
+        if self._last_x is None or back or self._after_gap(stamp_ns):
             if self._last_x is not None:
                 self.counts["time_resets" if back else "gap_resets"] += 1
             self._hist_t.clear()
@@ -200,12 +200,16 @@ class Segmenter:
                 return "stamp_backwards"  # further back is a time reset
         if self._frame and frame_id != self._frame:
             return "frame_id"
-        if self._last_x is not None and self.last_stamp_ns < stamp_ns <= (
-                self.last_stamp_ns + self._gap_ns):  # after a longer gap: a new movement
+        if self._last_x is not None and stamp_ns > self.last_stamp_ns and not self._after_gap(
+                stamp_ns):  # after a longer gap: a new movement, nothing to jump from
             dt = (stamp_ns - self.last_stamp_ns) / NS
             if float(np.linalg.norm(p - self._last_x)) > self.config.max_speed * dt:
                 return "jump"
         return None
+
+    def _after_gap(self, stamp_ns: int) -> bool:
+        """Whether ``stamp_ns`` comes more than ``max_gap`` after the last accepted pose."""
+        return stamp_ns - self.last_stamp_ns > self._gap_ns
 
     def _append(self, p: np.ndarray) -> None:
         if self._n == len(self._buf):
