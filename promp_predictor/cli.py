@@ -159,6 +159,9 @@ def cmd_train(args) -> None:
     model.save(args.output, force=args.force)
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
+    if model.samples_per_frame > 1.0:
+        print(f"recorded at {model.sensor_rate_hz:.3g} Hz, learned at {model.rate_hz:g} Hz: "
+              f"each frame counts once ({model.samples_per_frame:.3g} samples)")
     cal = model.calibration
     if cal:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "

@@ -26,6 +26,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .dataset import interpolate
+from .model import SAME_RATE_TOLERANCE
 from .passes import pass_indices
 from .segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from .targets import Targets
@@ -56,6 +58,15 @@ class Cut:
     def t(self) -> np.ndarray:
         """Sample times from 0 (s)."""
         return np.arange(len(self.points)) / self.rate_hz
+
+    def at_sensor_rate(self, sensor_hz: float) -> tuple[np.ndarray, np.ndarray]:
+        """(t, xyz) at the sensor's own rate where it is slower than the grid (whose samples
+        between two frames are interpolated), so that a model learned from them knows it
+        (``model.sensor_rate``); else the grid samples."""
+        if sensor_hz * (1.0 + SAME_RATE_TOLERANCE) >= self.rate_hz:
+            return self.t, self.points
+        t = np.arange(0.0, self.t[-1] + 1e-9, 1.0 / sensor_hz)
+        return t, interpolate(t, self.t, self.points)
 
 
 def trim_hold(points: np.ndarray, onset_distance: float) -> np.ndarray:

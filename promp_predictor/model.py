@@ -24,6 +24,7 @@ DEFAULT_N_BASIS = None  # chosen from the data, see choose_n_basis
 BASIS_CHOICES = (12, 16, 20, 24)
 FIT_TOLERANCE_M = 0.0015
 DEFAULT_RATE_HZ = 100.0
+SAME_RATE_TOLERANCE = 0.01  # a sensor this close to the model's rate (jittery stamps) is at it
 # Where a movement starts is only known to a few samples online (the segmenter's onset, the
 # rest before it), and ``default`` reads each sample at a phase counted from the first. Its
 # relative ProMPs therefore learn from every demonstration started this much earlier (rest
@@ -90,10 +91,21 @@ class MovementModel:
     metadata: dict = field(default_factory=dict)
     calibration: dict = field(default_factory=dict)  # e.g. {"temperature": ...}, calibration.py
     paths: PathIndex | None = None  # the demonstrations' path records (paths.py)
+    sensor_rate_hz: float | None = None  # the recordings' own rate; None: ``rate_hz``
 
     @property
     def n_basis(self) -> int:
         return self.absolute[0].n_basis
+
+    @property
+    def samples_per_frame(self) -> float:
+        """Model samples per sensor frame, at least 1: a sensor slower than ``rate_hz`` is
+        resampled by linear interpolation, and the samples between two of its frames are not
+        new evidence."""
+        if self.sensor_rate_hz is None:
+            return 1.0
+        ratio = self.rate_hz / self.sensor_rate_hz
+        return ratio if ratio > 1.0 + SAME_RATE_TOLERANCE else 1.0
 
     def index(self, label: str) -> int:
         return self.classes.index(label)
@@ -106,10 +118,12 @@ class MovementModel:
         rate_hz: float = DEFAULT_RATE_HZ,
         n_basis: int | None = DEFAULT_N_BASIS,
         metadata: dict | None = None,
+        sensor_rate_hz: float | None = None,
     ) -> MovementModel:
         """Learn from whole demonstrations, each (n_i, 3) sampled at ``rate_hz``.
 
-        ``n_basis`` None chooses the number of basis functions with ``choose_n_basis``.
+        ``n_basis`` None chooses the number of basis functions with ``choose_n_basis``;
+        ``sensor_rate_hz`` is the rate they were recorded at (None: ``rate_hz``).
         """
         if len(trajectories) != len(labels):
             raise ModelError(f"{len(trajectories)} trajectories but {len(labels)} labels")
@@ -147,6 +161,7 @@ class MovementModel:
             template_len=template_len,
             metadata=dict(metadata or {}),
             paths=paths,
+            sensor_rate_hz=None if sensor_rate_hz is None else float(sensor_rate_hz),
         )
 
     @classmethod
@@ -158,7 +173,7 @@ class MovementModel:
         metadata: dict | None = None,
     ) -> MovementModel:
         """Learn from loaded dataset movements, resampled to ``rate_hz``; a movement too short
-        for that rate is an error naming its file."""
+        for that rate is an error naming its file. Their own rate is kept (``sensor_rate``)."""
         trajs = [resample(m.t, m.xyz, rate_hz) for m in movements]
         for m, x in zip(movements, trajs):
             if len(x) < MIN_SAMPLES:
@@ -166,7 +181,8 @@ class MovementModel:
                     f"{m.source or m.label}: {float(m.t[-1] - m.t[0]):.3g} s long, "
                     f"{len(x)} sample(s) at {rate_hz:g} Hz; a movement needs at least "
                     f"{MIN_SAMPLES}")
-        return cls.fit(trajs, [m.label for m in movements], rate_hz, n_basis, metadata)
+        return cls.fit(trajs, [m.label for m in movements], rate_hz, n_basis, metadata,
+                       sensor_rate(movements))
 
     # ----- file -----
     def to_bytes(self) -> bytes:
@@ -184,6 +200,8 @@ class MovementModel:
         }
         if self.paths is not None:
             arrays |= self.paths.to_arrays()
+        if self.sensor_rate_hz is not None:
+            arrays["sensor_rate_hz"] = np.array(self.sensor_rate_hz)
         for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
             arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
             arrays[f"{name}_cov_w"] = np.stack([p.cov_w for p in promps])
@@ -246,6 +264,11 @@ class MovementModel:
         rate_hz = f.number("rate_hz", float, 0.0)
         if rate_hz <= 0.0:
             raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
+        sensor = None  # files written before it was kept: as if recorded at rate_hz
+        if "sensor_rate_hz" in data:
+            sensor = f.number("sensor_rate_hz", float, 0.0)
+            if sensor <= 0.0:
+                raise ModelError(f"{path}: field 'sensor_rate_hz' must be > 0, got {sensor!r}")
         paths = None
         if version >= 3:
             fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
@@ -265,6 +288,7 @@ class MovementModel:
             metadata=metadata,
             calibration=_calibration(data, path) if version >= 2 else {},
             paths=paths,
+            sensor_rate_hz=sensor,
         )
 
 
@@ -318,6 +342,12 @@ class _Fields:
             raise ModelError(f"{self.path}: field '{name}': a covariance is not positive "
                              "definite or a noise variance is negative")
         return tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
+
+
+def sensor_rate(movements: Sequence[Movement]) -> float:
+    """The rate the movements were recorded at (Hz): the median over the movements of each
+    one's median sample interval, so that a dropped frame or a jittery stamp does not move it."""
+    return float(1.0 / np.median([np.median(np.diff(m.t)) for m in movements]))
 
 
 def _positive_definite(cov: np.ndarray) -> bool:

@@ -82,8 +82,17 @@ def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,
         labels = ", ".join(f"{k} {v}" for k, v in sorted(per.items())) or "none"
         return movements, f"{bag.path}: {len(movements)} labelled movements ({labels})"
     kept, dropped = label_recording(bag, config, how, advance)
-    return [(label, cut.t, cut.points) for cut, label in kept], format_counts(
+    sensor_hz = frame_rate(bag)
+    return [(label, *cut.at_sensor_rate(sensor_hz)) for cut, label in kept], format_counts(
         str(bag.path), kept, dropped)
+
+
+def frame_rate(bag: BagData) -> float:
+    """The rate of the bag's poses (Hz): the median interval between successive stamps (a
+    dropped frame, a time reset or a second frame's poses do not move it)."""
+    steps = np.diff(bag.stamps_ns)
+    steps = steps[steps > 0]
+    return float(NS / np.median(steps)) if len(steps) else float("inf")
 
 
 def extract_bags(bags: Sequence[BagData], out_dir: str | Path, config: SegmenterConfig,

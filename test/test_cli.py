@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_model import assert_same_model, at_rate
 
 from promp_predictor import synth
 from promp_predictor.cli import build_parser, main
@@ -23,17 +24,6 @@ SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 100
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SUBCOMMANDS = ("synth", "train", "evaluate", "plot", "extract", "label", "stream", "replay",
                "bench", "soak", "build-demo-model", "demo")
-
-
-def assert_same_model(a: MovementModel, b: MovementModel) -> None:
-    assert (a.classes, a.rate_hz, a.template_len, a.metadata) == (
-        b.classes, b.rate_hz, b.template_len, b.metadata)
-    np.testing.assert_array_equal(a.end_points, b.end_points)
-    for x, y in zip(a.durations, b.durations, strict=True):
-        np.testing.assert_array_equal(x, y)
-    for pa, pb in zip(a.absolute + a.relative, b.absolute + b.relative, strict=True):
-        for field in ("mu_w", "cov_w", "noise_var"):
-            np.testing.assert_array_equal(getattr(pa, field), getattr(pb, field))
 
 
 @pytest.fixture(scope="module")
@@ -115,6 +105,15 @@ def test_train_writes_a_model_and_refuses_to_overwrite(
     assert f"wrote {model_path}: classes BC, Box, LB, LT, 8 basis functions" in out
     assert MovementModel.load(model_path).n_basis == 8
     model_path.write_bytes(before)  # the module's model again
+
+
+def test_train_says_when_a_slow_sensor_frame_counts_once(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    write_dataset(tmp_path / "cam", at_rate(synth.table_set(5, {"Box": 4, "LT": 4}), 20.0))
+    assert main(["train", str(tmp_path / "cam"), "-o", str(tmp_path / "cam.npz")]) == 0
+    assert "recorded at 20 Hz, learned at 100 Hz: each frame counts once (5 samples)" in (
+        capsys.readouterr().out)
+    assert MovementModel.load(tmp_path / "cam.npz").samples_per_frame == pytest.approx(5.0)
 
 
 def check_schema(doc: dict, dataset: str, fractions: list[float], methods: list[str],
@@ -281,6 +280,7 @@ def test_shipped_demo_model_is_reproducible(tmp_path: Path,
     assert main(["build-demo-model", "--output", str(path)]) == 0
     assert f"wrote {path}" in capsys.readouterr().out
     shipped = MovementModel.load(demo_model_path())
+    # The whole model, its calibration and the sensor rate included.
     assert_same_model(MovementModel.load(path), shipped)
     assert shipped.metadata == {"dataset": "synth.paper_sets(0)['train200']", "movements": 200}
     # A second build without --force is refused.

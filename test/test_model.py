@@ -23,12 +23,14 @@ FIELDS = (
     "absolute_mu_w", "absolute_cov_w", "absolute_noise_var",
     "relative_mu_w", "relative_cov_w", "relative_noise_var",
     "path_positions", "path_log_speeds", "path_reach", "path_labels", "path_step_m",
+    "sensor_rate_hz",
 )
 
 
 def assert_same_model(a: MovementModel, b: MovementModel) -> None:
     assert a.classes == b.classes
     assert a.rate_hz == b.rate_hz and a.template_len == b.template_len
+    assert a.sensor_rate_hz == b.sensor_rate_hz
     assert a.metadata == b.metadata and a.calibration == b.calibration
     np.testing.assert_array_equal(a.end_points, b.end_points)
     assert len(a.durations) == len(b.durations)
@@ -254,7 +256,10 @@ def test_wrong_format(tmp_path: Path, model_file: Path) -> None:
         MovementModel.load(other)
 
 
-@pytest.mark.parametrize("field", FIELDS)
+OPTIONAL_FIELDS = ("sensor_rate_hz",)  # older files lack it (test below)
+
+
+@pytest.mark.parametrize("field", [f for f in FIELDS if f not in OPTIONAL_FIELDS])
 def test_missing_field(tmp_path: Path, model_file: Path, field: str) -> None:
     path = rewrite(model_file, tmp_path / "missing.npz", **{field: None})
     with pytest.raises(ModelError, match=re.escape(f"{path}: field {field!r} missing")):
@@ -288,6 +293,8 @@ def test_inconsistent_fields(tmp_path: Path, model_file: Path) -> None:
     ("version", np.array("abc"), "'version' must be an integer >= 1"),
     ("rate_hz", np.array(0.0), "'rate_hz' must be > 0"),
     ("rate_hz", np.array(np.nan), "'rate_hz' must be a number"),
+    ("sensor_rate_hz", np.array(0.0), "'sensor_rate_hz' must be > 0"),
+    ("sensor_rate_hz", np.array(np.inf), "'sensor_rate_hz' must be a number"),
     ("template_len", np.array(-1), "'template_len' must be an integer >= 1"),
     ("durations", "negative", "'durations' holds values that are not positive"),
     ("relative_cov_w", "negative", "'relative': a covariance is not positive definite"),
@@ -359,3 +366,45 @@ def test_from_movements_resamples() -> None:
     np.testing.assert_allclose(a.absolute[0].mu_w, b.absolute[0].mu_w, atol=1e-9)
     for x, y in zip(a.durations, b.durations):
         np.testing.assert_allclose(x, y, atol=1e-9)
+
+
+def at_rate(movements: list[Movement], hz: float, drop: int | None = None) -> list[Movement]:
+    """The movements as a sensor at ``hz`` gives them (optionally one frame of each dropped)."""
+    out = []
+    for m in movements:
+        t = np.arange(0.0, m.t[-1] + 1e-9, 1.0 / hz)
+        if drop is not None:
+            t = np.delete(t, drop)
+        out.append(dataclasses.replace(m, t=t, xyz=interpolate(t, m.t, m.xyz)))
+    return out
+
+
+def test_the_sensor_rate_is_kept_and_a_slow_sensor_counts_each_frame_once(
+        tmp_path: Path) -> None:
+    """Movements recorded at 20 Hz and learned at 100 Hz: 4 of every 5 model samples are
+    interpolated, so the model keeps the sensor's rate (a dropped frame does not move it) and
+    ``default`` weighs each 100 Hz sample as a fifth of a frame: less evidence, so less sure,
+    with the same answer. A sensor at or above the model's rate changes nothing."""
+    movements = synth.table_set(9, {"Box": 4, "LT": 4})
+    slow = MovementModel.from_movements(at_rate(movements, 20.0, drop=3))
+    assert slow.sensor_rate_hz == pytest.approx(20.0)
+    assert slow.samples_per_frame == pytest.approx(5.0)
+    path = tmp_path / "slow.npz"
+    slow.save(path)
+    assert MovementModel.load(path).sensor_rate_hz == slow.sensor_rate_hz
+    assert MovementModel.from_movements(at_rate(movements, 250.0)).samples_per_frame == 1.0
+    assert MovementModel.from_movements(movements).samples_per_frame == 1.0  # 100 Hz
+    as_if_fast = dataclasses.replace(slow, sensor_rate_hz=None)
+    assert as_if_fast.samples_per_frame == 1.0
+    x = resample(movements[5].t, movements[5].xyz, 100.0)[:40]
+    told, untold = (make_method("default", m, calibrated=False).predict_one(x)
+                    for m in (slow, as_if_fast))
+    assert told.label == untold.label == movements[5].label
+    assert 0.5 < told.proba.max() < untold.proba.max()
+
+
+def test_files_without_the_sensor_rate_load_as_recorded_at_the_model_rate(
+        tmp_path: Path, model_file: Path) -> None:
+    path = rewrite(model_file, tmp_path / "no_sensor.npz", sensor_rate_hz=None)
+    model = MovementModel.load(path)
+    assert model.sensor_rate_hz is None and model.samples_per_frame == 1.0

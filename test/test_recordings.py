@@ -5,6 +5,7 @@ labelled for scoring, streamed, pictured, and the threshold tuned."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -20,7 +21,9 @@ from promp_predictor.bagfile import NS, STAMP0_NS
 from promp_predictor.cli import main
 from promp_predictor.dataset import load_dataset
 from promp_predictor.labelling import cut_poses, label_cuts
+from promp_predictor.model import MovementModel
 from promp_predictor.pipeline import stream_bag
+from promp_predictor.recordings import Labelling, extract_bags, frame_rate
 from promp_predictor.segmenter import SegmenterConfig
 from promp_predictor.sweep import parse_sweep, sweep
 from promp_predictor.targets import Targets, load_targets
@@ -101,6 +104,22 @@ def test_cut_and_label_find_every_forward_reach_and_no_return(recordings: Path) 
             total += 1
         assert dropped["return"] >= len(truth) - 1
     assert found / total >= 0.98, f"{found}/{total}"
+
+
+def test_extract_keeps_a_slower_sensors_own_rate(recordings: Path, tmp_path: Path) -> None:
+    """A 20 Hz sensor's reaches are written at 20 Hz, not on the segmenter's 100 Hz grid (which
+    interpolates between its frames), so that a model learned from them knows its rate."""
+    bag = bagfile.read_bag(recordings / "anna.bag")
+    slow = dataclasses.replace(bag, poses=bag.poses[::5])
+    assert frame_rate(bag) == pytest.approx(100.0) and frame_rate(slow) == pytest.approx(20.0)
+    how = Labelling(targets=load_targets(recordings / "targets.yaml"))
+    extract_bags([slow], tmp_path / "cam", SegmenterConfig(), how)
+    movements = load_dataset(tmp_path / "cam")
+    assert len(movements) >= 4 * TRAIN_PER_CLASS - 2
+    for m in movements:
+        np.testing.assert_allclose(np.diff(m.t), 0.05, atol=1e-4)
+    model = MovementModel.from_movements(movements)
+    assert model.samples_per_frame == pytest.approx(5.0)
 
 
 @pytest.fixture(scope="module")
