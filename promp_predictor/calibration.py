@@ -95,7 +95,8 @@ def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.nda
     if any((train_labels == c).sum() < MIN_CLASS_MOVEMENTS for c in model.classes):
         return [], []  # a class this fold cannot learn: it would only add noise
     fold_model = MovementModel.fit([trajs[i] for i in train], list(train_labels),
-                                   rate_hz=model.rate_hz, n_basis=model.n_basis)
+                                   rate_hz=model.rate_hz, n_basis=model.n_basis,
+                                   sensor_rate_hz=model.sensor_rate_hz)
     method = DefaultMethod(**params).use_model(fold_model)
     out, truth = [], []
     for i in test:

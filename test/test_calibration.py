@@ -61,6 +61,29 @@ def test_the_held_out_person_never_reaches_what_train_chooses(
     assert results["default"]["1.0"]["accuracy"] > 0.9
 
 
+def test_the_folds_count_a_slow_sensors_frames_as_the_model_does(
+        movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The calibration's fold models weigh each sample as the model they calibrate does (a
+    20 Hz sensor: a fifth of a frame per 100 Hz sample), else the temperature and the terms
+    are chosen for evidence the model does not have."""
+    slow = []
+    for m in movements:
+        t = np.arange(0.0, m.t[-1] + 1e-9, 0.05)
+        slow.append(dataclasses.replace(m, t=t, xyz=resample(m.t, m.xyz, 100.0)[::5][:len(t)]))
+    rates: list[float] = []
+    original_fit = MovementModel.fit.__func__
+
+    def spy_fit(cls, *args, **kwargs):
+        model = original_fit(cls, *args, **kwargs)
+        rates.append(model.samples_per_frame)
+        return model
+
+    monkeypatch.setattr(MovementModel, "fit", classmethod(spy_fit))
+    model = calibration.train_model(slow)
+    assert model.samples_per_frame == pytest.approx(5.0)
+    assert len(rates) == 1 + 4 and rates == pytest.approx([5.0] * 5)  # the model, 4 folds
+
+
 def test_a_class_too_thin_in_a_fold_is_left_out_of_that_fold(
         movements: list[Movement]) -> None:
     """LB kept for two persons only, one movement each: the folds of those two persons train
