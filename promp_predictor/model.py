@@ -233,63 +233,65 @@ class MovementModel:
             raise ModelError(
                 f"{path}: not a readable model file (corrupt or truncated): {exc}"
             ) from None
-        return cls._from_arrays(data, path)
+        return _from_arrays(data, path)
 
-    @classmethod
-    def _from_arrays(cls, data: dict, path: Path) -> MovementModel:
-        f = _Fields(data, path)
-        if str(f.need("format")) != FORMAT:
-            raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
-        version = f.number("version", int, 1)
-        if version not in READABLE_VERSIONS:
-            raise ModelError(f"{path}: model version {version}, this code reads versions "
-                             f"{', '.join(map(str, READABLE_VERSIONS))}")
-        classes = f.classes()
-        n = len(classes)
-        counts = f.need("duration_counts").astype(int)
-        values = f.need("durations")
-        if len(counts) != n or counts.sum() != len(values):
-            raise ModelError(f"{path}: field 'durations' does not match {n} classes")
-        if not np.all(np.isfinite(values) & (values > 0)):
-            raise ModelError(f"{path}: field 'durations' holds values that are not positive")
-        end_points = f.need("end_points")
-        if end_points.shape != (n, N_DOF):
-            raise ModelError(f"{path}: field 'end_points' has shape {end_points.shape}")
-        if not np.all(np.isfinite(end_points)):
-            raise ModelError(f"{path}: field 'end_points' holds non-finite values")
+
+def _from_arrays(data: dict, path: Path) -> MovementModel:
+    """The model held by a model file's arrays (``data``, read from ``path``), every field
+    checked."""
+    f = _Fields(data, path)
+    if str(f.need("format")) != FORMAT:
+        raise ModelError(f"{path}: not a promp_predictor model (format {data['format']!s})")
+    version = f.number("version", int, 1)
+    if version not in READABLE_VERSIONS:
+        raise ModelError(f"{path}: model version {version}, this code reads versions "
+                         f"{', '.join(map(str, READABLE_VERSIONS))}")
+    classes = f.classes()
+    n = len(classes)
+    counts = f.need("duration_counts").astype(int)
+    values = f.need("durations")
+    if len(counts) != n or counts.sum() != len(values):
+        raise ModelError(f"{path}: field 'durations' does not match {n} classes")
+    if not np.all(np.isfinite(values) & (values > 0)):
+        raise ModelError(f"{path}: field 'durations' holds values that are not positive")
+    end_points = f.need("end_points")
+    if end_points.shape != (n, N_DOF):
+        raise ModelError(f"{path}: field 'end_points' has shape {end_points.shape}")
+    if not np.all(np.isfinite(end_points)):
+        raise ModelError(f"{path}: field 'end_points' holds non-finite values")
+    try:
+        metadata = json.loads(str(f.need("metadata")))
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
+    rate_hz = f.number("rate_hz", float, 0.0)
+    if rate_hz <= 0.0:
+        raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
+    sensor = None  # files written before it was kept: as if recorded at rate_hz
+    if "sensor_rate_hz" in data:
+        sensor = f.number("sensor_rate_hz", float, 0.0)
+        if sensor <= 0.0:
+            raise ModelError(f"{path}: field 'sensor_rate_hz' must be > 0, got {sensor!r}")
+    paths = None
+    if version >= 3:
+        fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
+                                         "path_labels", "path_step_m")}
         try:
-            metadata = json.loads(str(f.need("metadata")))
-        except json.JSONDecodeError as exc:
-            raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
-        rate_hz = f.number("rate_hz", float, 0.0)
-        if rate_hz <= 0.0:
-            raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
-        sensor = None  # files written before it was kept: as if recorded at rate_hz
-        if "sensor_rate_hz" in data:
-            sensor = f.number("sensor_rate_hz", float, 0.0)
-            if sensor <= 0.0:
-                raise ModelError(f"{path}: field 'sensor_rate_hz' must be > 0, got {sensor!r}")
-        paths = None
-        if version >= 3:
-            fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
-                                             "path_labels", "path_step_m")}
-            try:
-                paths = PathIndex.from_arrays(fields, n)
-            except ValueError as exc:
-                raise ModelError(f"{path}: {exc}") from None
-        return cls(
-            classes=classes,
-            rate_hz=rate_hz,
-            absolute=f.promps("absolute", n),
-            relative=f.promps("relative", n),
-            durations=tuple(np.split(values, np.cumsum(counts)[:-1])),
-            end_points=end_points,
-            template_len=f.number("template_len", int, 1),
-            metadata=metadata,
-            calibration=_calibration(data, path) if version >= 2 else {},
-            paths=paths,
-            sensor_rate_hz=sensor,
-        )
+            paths = PathIndex.from_arrays(fields, n)
+        except ValueError as exc:
+            raise ModelError(f"{path}: {exc}") from None
+    return MovementModel(
+        classes=classes,
+        rate_hz=rate_hz,
+        absolute=f.promps("absolute", n),
+        relative=f.promps("relative", n),
+        durations=tuple(np.split(values, np.cumsum(counts)[:-1])),
+        end_points=end_points,
+        template_len=f.number("template_len", int, 1),
+        metadata=metadata,
+        calibration=_calibration(data, path) if version >= 2 else {},
+        paths=paths,
+        sensor_rate_hz=sensor,
+    )
 
 
 class _Fields:
