@@ -59,7 +59,13 @@ from .handoff import LatestSlot, Predictor, Snapshot
 from .model import ModelError
 from .model_loading import ActiveModel, ModelChange, load_active
 from .model_swap import ModelSwap, pin_mmap_threshold
-from .node_outputs import Publishers, diagnostic_array, diagnostic_values, health
+from .node_outputs import (
+    Publishers,
+    diagnostic_array,
+    diagnostic_values,
+    frame_rates,
+    health,
+)
 from .node_params import declare_parameters, prepare_change, proposed
 from .node_stats import NodeStats
 from .params import PARAMS
@@ -274,7 +280,8 @@ class PredictorNode(Node):
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
         self._publish.diagnostics(diagnostic_array(
-            self.get_fully_qualified_name().lstrip("/"), health(stats, elapsed), values,
+            self.get_fully_qualified_name().lstrip("/"),
+            health(stats, elapsed, frame_rates(self._active.model)), values,
             self.get_clock().now().to_msg()))
 
     # ----- shutdown -----

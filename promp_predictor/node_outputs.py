@@ -106,18 +106,41 @@ class Publishers:
         self._diagnostics.publish(array)
 
 
-def health(stats: StatsWindow, elapsed: float) -> tuple[bytes, str]:
+def health(stats: StatsWindow, elapsed: float,
+           frame_rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
     """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
-    rejected poses in it, else OK (receiving or waiting)."""
+    rejected poses in it, or for poses at a rate the model does not count them at
+    (``frame_rates``: ``frame_rates(model)``), else OK (receiving or waiting)."""
     errors = sum(stats.window.get(k, 0) for k in ERRORS)
     rejected = stats.window.get("rejected", 0)
+    received = stats.window.get("received", 0)
     if errors:
         return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
     if rejected:
         return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
-    if not stats.window.get("received", 0):
+    if not received:
         return DiagnosticStatus.OK, "waiting for poses"
+    if frame_rates is not None and received >= MIN_POSES_FOR_RATE:
+        frame_hz, grid_hz = frame_rates
+        rate = received / elapsed
+        ratio = min(rate, grid_hz) / frame_hz  # the segmenter's grid takes at most grid_hz
+        if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
+            sure = "over" if ratio < 1.0 else "under"
+            return DiagnosticStatus.WARN, (
+                f"poses at {rate:.0f} Hz; the model counts frames at {frame_hz:.0f} Hz (its "
+                f"recordings'), so its probabilities are {sure}-confident: train it on this "
+                "sensor's recordings")
     return DiagnosticStatus.OK, "receiving poses"
+
+
+MIN_POSES_FOR_RATE = 10  # poses in a window before its rate is compared with the model's
+RATE_BAND = (0.5, 2.0)  # pose rate over the model's frame rate that counts as the same sensor
+
+
+def frame_rates(model) -> tuple[float, float]:
+    """(the rate a model counts as one frame per sample, its own rate), Hz: its recordings'
+    rate where slower than its own (``MovementModel.samples_per_frame``), else its own."""
+    return model.rate_hz / model.samples_per_frame, model.rate_hz
 
 
 def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwrites: int,
@@ -128,6 +151,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
     lat = stats.latencies_ms
     return {
         "input_rate_hz": stats.window.get("received", 0) / elapsed,
+        "model_frame_rate_hz": frame_rates(active.model)[0],
         "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
         "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
         "latency_max_ms": max(lat) if lat else 0.0,

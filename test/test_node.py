@@ -484,6 +484,34 @@ def test_defaults_agree_everywhere() -> None:
     assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
 
 
+def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
+    """A model of 100 Hz recordings fed a 20 Hz camera counts each interpolated sample as a
+    frame (over-confident); one of 20 Hz recordings fed 100 Hz counts each frame as a fifth
+    (under-confident): both warn. A faster sensor than a 100 Hz model's is fine (the grid takes
+    100 Hz), and so is a short window."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from promp_predictor.node_outputs import frame_rates, health
+    from promp_predictor.node_stats import StatsWindow
+
+    def level(received: int, rates: tuple[float, float], elapsed: float = 1.0):
+        return health(StatsWindow({}, {"received": received}, []), elapsed, rates)
+
+    mocap, camera = (100.0, 100.0), (20.0, 100.0)
+    assert level(100, mocap) == (DiagnosticStatus.OK, "receiving poses")
+    assert level(1000, mocap)[0] == DiagnosticStatus.OK
+    assert level(20, camera)[0] == DiagnosticStatus.OK
+    assert level(5, mocap)[0] == DiagnosticStatus.OK  # too few to tell a rate
+    warn, text = level(20, mocap)
+    assert warn == DiagnosticStatus.WARN and text.startswith(
+        "poses at 20 Hz; the model counts frames at 100 Hz (its recordings'), so its "
+        "probabilities are over-confident")
+    assert "under-confident" in level(100, camera)[1]
+    assert level(1000, camera)[0] == DiagnosticStatus.WARN
+    demo = frame_rates(MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz"))
+    assert demo == (100.0, 100.0)
+
+
 def test_output_messages_are_refilled_not_rebuilt() -> None:
     """The worker's reused messages carry each prediction whole, whatever the path length."""
     from promp_predictor.methods import Prediction
