@@ -8,7 +8,7 @@ import math
 import zipfile
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -151,7 +151,7 @@ class MovementModel:
         template_len = round(float(np.median([len(x) for x in trajs])))
         paths = PathIndex.fit(trajs, [classes.index(lab) for lab in labels], len(classes),
                               rate_hz)
-        model = cls(
+        return cls(
             classes=classes,
             rate_hz=float(rate_hz),
             absolute=tuple(absolute),
@@ -163,9 +163,6 @@ class MovementModel:
             paths=paths,
             sensor_rate_hz=None if sensor_rate_hz is None else float(sensor_rate_hz),
         )
-        if model.samples_per_frame > 1.0:
-            model = replace(model, relative=shared_noise(model.relative))
-        return model
 
     @classmethod
     def from_movements(
@@ -347,16 +344,6 @@ class _Fields:
             raise ModelError(f"{self.path}: field '{name}': a covariance is not positive "
                              "definite or a noise variance is negative")
         return tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
-
-
-def shared_noise(promps: Sequence[ProMP]) -> tuple[ProMP, ...]:
-    """The ProMPs with one noise variance, their mean. Learned from a slower sensor's
-    recordings, a class's residual around its basis fit is measured on samples interpolated
-    between frames, where the sensor's noise is averaged away: what is left is mostly how well
-    the basis follows that class's shape, which differs between classes and would bias them
-    (a class with the larger variance forgives deviations that the others punish)."""
-    noise = np.mean([p.noise_var for p in promps], axis=0)
-    return tuple(replace(p, noise_var=noise) for p in promps)
 
 
 def sensor_rate(movements: Sequence[Movement]) -> float:

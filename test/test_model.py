@@ -394,17 +394,6 @@ def test_the_sensor_rate_is_kept_and_a_slow_sensor_counts_each_frame_once(
     assert MovementModel.load(path).sensor_rate_hz == slow.sensor_rate_hz
     assert MovementModel.from_movements(at_rate(movements, 250.0)).samples_per_frame == 1.0
     assert MovementModel.from_movements(movements).samples_per_frame == 1.0  # 100 Hz
-    # Its classes share one noise variance (shared_noise); the paper's absolute ProMPs and a
-    # 100 Hz model keep each class's own.
-    fast = MovementModel.from_movements(movements)
-    for model, shared in ((slow, True), (fast, False)):
-        noise = {p.noise_var.tobytes() for p in model.relative}
-        assert (len(noise) == 1) == shared
-    assert len({p.noise_var.tobytes() for p in slow.absolute}) == len(slow.classes)
-    np.testing.assert_allclose(slow.relative[0].noise_var, np.mean(
-        [p.noise_var for p in MovementModel.fit(
-            [resample(m.t, m.xyz, 100.0) for m in at_rate(movements, 20.0, drop=3)],
-            [m.label for m in movements]).relative], axis=0))
     as_if_fast = dataclasses.replace(slow, sensor_rate_hz=None)
     assert as_if_fast.samples_per_frame == 1.0
     x = resample(movements[5].t, movements[5].xyz, 100.0)[:40]
