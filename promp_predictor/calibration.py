@@ -84,9 +84,11 @@ def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[
 
 
 def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
-                   test: np.ndarray, params: dict) -> tuple[list[Readout], list[int]]:
+                   test: np.ndarray, params: dict, evidence: dict
+                   ) -> tuple[list[Readout], list[int]]:
     """The readouts (``DefaultMethod.prefix_readouts``) of one fold's held-out movements at every
-    fraction, from a model of the rest, and the index of their true class."""
+    fraction, from a model of the rest weighing its samples as ``evidence`` says, and the index
+    of their true class."""
     from .evaluate import cut_length
     from .methods.default import DefaultMethod
 
@@ -94,9 +96,10 @@ def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.nda
     train_labels = labels[train]
     if any((train_labels == c).sum() < MIN_CLASS_MOVEMENTS for c in model.classes):
         return [], []  # a class this fold cannot learn: it would only add noise
-    fold_model = MovementModel.fit([trajs[i] for i in train], list(train_labels),
-                                   rate_hz=model.rate_hz, n_basis=model.n_basis,
-                                   sensor_rate_hz=model.sensor_rate_hz)
+    fold_model = dataclasses.replace(
+        MovementModel.fit([trajs[i] for i in train], list(train_labels), rate_hz=model.rate_hz,
+                          n_basis=model.n_basis, sensor_rate_hz=model.sensor_rate_hz),
+        calibration=evidence)
     method = DefaultMethod(**params).use_model(fold_model)
     out, truth = [], []
     for i in test:
@@ -257,21 +260,22 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     trajs = [np.asarray(x, dtype=float) for x in trajectories]
     labels = np.asarray(labels)
     folds = held_out_folds(labels, groups)
+    scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
+              else f"{ONE_PERSON_FOLDS}-fold")
+    one_person = scheme != "leave-one-person-out"
+    evidence = {"samples_per_frame": model.samples_per_frame if one_person else 1.0}
     readouts: list[Readout] = []
     truth: list[int] = []
     for test in folds:
-        fold_out, fold_truth = _fold_readouts(model, trajs, labels, test, params)
+        fold_out, fold_truth = _fold_readouts(model, trajs, labels, test, params, evidence)
         readouts += fold_out
         truth += fold_truth
     if not truth:
         return model
-    scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
-              else f"{ONE_PERSON_FOLDS}-fold")
     calibration = choose(readouts, np.array(truth), end_spread(trajs, labels),
-                         one_person=scheme != "leave-one-person-out",
-                         movement=np.arange(len(truth)) // len(FRACTIONS))
-    calibration |= {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
-                    "fractions": list(FRACTIONS)}
+                         one_person=one_person, movement=np.arange(len(truth)) // len(FRACTIONS))
+    calibration |= evidence | {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
+                               "fractions": list(FRACTIONS)}
     return dataclasses.replace(model, calibration=calibration)
 
 

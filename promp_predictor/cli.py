@@ -160,8 +160,12 @@ def cmd_train(args) -> None:
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
     if model.samples_per_frame > 1.0:
+        frames = model.calibration.get("samples_per_frame")
+        how = ("every sample counts (no calibration)" if frames is None else
+               f"each frame counts once ({frames:.3g} samples)" if frames > 1.0 else
+               "every sample counts, weighed by the folds of several persons")
         print(f"recorded at {model.sensor_rate_hz:.3g} Hz, learned at {model.rate_hz:g} Hz: "
-              f"each frame counts once ({model.samples_per_frame:.3g} samples)")
+              f"{how}")
     cal = model.calibration
     if cal:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "

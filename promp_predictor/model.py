@@ -101,7 +101,7 @@ class MovementModel:
     def samples_per_frame(self) -> float:
         """Model samples per sensor frame, at least 1: a sensor slower than ``rate_hz`` is
         resampled by linear interpolation, and the samples between two of its frames are not
-        new evidence."""
+        new evidence (how ``default`` weighs them is the calibration's ``samples_per_frame``)."""
         if self.sensor_rate_hz is None:
             return 1.0
         ratio = self.rate_hz / self.sensor_rate_hz
@@ -380,6 +380,10 @@ def _calibration(data: dict, path: Path) -> dict:
         if tau is not None and not (_is_number(tau) and tau > 0):
             raise ModelError(f"{path}: field 'calibration': {key} {tau!r} is not a positive "
                              "number")
+    frames = calibration.get("samples_per_frame", 1.0)
+    if not (_is_number(frames) and frames >= 1.0):
+        raise ModelError(f"{path}: field 'calibration': samples_per_frame {frames!r} is not a "
+                         "number >= 1")
     if "temperature_end" in calibration and "temperature" not in calibration:
         raise ModelError(f"{path}: field 'calibration': temperature missing (there is a "
                          "temperature_end)")

@@ -125,11 +125,10 @@ def health(stats: StatsWindow, elapsed: float,
         rate = received / elapsed
         ratio = min(rate, grid_hz) / frame_hz  # the segmenter's grid takes at most grid_hz
         if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
-            sure = "over" if ratio < 1.0 else "under"
             return DiagnosticStatus.WARN, (
-                f"poses at {rate:.0f} Hz; the model counts frames at {frame_hz:.0f} Hz (its "
-                f"recordings'), so its probabilities are {sure}-confident: train it on this "
-                "sensor's recordings")
+                f"poses at {rate:.0f} Hz; the model was learned from recordings at "
+                f"{frame_hz:.0f} Hz and its probabilities are calibrated for that rate: train "
+                "it on this sensor's recordings")
     return DiagnosticStatus.OK, "receiving poses"
 
 
@@ -138,8 +137,9 @@ RATE_BAND = (0.5, 2.0)  # pose rate over the model's frame rate that counts as t
 
 
 def frame_rates(model) -> tuple[float, float]:
-    """(the rate a model counts as one frame per sample, its own rate), Hz: its recordings'
-    rate where slower than its own (``MovementModel.samples_per_frame``), else its own."""
+    """(the rate of a model's recordings where slower than its own, else its own; its own
+    rate), Hz (``MovementModel.samples_per_frame``): the rate its probabilities are
+    calibrated for."""
     return model.rate_hz / model.samples_per_frame, model.rate_hz
 
 

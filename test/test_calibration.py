@@ -61,27 +61,32 @@ def test_the_held_out_person_never_reaches_what_train_chooses(
     assert results["default"]["1.0"]["accuracy"] > 0.9
 
 
-def test_the_folds_count_a_slow_sensors_frames_as_the_model_does(
+def test_one_person_counts_a_slow_sensors_frames_once_in_the_folds_as_in_the_model(
         movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
-    """The calibration's fold models weigh each sample as the model they calibrate does (a
-    20 Hz sensor: a fifth of a frame per 100 Hz sample), else the temperature and the terms
-    are chosen for evidence the model does not have."""
+    """Recorded at 20 Hz: with one training person every fold model and the model weigh a
+    100 Hz sample as a fifth of a frame (the goal and path terms are fixed in code there, for
+    the evidence of independent samples); with several persons every sample counts (the folds
+    weigh the evidence; counting frames cost 15-17 points at 50% on the 20 Hz synthetic set)."""
     slow = []
     for m in movements:
         t = np.arange(0.0, m.t[-1] + 1e-9, 0.05)
         slow.append(dataclasses.replace(m, t=t, xyz=resample(m.t, m.xyz, 100.0)[::5][:len(t)]))
-    rates: list[float] = []
-    original_fit = MovementModel.fit.__func__
+    seen: list[float] = []
+    original_use = DefaultMethod.use_model
 
-    def spy_fit(cls, *args, **kwargs):
-        model = original_fit(cls, *args, **kwargs)
-        rates.append(model.samples_per_frame)
-        return model
+    def spy_use(self, model):
+        seen.append(float(model.calibration.get("samples_per_frame", 1.0)))
+        return original_use(self, model)
 
-    monkeypatch.setattr(MovementModel, "fit", classmethod(spy_fit))
-    model = calibration.train_model(slow)
-    assert model.samples_per_frame == pytest.approx(5.0)
-    assert len(rates) == 1 + 4 and rates == pytest.approx([5.0] * 5)  # the model, 4 folds
+    monkeypatch.setattr(DefaultMethod, "use_model", spy_use)
+    one = calibration.train_model([m for m in slow if m.person == "anna"])
+    assert one.calibration["scheme"] == "3-fold"
+    assert one.calibration["samples_per_frame"] == pytest.approx(5.0)
+    assert len(seen) == 3 and seen == pytest.approx([5.0] * 3)  # the 3 folds
+    seen.clear()
+    several = calibration.train_model(slow)
+    assert several.samples_per_frame == pytest.approx(5.0)  # the recordings' rate is kept
+    assert several.calibration["samples_per_frame"] == 1.0 and seen == [1.0] * 4
 
 
 def test_a_class_too_thin_in_a_fold_is_left_out_of_that_fold(

@@ -107,13 +107,17 @@ def test_train_writes_a_model_and_refuses_to_overwrite(
     model_path.write_bytes(before)  # the module's model again
 
 
-def test_train_says_when_a_slow_sensor_frame_counts_once(
+def test_train_says_how_a_slow_sensors_frames_count(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    write_dataset(tmp_path / "cam", at_rate(synth.table_set(5, {"Box": 4, "LT": 4}), 20.0))
-    assert main(["train", str(tmp_path / "cam"), "-o", str(tmp_path / "cam.npz")]) == 0
-    assert "recorded at 20 Hz, learned at 100 Hz: each frame counts once (5 samples)" in (
-        capsys.readouterr().out)
-    assert MovementModel.load(tmp_path / "cam.npz").samples_per_frame == pytest.approx(5.0)
+    movements = at_rate(synth.table_set(5, {"Box": 24, "LT": 24}), 20.0)  # 6 per person
+    write_dataset(tmp_path / "one", [m for m in movements if m.person == "anna"])
+    write_dataset(tmp_path / "all", movements)
+    for name, words in (("one", "each frame counts once (5 samples)"),
+                        ("all", "every sample counts, weighed by the folds of several persons")):
+        assert main(["train", str(tmp_path / name), "-o", str(tmp_path / f"{name}.npz")]) == 0
+        assert f"recorded at 20 Hz, learned at 100 Hz: {words}" in capsys.readouterr().out
+        model = MovementModel.load(tmp_path / f"{name}.npz")
+        assert model.samples_per_frame == pytest.approx(5.0)
 
 
 def check_schema(doc: dict, dataset: str, fractions: list[float], methods: list[str],

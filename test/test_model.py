@@ -207,14 +207,17 @@ def test_calibration_round_trip_and_bad_values(tmp_path: Path,
     # and hand-written integers, a term that is off, all load as they were.
     good = {"temperature": 1, "temperature_end": 3.5, "goal_weight": 30, "goal_power": 4,
             "goal_scale_m": 0.03, "goal_gate": "rest", "path_weight": 0, "path_power": 1,
-            "near_weight": 0, "near_power": 2, "near_scale_m": 0.05, "scheme": "3-fold"}
+            "near_weight": 0, "near_power": 2, "near_scale_m": 0.05, "samples_per_frame": 5.0,
+            "scheme": "3-fold"}
     dataclasses.replace(table_model, calibration=good).save(tmp_path / "good.npz")
     assert MovementModel.load(tmp_path / "good.npz").calibration == good
     for bad, field in (('{"temperature": 1, "near_weight": 3, "near_power": 2}',
                         "near_scale_m missing"),
                        ('{"temperature_end": 2}', "temperature missing"),
                        ('{"temperature": 1, "path_weight": true, "path_power": 1}',
-                        "path_weight True is not a non-negative number")):
+                        "path_weight True is not a non-negative number"),
+                       ('{"temperature": 1, "samples_per_frame": 0.5}',
+                        "samples_per_frame 0.5 is not a number >= 1")):
         broken = rewrite(path, tmp_path / "bad.npz", calibration=bad)
         with pytest.raises(ModelError, match=re.escape(f"{broken}: field 'calibration': {field}")):
             MovementModel.load(broken)
@@ -382,9 +385,10 @@ def at_rate(movements: list[Movement], hz: float, drop: int | None = None) -> li
 def test_the_sensor_rate_is_kept_and_a_slow_sensor_counts_each_frame_once(
         tmp_path: Path) -> None:
     """Movements recorded at 20 Hz and learned at 100 Hz: 4 of every 5 model samples are
-    interpolated, so the model keeps the sensor's rate (a dropped frame does not move it) and
-    ``default`` weighs each 100 Hz sample as a fifth of a frame: less evidence, so less sure,
-    with the same answer. A sensor at or above the model's rate changes nothing."""
+    interpolated, so the model keeps the sensor's rate (a dropped frame does not move it), and
+    where its calibration says so ``default`` weighs each 100 Hz sample as a fifth of a frame:
+    less evidence, so less sure, with the same answer. A sensor at or above the model's rate
+    changes nothing."""
     movements = synth.table_set(9, {"Box": 4, "LT": 4})
     slow = MovementModel.from_movements(at_rate(movements, 20.0, drop=3))
     assert slow.sensor_rate_hz == pytest.approx(20.0)
@@ -394,11 +398,12 @@ def test_the_sensor_rate_is_kept_and_a_slow_sensor_counts_each_frame_once(
     assert MovementModel.load(path).sensor_rate_hz == slow.sensor_rate_hz
     assert MovementModel.from_movements(at_rate(movements, 250.0)).samples_per_frame == 1.0
     assert MovementModel.from_movements(movements).samples_per_frame == 1.0  # 100 Hz
-    as_if_fast = dataclasses.replace(slow, sensor_rate_hz=None)
-    assert as_if_fast.samples_per_frame == 1.0
+    assert dataclasses.replace(slow, sensor_rate_hz=None).samples_per_frame == 1.0
+    # How default weighs the samples is the calibration's (calibration.calibrate: one person).
+    weighed = dataclasses.replace(slow, calibration={"samples_per_frame": 5.0})
     x = resample(movements[5].t, movements[5].xyz, 100.0)[:40]
     told, untold = (make_method("default", m, calibrated=False).predict_one(x)
-                    for m in (slow, as_if_fast))
+                    for m in (weighed, slow))
     assert told.label == untold.label == movements[5].label
     assert 0.5 < told.proba.max() < untold.proba.max()
 

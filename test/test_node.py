@@ -485,10 +485,10 @@ def test_defaults_agree_everywhere() -> None:
 
 
 def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
-    """A model of 100 Hz recordings fed a 20 Hz camera counts each interpolated sample as a
-    frame (over-confident); one of 20 Hz recordings fed 100 Hz counts each frame as a fifth
-    (under-confident): both warn. A faster sensor than a 100 Hz model's is fine (the grid takes
-    100 Hz), and so is a short window."""
+    """A model of 100 Hz recordings fed a 20 Hz camera, or one of 20 Hz recordings fed 100 Hz
+    mocap, sees evidence at another rate than its probabilities were calibrated for: both
+    warn. A faster sensor than a 100 Hz model's is fine (the grid takes 100 Hz), and so is a
+    short window."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from promp_predictor.node_outputs import frame_rates, health
@@ -504,9 +504,10 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     assert level(5, mocap)[0] == DiagnosticStatus.OK  # too few to tell a rate
     warn, text = level(20, mocap)
     assert warn == DiagnosticStatus.WARN and text.startswith(
-        "poses at 20 Hz; the model counts frames at 100 Hz (its recordings'), so its "
-        "probabilities are over-confident")
-    assert "under-confident" in level(100, camera)[1]
+        "poses at 20 Hz; the model was learned from recordings at 100 Hz and its "
+        "probabilities are calibrated for that rate")
+    assert level(100, camera)[1].startswith("poses at 100 Hz; the model was learned from "
+                                            "recordings at 20 Hz")
     assert level(1000, camera)[0] == DiagnosticStatus.WARN
     demo = frame_rates(MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz"))
     assert demo == (100.0, 100.0)

@@ -100,9 +100,10 @@ class DefaultMethod(Method):
         promps = [p for f in self.frames for p in getattr(model, f)]  # frame-major, (F*C)
         self._mu0 = np.array([p.mu_w for p in promps])  # (F*C, D*B)
         self._cov0 = np.array([p.cov_w for p in promps])  # (F*C, D*B, D*B)
-        # Samples interpolated between a slower sensor's frames count as one frame's evidence.
+        # With one training person, the samples interpolated between a slower sensor's frames
+        # count as one frame's evidence (calibration.calibrate says so: samples_per_frame).
         self._noise = ((np.array([p.noise_var for p in promps]) + self.noise_floor**2)
-                       * model.samples_per_frame)
+                       * float(model.calibration.get("samples_per_frame", 1.0)))
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         # What the calibration learned (calibration.py); none when uncalibrated.
         cal = model.calibration if self.calibrated else {}
