@@ -26,8 +26,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .dataset import interpolate
-from .model import SAME_RATE_TOLERANCE
+from .dataset import MIN_SAMPLES, interpolate
+from .model import slower
 from .passes import pass_indices
 from .segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from .targets import Targets
@@ -59,13 +59,17 @@ class Cut:
         """Sample times from 0 (s)."""
         return np.arange(len(self.points)) / self.rate_hz
 
-    def at_sensor_rate(self, sensor_hz: float) -> tuple[np.ndarray, np.ndarray]:
-        """(t, xyz) at the sensor's own rate where it is slower than the grid (whose samples
-        between two frames are interpolated), so that a model learned from them knows it
-        (``model.sensor_rate``); else the grid samples."""
-        if sensor_hz * (1.0 + SAME_RATE_TOLERANCE) >= self.rate_hz:
+    def at_sensor_rate(self, sensor_hz: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """(t, xyz) resampled at the sensor's own rate from the first sample (a pose) to the
+        last, where the sensor is slower than the grid (whose samples between two frames are
+        interpolated), so that a model learned from them knows its rate
+        (``model.sensor_rate``); else, or if that leaves too few samples, the grid samples."""
+        if sensor_hz is None or not slower(sensor_hz, self.rate_hz):
             return self.t, self.points
-        t = np.arange(0.0, self.t[-1] + 1e-9, 1.0 / sensor_hz)
+        t = np.arange(0.0, self.t[-1], 1.0 / sensor_hz)
+        t = np.append(t[t < self.t[-1] - 0.5 / self.rate_hz], self.t[-1])  # and its end
+        if len(t) < MIN_SAMPLES:
+            return self.t, self.points
         return t, interpolate(t, self.t, self.points)
 
 

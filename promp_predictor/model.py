@@ -102,10 +102,9 @@ class MovementModel:
         """Model samples per sensor frame, at least 1: a sensor slower than ``rate_hz`` is
         resampled by linear interpolation, and the samples between two of its frames are not
         new evidence (how ``default`` weighs them is the calibration's ``samples_per_frame``)."""
-        if self.sensor_rate_hz is None:
+        if self.sensor_rate_hz is None or not slower(self.sensor_rate_hz, self.rate_hz):
             return 1.0
-        ratio = self.rate_hz / self.sensor_rate_hz
-        return ratio if ratio > 1.0 + SAME_RATE_TOLERANCE else 1.0
+        return self.rate_hz / self.sensor_rate_hz
 
     def index(self, label: str) -> int:
         return self.classes.index(label)
@@ -346,10 +345,26 @@ class _Fields:
         return tuple(ProMP(mu[i], cov[i], noise[i]) for i in range(n))
 
 
-def sensor_rate(movements: Sequence[Movement]) -> float:
+def sensor_rate(movements: Sequence[Movement]) -> float | None:
     """The rate the movements were recorded at (Hz): the median over the movements of each
-    one's median sample interval, so that a dropped frame or a jittery stamp does not move it."""
-    return float(1.0 / np.median([np.median(np.diff(m.t)) for m in movements]))
+    one's median sample interval, so that a dropped frame or a jittery stamp does not move it
+    (None for movements without two distinct sample times)."""
+    return median_rate([np.median(d[d > 0]) for d in (np.diff(m.t) for m in movements)
+                        if np.any(d > 0)])
+
+
+def median_rate(steps) -> float | None:
+    """One over the median of the positive sample intervals ``steps`` (s): a rate in Hz, or
+    None when there is none."""
+    steps = np.asarray(steps, dtype=float)
+    steps = steps[steps > 0]
+    return float(1.0 / np.median(steps)) if len(steps) else None
+
+
+def slower(sensor_hz: float, rate_hz: float) -> bool:
+    """Whether a sensor at ``sensor_hz`` is slower than a ``rate_hz`` grid (by more than
+    ``SAME_RATE_TOLERANCE``: jittery stamps at the grid's rate are at it)."""
+    return rate_hz > sensor_hz * (1.0 + SAME_RATE_TOLERANCE)
 
 
 def _positive_definite(cov: np.ndarray) -> bool:

@@ -281,7 +281,8 @@ class PredictorNode(Node):
             self.get_logger().warning(line)
         self._publish.diagnostics(diagnostic_array(
             self.get_fully_qualified_name().lstrip("/"),
-            health(stats, elapsed, frame_rates(self._active.model)), values,
+            health(stats, elapsed, self._segmenter.frame_rate_hz,
+                   frame_rates(self._active.model)), values,
             self.get_clock().now().to_msg()))
 
     # ----- shutdown -----

@@ -6,6 +6,7 @@ from __future__ import annotations
 import array
 import json
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -29,6 +30,11 @@ from .constants import (
 from .handoff import Snapshot
 from .methods import Prediction
 from .node_stats import StatsWindow
+
+if TYPE_CHECKING:
+    from .model import MovementModel
+
+RATE_BAND = (0.5, 2.0)  # pose rate / the model's recordings' rate that counts as the same sensor
 
 ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -106,40 +112,36 @@ class Publishers:
         self._diagnostics.publish(array)
 
 
-def health(stats: StatsWindow, elapsed: float,
-           frame_rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
+def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None,
+           model_rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
     """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
-    rejected poses in it, or for poses at a rate the model does not count them at
-    (``frame_rates``: ``frame_rates(model)``), else OK (receiving or waiting)."""
+    rejected poses in it, or for poses (at ``pose_rate_hz`` by their stamps) at another rate
+    than the model's recordings (``model_rates``: ``frame_rates``), else OK."""
     errors = sum(stats.window.get(k, 0) for k in ERRORS)
     rejected = stats.window.get("rejected", 0)
-    received = stats.window.get("received", 0)
     if errors:
         return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
     if rejected:
         return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
-    if not received:
+    if not stats.window.get("received", 0):
         return DiagnosticStatus.OK, "waiting for poses"
-    if frame_rates is not None and received >= MIN_POSES_FOR_RATE:
-        frame_hz, grid_hz = frame_rates
-        rate = received / elapsed
-        ratio = min(rate, grid_hz) / frame_hz  # the segmenter's grid takes at most grid_hz
+    if pose_rate_hz is not None and model_rates is not None:
+        recorded_hz, grid_hz = model_rates
+        ratio = min(pose_rate_hz, grid_hz) / recorded_hz  # the grid takes at most grid_hz
         if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
             return DiagnosticStatus.WARN, (
-                f"poses at {rate:.0f} Hz; the model was learned from recordings at "
-                f"{frame_hz:.0f} Hz and its probabilities are calibrated for that rate: train "
-                "it on this sensor's recordings")
+                f"poses at {pose_rate_hz:.0f} Hz; the model was learned from recordings at "
+                f"{recorded_hz:.0f} Hz and its probabilities are calibrated for that rate: "
+                "train it on this sensor's recordings")
     return DiagnosticStatus.OK, "receiving poses"
 
 
-MIN_POSES_FOR_RATE = 10  # poses in a window before its rate is compared with the model's
-RATE_BAND = (0.5, 2.0)  # pose rate over the model's frame rate that counts as the same sensor
-
-
-def frame_rates(model) -> tuple[float, float]:
+def frame_rates(model: MovementModel) -> tuple[float, float] | None:
     """(the rate of a model's recordings where slower than its own, else its own; its own
-    rate), Hz (``MovementModel.samples_per_frame``): the rate its probabilities are
-    calibrated for."""
+    rate), Hz: the rate its probabilities are calibrated for. None for a model file that
+    does not say (written before the sensor rate was kept)."""
+    if model.sensor_rate_hz is None:
+        return None
     return model.rate_hz / model.samples_per_frame, model.rate_hz
 
 
@@ -151,7 +153,8 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
     lat = stats.latencies_ms
     return {
         "input_rate_hz": stats.window.get("received", 0) / elapsed,
-        "model_frame_rate_hz": frame_rates(active.model)[0],
+        "pose_rate_hz": segmenter.frame_rate_hz or 0.0,  # by the stamps; 0: not yet known
+        "model_frame_rate_hz": (frame_rates(active.model) or (0.0,))[0],  # 0: not known
         "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
         "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
         "latency_max_ms": max(lat) if lat else 0.0,

@@ -24,7 +24,7 @@ from .bagfile import (
     write_movements,
 )
 from .labelling import Cut, cut_poses, format_counts, label_cuts, main_frame
-from .model import MovementModel
+from .model import MovementModel, median_rate
 from .passes import pass_span
 from .segmenter import SegmenterConfig
 from .targets import DEFAULT_RADIUS_M, Targets, check_class_name
@@ -58,10 +58,8 @@ def label_recording(bag: BagData, config: SegmenterConfig, how: Labelling,
                     advance: Advance | None = None) -> tuple[list[tuple[Cut, str]], Counter]:
     """The labelled forward reaches of ``bag`` and the counts of the dropped, by reason. The
     recording's frame is the segmenter's ``frame_id`` if set, else the frame of most poses."""
-    if not bag.poses:
-        raise ValueError(f"{bag.path}: no poses on {bag.pose_topic}")
     poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
-    frame = config.frame_id or main_frame(poses)  # the node's frame_id parameter, if set
+    frame = recording_frame(bag, config)
     if how.targets is not None and how.targets.frame_id and how.targets.frame_id != frame:
         raise ValueError(f"{how.targets.source}: frame_id {how.targets.frame_id!r} differs from "
                          f"the frame of {bag.path} ({frame!r})")
@@ -82,17 +80,24 @@ def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,
         labels = ", ".join(f"{k} {v}" for k, v in sorted(per.items())) or "none"
         return movements, f"{bag.path}: {len(movements)} labelled movements ({labels})"
     kept, dropped = label_recording(bag, config, how, advance)
-    sensor_hz = frame_rate(bag)
+    sensor_hz = frame_rate(bag, recording_frame(bag, config))
     return [(label, *cut.at_sensor_rate(sensor_hz)) for cut, label in kept], format_counts(
         str(bag.path), kept, dropped)
 
 
-def frame_rate(bag: BagData) -> float:
-    """The rate of the bag's poses (Hz): the median interval between successive stamps (a
-    dropped frame, a time reset or a second frame's poses do not move it)."""
-    steps = np.diff(bag.stamps_ns)
-    steps = steps[steps > 0]
-    return float(NS / np.median(steps)) if len(steps) else float("inf")
+def recording_frame(bag: BagData, config: SegmenterConfig) -> str:
+    """The frame of a recording: the segmenter's ``frame_id`` (the node's parameter) if set,
+    else the frame of most poses."""
+    if not bag.poses:
+        raise ValueError(f"{bag.path}: no poses on {bag.pose_topic}")
+    return config.frame_id or main_frame([(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses])
+
+
+def frame_rate(bag: BagData, frame: str) -> float | None:
+    """The rate of the bag's poses in ``frame`` (Hz): the median interval between successive
+    stamps in recorded order (a dropped frame or a time reset does not move it)."""
+    stamps = np.array([p.stamp_ns for p in bag.poses if p.frame_id == frame], dtype=np.int64)
+    return median_rate(np.diff(stamps) / NS)
 
 
 def extract_bags(bags: Sequence[BagData], out_dir: str | Path, config: SegmenterConfig,

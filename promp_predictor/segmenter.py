@@ -58,6 +58,7 @@ REJECTIONS = ("nonfinite", "stamp_zero", "stamp_duplicate", "stamp_backwards", "
 COUNTERS = (*REJECTIONS, "accepted", "resets", "gaps_filled", "gap_resets", "time_resets",
             "overlong_resets")
 _INITIAL_CAPACITY = 256
+RATE_STEPS = 64  # intervals between accepted poses that the stamp rate is the median of
 # Once the hand has left the onset_distance ball, the onset is refined to the last pose within
 # this fraction of it: a minimum-jerk start covers the first few millimetres slowly.
 ONSET_REFINE = 0.4
@@ -129,6 +130,7 @@ class Segmenter:
         self._period_ns = NS / config.rate_hz
         self._reset_ns = round(config.reset_time * NS)
         self._gap_ns = round(config.max_gap * NS)
+        self._steps: deque[int] = deque(maxlen=RATE_STEPS)  # for frame_rate_hz
         self._hist_t: deque[int] = deque()  # accepted poses covering the reset window
         self._hist_x: deque[np.ndarray] = deque()
         self._last_x: np.ndarray | None = None
@@ -164,6 +166,7 @@ class Segmenter:
             self._armed = False
             self._restart(stamp_ns, p, None)
         else:
+            self._steps.append(stamp_ns - self.last_stamp_ns)
             self._extend(self.last_stamp_ns, self._last_x, stamp_ns, p, count=True)
         self._hist_t.append(stamp_ns)
         self._hist_x.append(p)
@@ -180,6 +183,15 @@ class Segmenter:
         view.flags.writeable = False
         self._exposed = True
         return view
+
+    @property
+    def frame_rate_hz(self) -> float | None:
+        """The poses' rate by their header stamps (Hz), whatever the replay speed: one over the
+        median of the last ``RATE_STEPS`` intervals between accepted poses (gaps and time
+        resets left out); None before a quarter of them."""
+        if len(self._steps) < RATE_STEPS // 4:
+            return None
+        return NS / float(np.median(self._steps))
 
     @property
     def ready(self) -> bool:

@@ -15,7 +15,15 @@ import pytest
 from promp_predictor import synth
 from promp_predictor.dataset import Movement, interpolate, resample
 from promp_predictor.methods import make_method
-from promp_predictor.model import FORMAT, READABLE_VERSIONS, VERSION, ModelError, MovementModel
+from promp_predictor.model import (
+    FORMAT,
+    READABLE_VERSIONS,
+    VERSION,
+    ModelError,
+    MovementModel,
+    median_rate,
+    sensor_rate,
+)
 
 FIELDS = (
     "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",
@@ -413,3 +421,12 @@ def test_files_without_the_sensor_rate_load_as_recorded_at_the_model_rate(
     path = rewrite(model_file, tmp_path / "no_sensor.npz", sensor_rate_hz=None)
     model = MovementModel.load(path)
     assert model.sensor_rate_hz is None and model.samples_per_frame == 1.0
+
+
+def test_the_sensor_rate_ignores_repeated_stamps_and_needs_two_times() -> None:
+    t = np.array([0.0, 0.05, 0.05, 0.10, 0.15, 0.20])  # a repeated stamp (in memory only)
+    moving = Movement("a", "p", t, np.zeros((6, 3)))
+    assert sensor_rate([moving, moving]) == pytest.approx(20.0)
+    still = Movement("a", "p", np.zeros(3), np.zeros((3, 3)))
+    assert sensor_rate([still]) is None
+    assert median_rate([]) is None and median_rate([0.0, -1.0]) is None

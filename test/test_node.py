@@ -9,6 +9,7 @@ generous and nothing asserts on timing, for a loaded 2-core machine.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -487,30 +488,32 @@ def test_defaults_agree_everywhere() -> None:
 def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     """A model of 100 Hz recordings fed a 20 Hz camera, or one of 20 Hz recordings fed 100 Hz
     mocap, sees evidence at another rate than its probabilities were calibrated for: both
-    warn. A faster sensor than a 100 Hz model's is fine (the grid takes 100 Hz), and so is a
-    short window."""
+    warn. The rate is the poses' stamps' (a replay at another speed is the same sensor), a
+    faster sensor than a 100 Hz model's is fine (the grid takes 100 Hz), and a model file that
+    does not say its recordings' rate, or a rate not yet known, gives no warning."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from promp_predictor.node_outputs import frame_rates, health
     from promp_predictor.node_stats import StatsWindow
 
-    def level(received: int, rates: tuple[float, float], elapsed: float = 1.0):
-        return health(StatsWindow({}, {"received": received}, []), elapsed, rates)
+    def level(pose_hz, rates, received: int = 3):
+        return health(StatsWindow({}, {"received": received}, []), 1.0, pose_hz, rates)
 
     mocap, camera = (100.0, 100.0), (20.0, 100.0)
-    assert level(100, mocap) == (DiagnosticStatus.OK, "receiving poses")
-    assert level(1000, mocap)[0] == DiagnosticStatus.OK
-    assert level(20, camera)[0] == DiagnosticStatus.OK
-    assert level(5, mocap)[0] == DiagnosticStatus.OK  # too few to tell a rate
-    warn, text = level(20, mocap)
+    assert level(100.0, mocap) == (DiagnosticStatus.OK, "receiving poses")
+    for fine in ((1000.0, mocap), (20.0, camera), (25.0, camera), (None, mocap), (20.0, None)):
+        assert level(*fine)[0] == DiagnosticStatus.OK, fine
+    warn, text = level(20.0, mocap)
     assert warn == DiagnosticStatus.WARN and text.startswith(
         "poses at 20 Hz; the model was learned from recordings at 100 Hz and its "
         "probabilities are calibrated for that rate")
-    assert level(100, camera)[1].startswith("poses at 100 Hz; the model was learned from "
-                                            "recordings at 20 Hz")
-    assert level(1000, camera)[0] == DiagnosticStatus.WARN
-    demo = frame_rates(MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz"))
-    assert demo == (100.0, 100.0)
+    assert level(100.0, camera)[1].startswith("poses at 100 Hz; the model was learned from "
+                                              "recordings at 20 Hz")
+    assert level(5.0, camera)[0] == DiagnosticStatus.WARN
+    assert level(20.0, mocap, received=0) == (DiagnosticStatus.OK, "waiting for poses")
+    demo = MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz")
+    assert frame_rates(demo) == (100.0, 100.0)
+    assert frame_rates(dataclasses.replace(demo, sensor_rate_hz=None)) is None
 
 
 def test_output_messages_are_refilled_not_rebuilt() -> None:

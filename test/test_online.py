@@ -128,6 +128,21 @@ def test_dropped_frames_are_filled_not_reset() -> None:
     np.testing.assert_array_equal(pts[:n - 41], ref.points()[:n - 41])
 
 
+def test_the_stamp_rate_is_the_sensors_whatever_the_gaps_and_resets() -> None:
+    """The median interval between accepted stamps: 20 Hz poses with a dropped frame, a long
+    gap and a time reset (a bag played again) in between still read 20 Hz; too few, unknown."""
+    xyz, _ = reach()
+    seg = Segmenter()
+    ts = stamps(len(xyz))[::5]  # 20 Hz
+    push_all(seg, ts[:10], xyz[::5][:10])
+    assert seg.frame_rate_hz is None  # 9 intervals: too few to tell
+    push_all(seg, ts[11:40], xyz[::5][11:40])  # one frame dropped
+    seg.push(ts[39] + 2_000_000_000, "world", xyz[::5][40])  # a gap of 2 s
+    push_all(seg, ts[:20], xyz[::5][:20])  # time reset: played again
+    assert seg.counts["gap_resets"] == 1 and seg.counts["time_resets"] == 1
+    assert seg.frame_rate_hz == pytest.approx(20.0)
+
+
 def test_long_gap_starts_a_new_movement() -> None:
     xyz, onset = reach()
     ts = stamps(len(xyz))

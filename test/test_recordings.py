@@ -20,7 +20,7 @@ from promp_predictor import bagfile, synth
 from promp_predictor.bagfile import NS, STAMP0_NS
 from promp_predictor.cli import main
 from promp_predictor.dataset import load_dataset
-from promp_predictor.labelling import cut_poses, label_cuts
+from promp_predictor.labelling import Cut, cut_poses, label_cuts
 from promp_predictor.model import MovementModel
 from promp_predictor.pipeline import stream_bag
 from promp_predictor.recordings import Labelling, extract_bags, frame_rate
@@ -111,15 +111,34 @@ def test_extract_keeps_a_slower_sensors_own_rate(recordings: Path, tmp_path: Pat
     interpolates between its frames), so that a model learned from them knows its rate."""
     bag = bagfile.read_bag(recordings / "anna.bag")
     slow = dataclasses.replace(bag, poses=bag.poses[::5])
-    assert frame_rate(bag) == pytest.approx(100.0) and frame_rate(slow) == pytest.approx(20.0)
+    assert frame_rate(bag, "world") == pytest.approx(100.0)
+    assert frame_rate(slow, "world") == pytest.approx(20.0)
+    # A second frame's poses between (another tracker) do not move it.
+    other = [dataclasses.replace(p, stamp_ns=p.stamp_ns + 1_000_000, frame_id="left")
+             for p in slow.poses]
+    mixed = dataclasses.replace(slow, poses=[q for pair in zip(slow.poses, other) for q in pair])
+    assert frame_rate(mixed, "world") == pytest.approx(20.0)
+    assert frame_rate(mixed, "nowhere") is None
     how = Labelling(targets=load_targets(recordings / "targets.yaml"))
     extract_bags([slow], tmp_path / "cam", SegmenterConfig(), how)
     movements = load_dataset(tmp_path / "cam")
     assert len(movements) >= 4 * TRAIN_PER_CLASS - 2
-    for m in movements:
-        np.testing.assert_allclose(np.diff(m.t), 0.05, atol=1e-4)
+    for m in movements:  # 50 ms apart up to the end, which is less than a frame after
+        np.testing.assert_allclose(np.diff(m.t)[:-1], 0.05, atol=1e-4)
+        assert 0.005 <= np.diff(m.t)[-1] <= 0.05 + 1e-4
     model = MovementModel.from_movements(movements)
     assert model.samples_per_frame == pytest.approx(5.0)
+
+
+def test_a_cut_at_a_slow_sensors_rate_keeps_its_end_and_enough_samples() -> None:
+    points = np.cumsum(np.full((23, 3), 0.001), axis=0)  # 0.22 s at 100 Hz
+    cut = Cut("world", STAMP0_NS, points, 100.0)
+    t, xyz = cut.at_sensor_rate(20.0)
+    np.testing.assert_allclose(t, [0.0, 0.05, 0.10, 0.15, 0.20, 0.22])
+    np.testing.assert_allclose(xyz[[0, -1]], points[[0, -1]])
+    for hz in (4.0, None, 100.0, 250.0):  # too few frames, unknown, at or above the grid
+        t, xyz = cut.at_sensor_rate(hz)
+        assert len(t) == len(points) and xyz is points
 
 
 @pytest.fixture(scope="module")

@@ -102,6 +102,7 @@ class DefaultMethod(Method):
         self._cov0 = np.array([p.cov_w for p in promps])  # (F*C, D*B, D*B)
         # With one training person, the samples interpolated between a slower sensor's frames
         # count as one frame's evidence (calibration.calibrate says so: samples_per_frame).
+        # It is how the evidence is weighed, so it holds with calibrated=False too (the folds).
         self._noise = ((np.array([p.noise_var for p in promps]) + self.noise_floor**2)
                        * float(model.calibration.get("samples_per_frame", 1.0)))
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
