@@ -13,7 +13,7 @@ from pathlib import Path
 from . import cli_recordings as rec
 from .calibration import train_model
 from .dataset import DatasetError, atomic_write_json, load_dataset
-from .model import ModelError, MovementModel
+from .model import ModelError, MovementModel, sensor_rate
 
 
 class CommandError(Exception):
@@ -159,6 +159,12 @@ def cmd_train(args) -> None:
     model.save(args.output, force=args.force)
     print(f"wrote {args.output}: classes {', '.join(model.classes)}, {model.n_basis} basis "
           f"functions, template {model.template_len} samples")
+    rates = recording_rates(movements)
+    if rates is not None:
+        (slow, slow_hz), (fast, fast_hz) = rates
+        print(f"warning: recordings at {slow_hz:.3g} Hz ({slow.source}) and {fast_hz:.3g} Hz "
+              f"({fast.source}); the model takes them as recorded at "
+              f"{model.sensor_rate_hz or model.rate_hz:.3g} Hz: learn from one sensor's")
     if model.samples_per_frame > 1.0:
         frames = model.calibration.get("samples_per_frame")
         how = ("every sample counts (no calibration)" if frames is None else
@@ -171,6 +177,19 @@ def cmd_train(args) -> None:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
               f"temperature {temperature_text(cal)}, goal weight {cal['goal_weight']:g}, "
               f"near weight {cal.get('near_weight', 0.0):g} (power {cal.get('near_power', 0.0):g})")
+
+
+def recording_rates(movements) -> tuple[tuple, tuple] | None:
+    """The slowest and the fastest recording, with their rates (Hz), where those differ by more
+    than ``RATE_SPREAD`` times; else None."""
+    rated = [(m, r) for m in movements if (r := sensor_rate([m])) is not None]
+    if not rated:
+        return None
+    slow, fast = min(rated, key=lambda mr: mr[1]), max(rated, key=lambda mr: mr[1])
+    return (slow, fast) if fast[1] > RATE_SPREAD * slow[1] else None
+
+
+RATE_SPREAD = 1.5  # recordings whose rates differ more than this come from different sensors
 
 
 def temperature_text(calibration: dict) -> str:

@@ -120,6 +120,21 @@ def test_train_says_how_a_slow_sensors_frames_count(
         assert model.samples_per_frame == pytest.approx(5.0)
 
 
+def test_train_warns_of_recordings_from_two_sensors(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    movements = synth.table_set(5, {"Box": 8, "LT": 8})
+    anna = [m for m in movements if m.person == "anna"]
+    write_dataset(tmp_path / "two", at_rate(anna, 20.0) + [m for m in movements
+                                                           if m.person != "anna"])
+    assert main(["train", str(tmp_path / "two"), "-o", str(tmp_path / "two.npz")]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"warning: recordings at 20 Hz \(\S+anna_\d+\.csv\) and 100 Hz "
+                     r"\(\S+\.csv\); the model takes them as recorded at 100 Hz", out), out
+    write_dataset(tmp_path / "one", movements)
+    assert main(["train", str(tmp_path / "one"), "-o", str(tmp_path / "one.npz")]) == 0
+    assert "warning" not in capsys.readouterr().out
+
+
 def check_schema(doc: dict, dataset: str, fractions: list[float], methods: list[str],
                  classes: list[str]) -> None:
     """Exactly {"dataset": str, "fractions": [float], "calibration": {METHOD: {...}},
