@@ -8,11 +8,12 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from . import cli_recordings as rec
 from .calibration import train_model
-from .dataset import DatasetError, atomic_write_json, load_dataset
+from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, sensor_rate
 
 
@@ -179,7 +180,8 @@ def cmd_train(args) -> None:
               f"near weight {cal.get('near_weight', 0.0):g} (power {cal.get('near_power', 0.0):g})")
 
 
-def recording_rates(movements) -> tuple[tuple, tuple] | None:
+def recording_rates(movements: Sequence[Movement]
+                    ) -> tuple[tuple[Movement, float], tuple[Movement, float]] | None:
     """The slowest and the fastest recording, with their rates (Hz), where those differ by more
     than ``RATE_SPREAD`` times; else None."""
     rated = [(m, r) for m in movements if (r := sensor_rate([m])) is not None]

@@ -348,12 +348,14 @@ class _Fields:
 def sensor_rate(movements: Sequence[Movement]) -> float | None:
     """The rate the movements were recorded at (Hz): the median over the movements of each
     one's median sample interval, so that a dropped frame or a jittery stamp does not move it
-    (None for movements without two distinct sample times)."""
-    return median_rate([np.median(d[d > 0]) for d in (np.diff(m.t) for m in movements)
-                        if np.any(d > 0)])
+    (the last interval left out where there are three or more: a movement's end can come
+    between two frames, as ``label`` writes it). None for movements without two distinct
+    sample times."""
+    steps = [d[:-1] if len(d) >= 3 else d for d in (np.diff(m.t) for m in movements)]
+    return median_rate([np.median(d[d > 0]) for d in steps if np.any(d > 0)])
 
 
-def median_rate(steps) -> float | None:
+def median_rate(steps: Sequence[float] | np.ndarray) -> float | None:
     """One over the median of the positive sample intervals ``steps`` (s): a rate in Hz, or
     None when there is none."""
     steps = np.asarray(steps, dtype=float)

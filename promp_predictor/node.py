@@ -63,8 +63,8 @@ from .node_outputs import (
     Publishers,
     diagnostic_array,
     diagnostic_values,
-    frame_rates,
     health,
+    model_rates,
 )
 from .node_params import declare_parameters, prepare_change, proposed
 from .node_stats import NodeStats
@@ -282,7 +282,7 @@ class PredictorNode(Node):
         self._publish.diagnostics(diagnostic_array(
             self.get_fully_qualified_name().lstrip("/"),
             health(stats, elapsed, self._segmenter.frame_rate_hz,
-                   frame_rates(self._active.model)), values,
+                   model_rates(self._active.model)), values,
             self.get_clock().now().to_msg()))
 
     # ----- shutdown -----

@@ -113,10 +113,10 @@ class Publishers:
 
 
 def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None,
-           model_rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
+           rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
     """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
     rejected poses in it, or for poses (at ``pose_rate_hz`` by their stamps) at another rate
-    than the model's recordings (``model_rates``: ``frame_rates``), else OK."""
+    than the model's recordings (``rates``: ``model_rates``), else OK."""
     errors = sum(stats.window.get(k, 0) for k in ERRORS)
     rejected = stats.window.get("rejected", 0)
     if errors:
@@ -125,8 +125,8 @@ def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None
         return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
     if not stats.window.get("received", 0):
         return DiagnosticStatus.OK, "waiting for poses"
-    if pose_rate_hz is not None and model_rates is not None:
-        recorded_hz, grid_hz = model_rates
+    if pose_rate_hz is not None and rates is not None:
+        recorded_hz, grid_hz = rates
         ratio = min(pose_rate_hz, grid_hz) / recorded_hz  # the grid takes at most grid_hz
         if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
             return DiagnosticStatus.WARN, (
@@ -136,7 +136,7 @@ def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None
     return DiagnosticStatus.OK, "receiving poses"
 
 
-def frame_rates(model: MovementModel) -> tuple[float, float] | None:
+def model_rates(model: MovementModel) -> tuple[float, float] | None:
     """(the rate of a model's recordings where slower than its own, else its own; its own
     rate), Hz: the rate its probabilities are calibrated for. None for a model file that
     does not say (written before the sensor rate was kept)."""
@@ -154,7 +154,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
     return {
         "input_rate_hz": stats.window.get("received", 0) / elapsed,
         "pose_rate_hz": segmenter.frame_rate_hz or 0.0,  # by the stamps; 0: not yet known
-        "model_frame_rate_hz": (frame_rates(active.model) or (0.0,))[0],  # 0: not known
+        "model_frame_rate_hz": (model_rates(active.model) or (0.0,))[0],  # 0: not known
         "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
         "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
         "latency_max_ms": max(lat) if lat else 0.0,

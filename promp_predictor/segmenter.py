@@ -188,7 +188,8 @@ class Segmenter:
     def frame_rate_hz(self) -> float | None:
         """The poses' rate by their header stamps (Hz), whatever the replay speed: one over the
         median of the last ``RATE_STEPS`` intervals between accepted poses (gaps and time
-        resets left out); None before a quarter of them."""
+        resets left out, so a sensor slower than ``1 / max_gap`` has none); None before a
+        quarter of them, and again after ``reconfigure``."""
         if len(self._steps) < RATE_STEPS // 4:
             return None
         return NS / float(np.median(self._steps))

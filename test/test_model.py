@@ -424,9 +424,12 @@ def test_files_without_the_sensor_rate_load_as_recorded_at_the_model_rate(
 
 
 def test_the_sensor_rate_ignores_repeated_stamps_and_needs_two_times() -> None:
-    t = np.array([0.0, 0.05, 0.05, 0.10, 0.15, 0.20])  # a repeated stamp (in memory only)
-    moving = Movement("a", "p", t, np.zeros((6, 3)))
+    t = np.array([0.0, 0.05, 0.05, 0.05, 0.10, 0.15, 0.20])  # repeated stamps (in memory)
+    moving = Movement("a", "p", t, np.zeros((7, 3)))
     assert sensor_rate([moving, moving]) == pytest.approx(20.0)
+    # The last interval is left out: a movement's end can come between two frames.
+    cut = Movement("a", "p", np.array([0.0, 0.05, 0.10, 0.11]), np.zeros((4, 3)))
+    assert sensor_rate([cut]) == pytest.approx(20.0)
     still = Movement("a", "p", np.zeros(3), np.zeros((3, 3)))
     assert sensor_rate([still]) is None
     assert median_rate([]) is None and median_rate([0.0, -1.0]) is None

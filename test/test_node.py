@@ -352,7 +352,8 @@ def test_bad_input_is_rejected_counted_and_survived(client: Client, start_node,
         assert int(counts["accepted"]) == client.sent - len(bad)
     else:  # pragma: no cover - a best-effort sample lost under load
         assert all(got[k] >= 1 for k in REJECTIONS), counts
-    for key in ("input_rate_hz", "prediction_rate_hz", "latency_mean_ms", "latency_max_ms",
+    for key in ("input_rate_hz", "pose_rate_hz", "model_frame_rate_hz", "prediction_rate_hz",
+                "latency_mean_ms", "latency_max_ms",
                 "slot_overwrites", "resets", "gaps_filled", "gap_resets", "overlong_resets",
                 "model_path", "method"):
         assert key in counts
@@ -493,7 +494,7 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     does not say its recordings' rate, or a rate not yet known, gives no warning."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from promp_predictor.node_outputs import frame_rates, health
+    from promp_predictor.node_outputs import health, model_rates
     from promp_predictor.node_stats import StatsWindow
 
     def level(pose_hz, rates, received: int = 3):
@@ -512,8 +513,8 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     assert level(5.0, camera)[0] == DiagnosticStatus.WARN
     assert level(20.0, mocap, received=0) == (DiagnosticStatus.OK, "waiting for poses")
     demo = MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz")
-    assert frame_rates(demo) == (100.0, 100.0)
-    assert frame_rates(dataclasses.replace(demo, sensor_rate_hz=None)) is None
+    assert model_rates(demo) == (100.0, 100.0)
+    assert model_rates(dataclasses.replace(demo, sensor_rate_hz=None)) is None
 
 
 def test_output_messages_are_refilled_not_rebuilt() -> None:

@@ -141,6 +141,16 @@ def test_the_stamp_rate_is_the_sensors_whatever_the_gaps_and_resets() -> None:
     push_all(seg, ts[:20], xyz[::5][:20])  # time reset: played again
     assert seg.counts["gap_resets"] == 1 and seg.counts["time_resets"] == 1
     assert seg.frame_rate_hz == pytest.approx(20.0)
+    # Gaps and resets are left out however many: a pose every 0.6 s (each a gap) adds nothing.
+    for k in range(80):
+        seg.push(ts[19] + (k + 1) * 600_000_000, "world", xyz[0])
+    assert seg.counts["gap_resets"] == 81 and seg.frame_rate_hz == pytest.approx(20.0)
+    # The window is the last 64 intervals: the same hand at 50 Hz reads 50 Hz after them.
+    last = ts[19] + 80 * 600_000_000
+    push_all(seg, [last + 20_000_000 * (k + 1) for k in range(70)], [xyz[0]] * 70)
+    assert seg.frame_rate_hz == pytest.approx(50.0)
+    seg.reconfigure(seg.config)
+    assert seg.frame_rate_hz is None
 
 
 def test_long_gap_starts_a_new_movement() -> None:
