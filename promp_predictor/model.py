@@ -262,14 +262,9 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         metadata = json.loads(str(f.need("metadata")))
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
-    rate_hz = f.number("rate_hz", float, 0.0)
-    if rate_hz <= 0.0:
-        raise ModelError(f"{path}: field 'rate_hz' must be > 0, got {rate_hz!r}")
-    sensor = None  # files written before it was kept: as if recorded at rate_hz
-    if "sensor_rate_hz" in data:
-        sensor = f.number("sensor_rate_hz", float, 0.0)
-        if sensor <= 0.0:
-            raise ModelError(f"{path}: field 'sensor_rate_hz' must be > 0, got {sensor!r}")
+    rate_hz = f.positive("rate_hz")
+    # Files written before the sensor rate was kept: as if recorded at rate_hz.
+    sensor = f.positive("sensor_rate_hz") if "sensor_rate_hz" in data else None
     paths = None
     if version >= 3:
         fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
@@ -318,6 +313,13 @@ class _Fields:
             raise ModelError(f"{self.path}: field {key!r} must be {what} >= {low:g}, "
                              f"got {value!r}")
         return out
+
+    def positive(self, key: str) -> float:
+        """A scalar float field, finite and > 0."""
+        value = self.number(key, float, 0.0)
+        if value <= 0.0:
+            raise ModelError(f"{self.path}: field {key!r} must be > 0, got {value!r}")
+        return value
 
     def classes(self) -> tuple[str, ...]:
         names = self.need("classes")

@@ -9,6 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
+from test_model import at_rate
 
 from promp_predictor import calibration, evaluate, reference, synth
 from promp_predictor.dataset import Movement, resample
@@ -67,10 +68,7 @@ def test_one_person_counts_a_slow_sensors_frames_once_in_the_folds_as_in_the_mod
     100 Hz sample as a fifth of a frame (the goal and path terms are fixed in code there, for
     the evidence of independent samples); with several persons every sample counts (the folds
     weigh the evidence; counting frames cost 15-17 points at 50% on the 20 Hz synthetic set)."""
-    slow = []
-    for m in movements:
-        t = np.arange(0.0, m.t[-1] + 1e-9, 0.05)
-        slow.append(dataclasses.replace(m, t=t, xyz=resample(m.t, m.xyz, 100.0)[::5][:len(t)]))
+    slow = at_rate(movements, 20.0)
     seen: list[float] = []
     original_use = DefaultMethod.use_model
 

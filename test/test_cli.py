@@ -80,12 +80,19 @@ def test_synth_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
 ])
 def test_train_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                      args: list[str], message: str) -> None:
+    assert_usage_error(capsys, ["train", str(tmp_path), "-o", str(tmp_path / "m.npz"), *args],
+                       message)
+    assert not (tmp_path / "m.npz").exists()
+
+
+def assert_usage_error(capsys: pytest.CaptureFixture[str], argv: list[str],
+                       message: str) -> None:
+    """``argv`` is refused by argparse (exit 2) with the command's usage and ``message``."""
     with pytest.raises(SystemExit) as exc:
-        main(["train", str(tmp_path), "-o", str(tmp_path / "m.npz"), *args])
+        main(argv)
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert "usage: promp-predictor train" in err and message in err
-    assert not (tmp_path / "m.npz").exists()
+    assert f"usage: promp-predictor {argv[0]}" in err and message in err
 
 
 def test_train_writes_a_model_and_refuses_to_overwrite(
@@ -232,11 +239,7 @@ def test_evaluate_lopo_needs_two_persons(tmp_path: Path,
 ])
 def test_evaluate_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         args: list[str], message: str) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["evaluate", str(tmp_path), "--model", "m.npz", *args])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "usage: promp-predictor evaluate" in err and message in err
+    assert_usage_error(capsys, ["evaluate", str(tmp_path), "--model", "m.npz", *args], message)
 
 
 def test_evaluate_reports_missing_inputs(model_path: Path, data: Path, tmp_path: Path,
