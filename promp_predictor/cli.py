@@ -75,7 +75,7 @@ def sample_rate(text: str) -> float:
 
 def method_params(text: str) -> dict[str, dict]:
     """An argparse type: ``--params``, a JSON object of method name -> object of parameters,
-    each a parameter that the method takes."""
+    each a parameter that the method takes, with a value its constructor accepts."""
     import inspect
 
     from .methods import METHODS
@@ -104,6 +104,10 @@ def method_params(text: str) -> dict[str, dict]:
             raise argparse.ArgumentTypeError(
                 f"{name}: unknown parameter(s) {', '.join(unknown)}; it takes "
                 f"{', '.join(known)}")
+        try:  # the constructor checks every value; nothing is read or fitted yet
+            METHODS[name](**values)
+        except (TypeError, ValueError) as exc:
+            raise argparse.ArgumentTypeError(f"{name}: {exc}") from None
     return params
 
 

@@ -39,11 +39,6 @@ class ActiveModel:
     def classes(self) -> tuple[str, ...]:
         return tuple(self.model.classes)
 
-    def with_method(self, method_name: str) -> ActiveModel:
-        """The same model under another method (built and warmed up). Raises ModelError."""
-        return ActiveModel(self.path, method_name, self.model,
-                           warm_up(_make(method_name, self.model)), self.model_path)
-
 
 def load_active(model_path: str, method_name: str) -> ActiveModel:
     """Load a model file ("" = the demo model) and build the method. Raises ModelError."""

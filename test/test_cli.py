@@ -236,6 +236,11 @@ def test_evaluate_lopo_needs_two_persons(tmp_path: Path,
     (["--params", '{"svm": {}}'], "unknown method 'svm'"),
     (["--params", '{"default": 3}'], "default: parameters must be a JSON object"),
     (["--params", "{"], "--params: not JSON"),
+    (["--params", '{"default": {"n_durations": 2.5}}'],
+     "--params: default: n_durations must be a whole number, got 2.5"),
+    (["--params", '{"euclidean": {"scale": -1}}'], "--params: euclidean: scale must be > 0"),
+    (["--params", '{"default": {"threshold": "high"}}'],
+     "--params: default: threshold must be a number"),
 ])
 def test_evaluate_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         args: list[str], message: str) -> None:

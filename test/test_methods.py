@@ -216,6 +216,39 @@ def test_threshold_must_be_a_probability(cls: type[Method]) -> None:
     assert cls(threshold=0.0).threshold == 0.0 and cls(threshold=1.0).threshold == 1.0
 
 
+@pytest.mark.parametrize(("cls", "params", "message"), [
+    (DefaultMethod, {"n_durations": 2.5}, "n_durations must be a whole number, got 2.5"),
+    (DefaultMethod, {"n_durations": 0}, "n_durations must be >= 1, got 0"),
+    (DefaultMethod, {"n_durations": True}, "n_durations must be a whole number, got True"),
+    (DefaultMethod, {"duration_range": (2.0, 1.0)}, "duration_range must be two numbers"),
+    (DefaultMethod, {"duration_range": (0.5,)}, "duration_range must be two numbers"),
+    (DefaultMethod, {"duration_range": "ab"}, "duration_range must be two numbers"),
+    (DefaultMethod, {"duration_spread": 0.0}, "duration_spread must be > 0, got 0.0"),
+    (DefaultMethod, {"noise_floor": -0.001}, "noise_floor must be >= 0"),
+    (DefaultMethod, {"temperature": float("inf")}, "temperature must be a number, got inf"),
+    (DefaultMethod, {"path_points": 1}, "path_points must be >= 2, got 1"),
+    (DefaultMethod, {"max_table_mb": "big"}, "max_table_mb must be a number, got 'big'"),
+    (DefaultMethod, {"calibrated": 1}, "calibrated must be true or false, got 1"),
+    (DefaultMethod, {"frames": "relative"}, "frames must be a non-empty subset"),
+    (DefaultMethod, {"frames": ("relative", "relative")}, "frames must be a non-empty subset"),
+    (EuclideanMethod, {"scale": 0.0}, "scale must be > 0, got 0.0"),
+    (PaperMethod, {"radius": 0}, r"radius \(fastdtw\) must be >= 1, got 0"),
+    (PaperMethod, {"noise_floor": 0.0}, "noise_floor must be > 0, got 0.0"),
+])
+def test_constructors_refuse_bad_parameters(cls: type[Method], params: dict,
+                                            message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        cls(**params)
+
+
+def test_constructors_keep_good_parameters() -> None:
+    method = DefaultMethod(n_durations=12.0, duration_range=[0.4, 2.5], noise_floor=0)
+    assert method.n_durations == 12 and isinstance(method.n_durations, int)
+    assert method.duration_range == (0.4, 2.5) and method.noise_floor == 0.0
+    assert DefaultMethod(**method.get_params()).get_params() == method.get_params()
+    assert PaperMethod(radius=3).radius == 3 and EuclideanMethod(scale=0.1).scale == 0.1
+
+
 def test_make_method(table_model: MovementModel) -> None:
     method = make_method("default", table_model, threshold=0.4)
     assert isinstance(method, DefaultMethod) and method.threshold == 0.4

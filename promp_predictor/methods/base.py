@@ -4,6 +4,7 @@ the decision rule with a threshold, and a per-sample stream for online use."""
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -109,6 +110,23 @@ def checked_threshold(threshold: float) -> float:
     if reason:
         raise ValueError(reason)
     return threshold
+
+
+def checked_number(name: str, value: object, *, low: float | None = None,
+                   positive: bool = False, integer: bool = False) -> float | int:
+    """``value`` if it is a finite number (a whole one with ``integer``) at least ``low`` (and
+    above 0 with ``positive``), else ValueError naming ``name``: the constructors' checks, so
+    that ``evaluate --params`` and the library refuse a bad value before any model is read."""
+    kind = "a whole number" if integer else "a number"
+    number = (isinstance(value, (int, float, np.integer, np.floating))
+              and not isinstance(value, bool) and math.isfinite(value))
+    if not number or (integer and value != int(value)):
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    if positive and not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if low is not None and value < low:
+        raise ValueError(f"{name} must be >= {low:g}, got {value!r}")
+    return int(value) if integer else float(value)
 
 
 class Stream:

@@ -33,7 +33,7 @@ import numpy as np
 from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..paths import PathRecorder
 from ..promp import N_DOF, basis
-from .base import Method, Prediction, Stream
+from .base import Method, Prediction, Stream, checked_number
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
 from .posterior import (
@@ -69,18 +69,24 @@ class DefaultMethod(Method):
         calibrated: bool = True,
     ) -> None:
         super().__init__(threshold)
-        if not frames or any(f not in FRAMES for f in frames):
+        if (isinstance(frames, str) or not isinstance(frames, (tuple, list)) or not frames
+                or any(f not in FRAMES for f in frames) or len(set(frames)) < len(frames)):
             raise ValueError(f"frames must be a non-empty subset of {FRAMES}, got {frames!r}")
-        if not temperature > 0:
-            raise ValueError(f"temperature must be > 0, got {temperature}")
-        self.n_durations = n_durations
-        self.duration_range = duration_range
-        self.duration_spread = duration_spread
-        self.noise_floor = noise_floor
-        self.temperature = temperature
-        self.path_points = path_points
+        if (isinstance(duration_range, str) or len(duration_range) != 2
+                or not 0 < checked_number("duration_range", duration_range[0])
+                <= checked_number("duration_range", duration_range[1])):
+            raise ValueError("duration_range must be two numbers 0 < low <= high, "
+                             f"got {duration_range!r}")
+        if not isinstance(calibrated, bool):
+            raise ValueError(f"calibrated must be true or false, got {calibrated!r}")
+        self.n_durations = checked_number("n_durations", n_durations, low=1, integer=True)
+        self.duration_range = (float(duration_range[0]), float(duration_range[1]))
+        self.duration_spread = checked_number("duration_spread", duration_spread, positive=True)
+        self.noise_floor = checked_number("noise_floor", noise_floor, low=0.0)
+        self.temperature = checked_number("temperature", temperature, positive=True)
+        self.path_points = checked_number("path_points", path_points, low=2, integer=True)
         self.frames = tuple(frames)
-        self.max_table_mb = max_table_mb
+        self.max_table_mb = checked_number("max_table_mb", max_table_mb, low=0.0)
         self.calibrated = calibrated
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Method, Prediction
+from .base import Method, Prediction, checked_number
 
 
 class EuclideanMethod(Method):
@@ -19,7 +19,7 @@ class EuclideanMethod(Method):
 
     def __init__(self, threshold: float = 0.0, scale: float = 0.05) -> None:
         super().__init__(threshold)
-        self.scale = scale
+        self.scale = checked_number("scale", scale, positive=True)
 
     def _predict_one(self, x: np.ndarray) -> Prediction:
         ends = self.model_.end_points

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..dtw import fastdtw_backend, fastdtw_path
 from ..promp import N_DOF, basis
-from .base import Method, Prediction
+from .base import Method, Prediction, checked_number
 from .paper_window import WindowTables, best_window, jump_indices
 
 PURE_FASTDTW_WARNING = (
@@ -67,10 +67,8 @@ class PaperMethod(Method):
     def __init__(self, threshold: float = 0.8, radius: int = 1,
                  noise_floor: float = 0.005) -> None:
         super().__init__(threshold)
-        if radius < 1:
-            raise ValueError(f"radius must be >= 1 (fastdtw), got {radius}")
-        self.radius = radius
-        self.noise_floor = noise_floor
+        self.radius = checked_number("radius (fastdtw)", radius, low=1, integer=True)
+        self.noise_floor = checked_number("noise_floor", noise_floor, positive=True)
 
     def _prepare(self) -> None:
         warn_if_pure_fastdtw()
