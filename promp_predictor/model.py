@@ -273,7 +273,7 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
             paths = PathIndex.from_arrays(fields, n)
         except ValueError as exc:
             raise ModelError(f"{path}: {exc}") from None
-    return MovementModel(
+    model = MovementModel(
         classes=classes,
         rate_hz=rate_hz,
         absolute=f.promps("absolute", n),
@@ -286,6 +286,12 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         paths=paths,
         sensor_rate_hz=sensor,
     )
+    frames = model.calibration.get("samples_per_frame", 1.0)
+    if frames != 1.0 and not math.isclose(frames, model.samples_per_frame, rel_tol=1e-6):
+        raise ModelError(f"{path}: field 'calibration': samples_per_frame {frames:g} does not "
+                         f"match the recordings' {model.samples_per_frame:g} (sensor_rate_hz "
+                         f"{sensor}, rate_hz {rate_hz:g}); retrain the model")
+    return model
 
 
 class _Fields:

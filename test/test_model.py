@@ -217,8 +217,16 @@ def test_calibration_round_trip_and_bad_values(tmp_path: Path,
             "goal_scale_m": 0.03, "goal_gate": "rest", "path_weight": 0, "path_power": 1,
             "near_weight": 0, "near_power": 2, "near_scale_m": 0.05, "samples_per_frame": 5.0,
             "scheme": "3-fold"}
-    dataclasses.replace(table_model, calibration=good).save(tmp_path / "good.npz")
+    slow = dataclasses.replace(table_model, calibration=good,
+                               sensor_rate_hz=table_model.rate_hz / 5)
+    slow.save(tmp_path / "good.npz")
     assert MovementModel.load(tmp_path / "good.npz").calibration == good
+    # ... but not a weight that its recordings' rate does not give (a hand-edited file).
+    dataclasses.replace(slow, sensor_rate_hz=None).save(tmp_path / "edited.npz")
+    with pytest.raises(ModelError, match=re.escape(
+            f"{tmp_path / 'edited.npz'}: field 'calibration': samples_per_frame 5 does not "
+            "match the recordings' 1 (sensor_rate_hz None, rate_hz 100); retrain the model")):
+        MovementModel.load(tmp_path / "edited.npz")
     for bad, field in (('{"temperature": 1, "near_weight": 3, "near_power": 2}',
                         "near_scale_m missing"),
                        ('{"temperature_end": 2}', "temperature missing"),
