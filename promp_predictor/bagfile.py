@@ -25,7 +25,7 @@ from rosbags.typesys.store import Typestore
 
 from .dataset import MIN_SAMPLES, write_movement
 from .params import DEFAULT_PARAMS
-from .passes import unrolled
+from .passes import counted, unrolled
 from .synth import Recording, continuous_stream
 
 POSE_TOPIC = "/wrist/pose"
@@ -334,10 +334,13 @@ def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_ga
                     ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(label, t from 0 in s, xyz) of each movement of the bag's ground truth. A bag played
     more than once is read pass by pass (``passes``: the ground truth of its passes end to
-    end, as ``label`` writes it)."""
-    laid = np.array(unrolled(bag.stamps_ns.tolist(), max_gap_ns), dtype=np.int64)
+    end, as ``label`` writes it). Poses the node would reject for what they are (a zero stamp,
+    a position that is not finite, another frame: ``passes.counted``) are left out."""
+    counts = np.array(counted((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), dtype=bool)
+    laid = np.array(unrolled(bag.stamps_ns.tolist(), max_gap_ns, counts.tolist()),
+                    dtype=np.int64)[counts]
     order = np.argsort(laid, kind="stable")  # poses come in recorded order
-    stamps, xyz = laid[order], bag.xyz[order]
+    stamps, xyz = laid[order], bag.xyz[counts][order]
     out = []
     for onset, end, label in labelled_segments(bag):
         if "/" in label or label.startswith(".") or label != label.strip():

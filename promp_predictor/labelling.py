@@ -28,7 +28,7 @@ import numpy as np
 
 from .dataset import MIN_SAMPLES, interpolate
 from .model import slower
-from .passes import pass_indices
+from .passes import counted, pass_indices
 from .segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from .targets import Targets
 
@@ -137,13 +137,15 @@ def cut_poses(poses: Iterable[tuple[int, str, np.ndarray]], config: SegmenterCon
     """The movements the node's segmenter finds in (stamp ns, frame, xyz) poses in recorded
     order, one segmenter per frame, sorted by pass and onset (``passes``: a recording played
     again has stamps that go back in time). ``advance(k)`` is told of each k poses done."""
-    poses = list(poses)
-    in_pass = pass_indices([s for s, _, _ in poses], round(config.max_gap * NS))
-    by_frame: dict[str, list[tuple[int, np.ndarray, int]]] = {}
-    for (stamp, frame, xyz), pass_index in zip(poses, in_pass):
-        by_frame.setdefault(frame, []).append((stamp, xyz, pass_index))
+    by_frame: dict[str, list[tuple[int, np.ndarray]]] = {}
+    for stamp, frame, xyz in poses:
+        by_frame.setdefault(frame, []).append((stamp, xyz))
     cuts: list[Cut] = []
-    for frame, items in by_frame.items():
+    for frame, frame_poses in by_frame.items():  # each frame's clock its own passes
+        stamps = [s for s, _ in frame_poses]
+        counts = counted(((s, frame, x) for s, x in frame_poses), frame)
+        in_pass = pass_indices(stamps, round(config.max_gap * NS), counts)
+        items = [(s, x, k) for (s, x), k in zip(frame_poses, in_pass)]
         cuts += _cuts_of_frame(_counted(items, advance), frame, config)
     return sorted(cuts, key=lambda c: (c.pass_index, c.onset_ns))
 

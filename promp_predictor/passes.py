@@ -6,11 +6,16 @@ A pass ends where a stamp is more than ``max_gap`` earlier than the latest stamp
 Ground truth of a recording with several passes is kept in one timeline without overlap by
 laying the passes end to end: pass k's stamps shifted by k spans of the whole recording (its
 latest stamp minus its earliest, plus a second). A single pass is not shifted.
+
+A pose the segmenter rejects for what it is (``counted``: a zero stamp, a position that is not
+finite, another frame) is not in its timeline: its stamp neither starts a pass nor extends one,
+so that a driver's zero stamp or another sensor's clock on the topic is not a replay.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Iterable, Sequence
 
 from .constants import NS
 
@@ -21,22 +26,40 @@ def is_time_reset(stamp: int, latest: int, max_gap_ns: int) -> bool:
     return stamp < latest - max_gap_ns
 
 
-def pass_starts(stamps: Sequence[int], max_gap_ns: int) -> list[int]:
+def counted(poses: Iterable[tuple[int, str, Sequence[float]]], frame: str = "") -> list[bool]:
+    """Whether each (stamp ns, frame, xyz) pose is in the segmenter's timeline: a positive
+    stamp, a finite position and the frame it follows (``frame``, or where that is empty the
+    first such pose's, as the node's ``frame_id``)."""
+    out, locked = [], frame
+    for stamp, frame_id, xyz in poses:
+        ok = int(stamp) > 0 and all(math.isfinite(float(v)) for v in xyz)
+        if ok and not locked:
+            locked = frame_id
+        out.append(ok and frame_id == locked)
+    return out
+
+
+def pass_starts(stamps: Sequence[int], max_gap_ns: int,
+                counts: Sequence[bool] | None = None) -> list[int]:
     """Where each pass of ``stamps`` (in the order sent) begins: 0, then each time reset
-    (``is_time_reset``)."""
+    (``is_time_reset``) among the stamps that ``counts`` (``counted``; all if None)."""
     starts: list[int] = [0]
-    latest = stamps[0] if len(stamps) else 0
+    latest: int | None = None
     for i, stamp in enumerate(stamps):
-        if is_time_reset(stamp, latest, max_gap_ns):
+        if counts is not None and not counts[i]:
+            continue
+        if latest is not None and is_time_reset(stamp, latest, max_gap_ns):
             starts.append(i)
             latest = stamp
-        latest = max(latest, stamp)
+        latest = stamp if latest is None else max(latest, stamp)
     return starts
 
 
-def pass_indices(stamps: Sequence[int], max_gap_ns: int) -> list[int]:
-    """The pass of each stamp (in the order sent)."""
-    starts = pass_starts(stamps, max_gap_ns)
+def pass_indices(stamps: Sequence[int], max_gap_ns: int,
+                 counts: Sequence[bool] | None = None) -> list[int]:
+    """The pass of each stamp (in the order sent); a stamp that does not count is in the pass
+    it comes in."""
+    starts = pass_starts(stamps, max_gap_ns, counts)
     ends = [*starts[1:], len(stamps)]
     return [k for k, (a, b) in enumerate(zip(starts, ends)) for _ in range(a, b)]
 
@@ -46,10 +69,18 @@ def pass_span(stamps: Sequence[int]) -> int:
     return int(max(stamps)) - int(min(stamps)) + NS if len(stamps) else NS
 
 
-def unrolled(stamps: Sequence[int], max_gap_ns: int) -> list[int]:
-    """Each stamp shifted by its pass times ``pass_span``: the passes laid end to end."""
-    span = pass_span(stamps)
-    return [int(s) + k * span for s, k in zip(stamps, pass_indices(stamps, max_gap_ns))]
+def counted_stamps(stamps: Sequence[int], counts: Sequence[bool] | None) -> list[int]:
+    """The stamps that count (all where ``counts`` is None): what ``pass_span`` is taken over."""
+    return list(stamps) if counts is None else [s for s, c in zip(stamps, counts) if c]
+
+
+def unrolled(stamps: Sequence[int], max_gap_ns: int,
+             counts: Sequence[bool] | None = None) -> list[int]:
+    """Each stamp shifted by its pass times ``pass_span`` (of the stamps that count): the
+    passes laid end to end."""
+    span = pass_span(counted_stamps(stamps, counts))
+    return [int(s) + k * span
+            for s, k in zip(stamps, pass_indices(stamps, max_gap_ns, counts))]
 
 
 def folded(segments: Sequence[tuple[int, int, str]], stamps: Sequence[int]

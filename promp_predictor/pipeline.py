@@ -15,7 +15,7 @@ from .handoff import Predictor, Snapshot
 from .methods import Method, Prediction, make_method
 from .model_loading import load_model
 from .params import check_params
-from .passes import unrolled
+from .passes import counted, unrolled
 from .segmenter import Segmenter, SegmenterConfig, segmenter_config
 
 
@@ -58,11 +58,12 @@ def run_stream(
 
 
 def laid_out_stamps(stamps: Sequence[int], predictions: Sequence[OnlinePrediction],
-                    max_gap_ns: int) -> list[int]:
+                    max_gap_ns: int, counts: Sequence[bool] | None = None) -> list[int]:
     """The stamp of each prediction with its pass laid end to end (``passes.unrolled``), as
     ``label`` writes the ground truth of a recording played more than once. ``stamps``: every
-    pose's, in recorded order; the predictions were made from them in that order."""
-    laid = unrolled(stamps, max_gap_ns)
+    pose's, in recorded order; the predictions were made from them in that order; ``counts``:
+    which are in the segmenter's timeline (``passes.counted``)."""
+    laid = unrolled(stamps, max_gap_ns, counts)
     out, i = [], 0
     for o in predictions:
         while i < len(stamps) and stamps[i] != o.stamp_ns:
@@ -104,8 +105,9 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
 
     predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
                                         checked["threshold"], latencies)
+    counts = counted(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), checked["frame_id"])
     laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
-                           round(checked["max_gap"] * NS))
+                           round(checked["max_gap"] * NS), counts)
     report = online_report(model.classes, segments,
                            [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
     if trace is not None:

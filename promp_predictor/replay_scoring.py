@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 from .constants import NONE_LABEL, NS
 from .params import DEFAULT_PARAMS
-from .passes import folded, pass_span, pass_starts
+from .passes import counted_stamps, folded, pass_span, pass_starts
 from .report import online_report
 
 Segment = tuple[int, int, str]
@@ -107,10 +107,13 @@ def _by_receive_time(items: Sequence[tuple], passes: list[ReplayPass]) -> list[i
 
 
 def split_passes(capture: ReplayCapture, stamps: Sequence[int], segments: Sequence[Segment],
-                 max_gap_ns: int) -> list[ReplayPass]:
-    """The passes of a replay (see the module docstring)."""
-    starts = pass_starts([s for s, _ in capture.published], max_gap_ns)
-    intended = _split(list(stamps), pass_starts(list(stamps), max_gap_ns))
+                 max_gap_ns: int, counts: Sequence[bool] | None = None) -> list[ReplayPass]:
+    """The passes of a replay (see the module docstring); ``counts``: which of ``stamps`` are
+    in the node's timeline (``passes.counted``; all if None), the poses published being
+    ``stamps`` in that order."""
+    sent = counts if counts is None else list(counts)[:len(capture.published)]
+    starts = pass_starts([s for s, _ in capture.published], max_gap_ns, sent)
+    intended = _split(list(stamps), pass_starts(list(stamps), max_gap_ns, counts))
     passes = [ReplayPass(_first_published(sent), set(intended[k]) if k < len(intended) else set())
               for k, sent in enumerate(_split(capture.published, starts))]
     if len(passes) == 1:  # scored as it always was: every movement, every answer
@@ -119,7 +122,7 @@ def split_passes(capture: ReplayCapture, stamps: Sequence[int], segments: Sequen
         passes[0].probabilities = list(capture.probabilities)
         return passes
     sorted_sent = [sorted(p.published) for p in passes]
-    truth = folded(segments, stamps)  # a looped recording's truth: by its own pass q
+    truth = folded(segments, counted_stamps(stamps, counts))  # by its own pass q
     laps = max((q for q, _ in truth), default=0) + 1
     for q, seg in truth:
         inside = [k for k, sent in enumerate(sorted_sent) if k % laps == q
@@ -164,12 +167,14 @@ def _pass_figures(p: ReplayPass, answered: set[int]) -> dict[str, int]:
 
 
 def score(capture: ReplayCapture, stamps: Sequence[int], segments: Sequence[Segment],
-          max_gap_s: float = DEFAULT_PARAMS["max_gap"]) -> tuple[dict, dict]:
+          max_gap_s: float = DEFAULT_PARAMS["max_gap"],
+          counts: Sequence[bool] | None = None) -> tuple[dict, dict]:
     """``report.online_report`` of a capture (latency: pose published -> label received), and
     the replay's own figures: what was published, received, paired and left unanswered.
     ``stamps``: the poses' stamps in the order the replay was to send them; ``max_gap_s``: the
-    node's, which tells a time reset (a new pass) from a late pose."""
-    passes = split_passes(capture, stamps, segments, round(max_gap_s * NS))
+    node's, which tells a time reset (a new pass) from a late pose; ``counts``: which poses
+    are in its timeline (``passes.counted``)."""
+    passes = split_passes(capture, stamps, segments, round(max_gap_s * NS), counts)
     classes = capture.classes[-1]
     pooled: dict[str, list] = {"predictions": [], "latencies": []}
     reports, hows = [], []
@@ -216,9 +221,10 @@ def traced(capture: ReplayCapture, passes: Sequence[ReplayPass] | None = None
 
 
 def record_trace(trace, capture: ReplayCapture, stamps: Sequence[int],
-                 segments: Sequence[Segment], max_gap_s: float, threshold: float) -> None:
+                 segments: Sequence[Segment], max_gap_s: float, threshold: float,
+                 counts: Sequence[bool] | None = None) -> None:
     """Record a replay's answers in a ``trace.OnlineTrace``, pass by pass as ``score`` does."""
-    passes = split_passes(capture, stamps, segments, round(max_gap_s * NS))
+    passes = split_passes(capture, stamps, segments, round(max_gap_s * NS), counts)
     trace.record(capture.classes[-1], unrolled_segments(passes), traced(capture, passes),
                  threshold)
 

@@ -56,6 +56,24 @@ def capture() -> ReplayCapture:
     return c
 
 
+def test_a_pose_the_node_rejects_is_no_new_pass() -> None:
+    """A pose the node rejects among those published (say a driver's stamp of 1 ns; which
+    ones: ``passes.counted``) is scored as one pass, as the node saw it, not as a replay
+    started again."""
+    segments = [(20 * MS, 40 * MS, "BC"), (60 * MS, 80 * MS, "LT")]
+    odd = capture()
+    odd.published.insert(6, (1, 100.055))  # a stamp of 1 ns after the one of 50 ms
+    stamps = [stamp for stamp, _ in odd.published]
+    counts = [i != 6 for i in range(len(stamps))]
+    gap = 0.015  # s: the poses are 10 ms apart
+    report, figures = score(odd, stamps, segments, gap, counts)
+    assert "passes" not in figures and figures["poses_published"] == 11
+    clean, _ = score(capture(), [stamp for stamp, _ in capture().published], segments, gap)
+    assert report == clean
+    _, uncounted = score(odd, stamps, segments, gap)
+    assert uncounted["passes"] == 2  # what every stamp counted made of it
+
+
 def test_score_reports_accuracy_latency_and_what_was_left_unanswered() -> None:
     segments = [(20 * MS, 40 * MS, "BC"), (60 * MS, 80 * MS, "LT")]
     stamps = [stamp for stamp, _ in capture().published]

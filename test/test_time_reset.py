@@ -204,6 +204,77 @@ def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int
     assert resets == pass_starts(stamps, round(SegmenterConfig().max_gap * NS))[1:]
 
 
+BAD_POSES = st.sampled_from(["zero", "nan", "frame"])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(-3_000, 1_500), st.none() | BAD_POSES,
+                          st.integers(-10_000, 10_000)), min_size=1, max_size=60))
+@example([(0, None, 0), (100, "zero", 0), (100, None, 0)])
+@example([(0, None, 0), (100, "nan", 9_000), (100, None, 0)])  # a garbage stamp ahead
+@example([(0, None, 0), (100, "frame", -5_000), (100, None, 0)])  # another clock, behind
+def test_poses_the_segmenter_rejects_never_start_a_pass(steps: list) -> None:
+    """Among them, poses the segmenter rejects for what they are (a zero stamp, a NaN position
+    or another frame, with a stamp anywhere): its time resets are still where ``pass_starts``
+    starts a pass of the poses ``passes.counted`` keeps. (A zero stamp, or a pose of another
+    sensor's clock, used to start a second pass that the node never saw.)"""
+    from promp_predictor.passes import counted, pass_starts
+
+    poses, t = [], S0
+    for step_ms, bad, offset_ms in steps:
+        t += step_ms * 1_000_000
+        stamp, frame, xyz = t, "world", (0.0, 0.0, 0.0)
+        if bad == "zero":
+            stamp = 0
+        elif bad is not None:
+            stamp = max(1, t + offset_ms * 1_000_000)
+            frame, xyz = ("world", (np.nan, 0.0, 0.0)) if bad == "nan" else ("cam", xyz)
+        poses.append((int(stamp), frame, xyz))
+    segmenter = Segmenter(SegmenterConfig())
+    resets = []
+    for i, (stamp, frame, xyz) in enumerate(poses):
+        before = segmenter.counts["time_resets"]
+        segmenter.push(stamp, frame, xyz)
+        if segmenter.counts["time_resets"] > before:
+            resets.append(i)
+    stamps = [p[0] for p in poses]
+    assert resets == pass_starts(stamps, round(SegmenterConfig().max_gap * NS),
+                                 counted(poses))[1:]
+
+
+@pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
+def test_a_zero_stamp_or_another_frame_in_a_bag_changes_nothing(tmp_path: Path) -> None:
+    """The shipped bag with a pose of zero stamp and one of another frame stamped 5 s back
+    (the node rejects both) streams and extracts as the bag itself."""
+    import dataclasses
+
+    bag = bagfile.read_bag(DEMO_BAG)
+    poses, i = list(bag.poses), len(bag.poses) // 4
+    p = poses[i]
+    zero = dataclasses.replace(p, stamp_ns=0, raw=bagfile.pose_bytes(0, p.xyz), bag_ns=p.bag_ns + 1)
+    back = p.stamp_ns - 5 * NS
+    other = dataclasses.replace(p, stamp_ns=back, frame_id="cam", bag_ns=p.bag_ns + 2,
+                                raw=bagfile.pose_bytes(back, p.xyz, "cam"))
+    poses[i + 1:i + 1] = [zero, other]
+    odd = tmp_path / "odd"
+    bagfile.write_labelled_bag(odd, dataclasses.replace(bag, poses=poses),
+                               bagfile.labelled_segments(bag))
+    clean, with_odd = (stream_json(b, tmp_path / f"{n}.json")
+                       for n, b in (("clean", DEMO_BAG), ("odd", odd)))
+    assert with_odd["counts"]["stamp_zero"] == 1 and with_odd["counts"]["frame_id"] == 1
+    assert with_odd["counts"]["time_resets"] == 0
+    for key in ("movements", "predictions", "accuracy", "first_correct", "decision_fraction",
+                "confusion"):
+        assert with_odd[key] == clean[key], key
+    for name, src in (("clean", DEMO_BAG), ("odd", odd)):
+        assert main(["extract", str(src), "-o", str(tmp_path / f"{name}_set"), "--person", "p",
+                     "--quiet"]) == 0
+    files = sorted(f.relative_to(tmp_path / "clean_set")
+                   for f in (tmp_path / "clean_set").rglob("*.csv"))
+    assert files and all((tmp_path / "odd_set" / f).read_text()
+                         == (tmp_path / "clean_set" / f).read_text() for f in files)
+
+
 def test_a_time_reset_is_a_step_back_of_more_than_max_gap() -> None:
     from promp_predictor.passes import is_time_reset
 
