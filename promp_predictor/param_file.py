@@ -8,7 +8,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .constants import NODE_NAME
-from .params import DEFAULT_PARAMS, ROS_OWN, check_params
+from .params import DEFAULT_PARAMS, PARAMS, ROS_OWN, check_params
 
 
 def load_params(path: str | Path | None, node_name: str = NODE_NAME,
@@ -37,7 +37,12 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of node names, got {type(data).__name__}")
     params: dict = {}
-    for key in ("/**", f"/{node_name}", node_name):
+    keys = ("/**", f"/{node_name}", node_name)
+    if data and not any(key in data for key in keys):
+        raise ValueError(f"{path}: no entry for node {node_name!r} (the file has "
+                         f"{', '.join(repr(str(k)) for k in data)}); ROS gives the node those of "
+                         f"{', '.join(repr(k) for k in keys)}")
+    for key in keys:
         if key not in data:
             continue
         entry = data[key]
@@ -46,4 +51,10 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
             raise ValueError(f"{path}: {key!r} must hold exactly a 'ros__parameters' mapping")
         params.update(inner)
     params = {k: v for k, v in params.items() if k not in ROS_OWN}  # ROS's, as the node does
+    for name, value in params.items():
+        if (name in PARAMS and PARAMS[name].type is float and isinstance(value, int)
+                and not isinstance(value, bool)):
+            raise ValueError(f"{path}: parameter {name} must be written with a decimal point "
+                             f"({value}.0): ROS reads {value} as an integer and the node's "
+                             f"{name} is a double")
     return check_params(params, str(path), extra_keys)

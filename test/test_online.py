@@ -374,6 +374,13 @@ def test_load_params(tmp_path: Path) -> None:
     ("promp_predictor:\n  ros__parameters:\n    treshold: 0.5\n", "unknown parameter"),
     ("promp_predictor:\n  ros__parameters:\n    min_points: 2.5\n", "min_points"),
     ("promp_predictor:\n  threshold: 0.5\n", "ros__parameters"),
+    # what the node would refuse, as ROS reads it: an integer for a double
+    ("promp_predictor:\n  ros__parameters:\n    max_gap: 1\n",
+     r"max_gap must be written with a decimal point \(1.0\)"),
+    # and what ROS would not give the node at all: another node's entry, or a typo
+    ("/left/promp_predictor:\n  ros__parameters:\n    threshold: 0.9\n",
+     "no entry for node 'promp_predictor' \\(the file has '/left/promp_predictor'\\)"),
+    ("promp_predicter:\n  ros__parameters:\n    threshold: 0.9\n", "no entry for node"),
 ])
 def test_load_params_errors_name_the_file(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "bad.yaml"
