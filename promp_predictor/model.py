@@ -221,13 +221,21 @@ class MovementModel:
         """Load and validate a model file. Raises ModelError naming the file and the problem."""
         path = Path(path)
         try:
+            with path.open("rb") as head:
+                magic = head.read(4)
+            if magic != b"PK\x03\x04":  # an npz is a zip archive
+                kind = ("a bare numpy array" if magic == b"\x93NUM" else "empty" if not magic
+                        else f"it starts with {magic!r}")
+                raise ModelError(f"{path}: not a readable model file (not an npz archive: {kind})")
             loaded = np.load(path, allow_pickle=False)
-            if not isinstance(loaded, np.lib.npyio.NpzFile):
-                raise ModelError(f"{path}: not a model file (a bare numpy array, not an npz)")
             with loaded as npz:
                 data = {key: npz[key] for key in npz.files}
         except FileNotFoundError:
             raise ModelError(f"{path}: no such model file") from None
+        except ModelError:
+            raise
+        except IsADirectoryError:
+            raise ModelError(f"{path}: a directory, not a model file") from None
         except (OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error) as exc:
             raise ModelError(
                 f"{path}: not a readable model file (corrupt or truncated): {exc}"

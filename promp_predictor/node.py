@@ -171,12 +171,14 @@ class PredictorNode(Node):
         reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
         if reason is not None:
             self._stats.add("rejected")
+            followed = f" (following frame {seg.frame_id!r})" if reason == "frame_id" else ""
             self.get_logger().warning(
-                f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}, position "
-                f"({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}",
+                f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}{followed}, "
+                f"position ({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}",
                 throttle_duration_sec=LOG_THROTTLE_S)
             return
         if seg.counts["time_resets"] != time_resets:
+            self._stats.add("time_resets")
             self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
                                       throttle_duration_sec=LOG_THROTTLE_S)
         if seg.ready:

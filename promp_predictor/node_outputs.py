@@ -112,11 +112,17 @@ class Publishers:
         self._diagnostics.publish(array)
 
 
+# More time resets than this in one diagnostics window (about a second) is no bag played again
+# (one reset per pass) but stamps going back and forth.
+MAX_TIME_RESETS = 2
+
+
 def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None,
            rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
     """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
-    rejected poses in it, or for poses (at ``pose_rate_hz`` by their stamps) at another rate
-    than the model's recordings (``rates``: ``model_rates``), else OK."""
+    rejected poses in it, for more than ``MAX_TIME_RESETS`` time resets, or for poses (at
+    ``pose_rate_hz`` by their stamps) at another rate than the model's recordings (``rates``:
+    ``model_rates``), else OK."""
     errors = sum(stats.window.get(k, 0) for k in ERRORS)
     rejected = stats.window.get("rejected", 0)
     if errors:
@@ -125,6 +131,11 @@ def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None
         return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
     if not stats.window.get("received", 0):
         return DiagnosticStatus.OK, "waiting for poses"
+    resets = stats.window.get("time_resets", 0)
+    if resets > MAX_TIME_RESETS:
+        return DiagnosticStatus.WARN, (
+            f"{resets} time resets in the last {elapsed:.1f} s: the stamps go back and forth "
+            "(two bag players or two clocks on one topic?); no movement lasts to be predicted")
     if pose_rate_hz is not None and rates is not None:
         recorded_hz, grid_hz = rates
         ratio = min(pose_rate_hz, grid_hz) / recorded_hz  # the grid takes at most grid_hz
@@ -163,6 +174,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "slot_overwrites": slot_overwrites,
         **{k: stats.totals.get(k, 0) for k in ("predictions", "model_swaps", *ERRORS)},
         "movement_id": segmenter.movement_id,
+        "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)
         "model_path": active.path, "method": active.method_name,
         "classes": ",".join(active.classes), "threshold": threshold,
     }

@@ -185,6 +185,12 @@ class Segmenter:
         return view
 
     @property
+    def frame_id(self) -> str:
+        """The frame it takes poses in: ``frame_id`` as configured, else the first accepted
+        pose's ("" before one)."""
+        return self._frame
+
+    @property
     def frame_rate_hz(self) -> float | None:
         """The poses' rate by their header stamps (Hz), whatever the replay speed: one over the
         median of the last ``RATE_STEPS`` intervals between accepted poses (gaps and time

@@ -148,6 +148,19 @@ def test_truncated_file(tmp_path: Path, model_file: Path, keep: float) -> None:
         MovementModel.load(path)
 
 
+@pytest.mark.parametrize(("content", "kind"), [
+    (b"", "empty"), (b"hello, not a model", "it starts with b'hell'"),
+    (b"\x93NUMPY\x01\x00", "a bare numpy array")])
+def test_a_file_that_is_no_archive_says_what_it_is(tmp_path: Path, content: bytes,
+                                                   kind: str) -> None:
+    """Not numpy's advice to load pickles unsafely: what the file is."""
+    path = tmp_path / "model.npz"
+    path.write_bytes(content)
+    with pytest.raises(ModelError, match=re.escape(
+            f"{path}: not a readable model file (not an npz archive: {kind})")):
+        MovementModel.load(path)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_random_bytes(tmp_path: Path, seed: int) -> None:
     path = tmp_path / "random.npz"

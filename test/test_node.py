@@ -143,7 +143,8 @@ class Client(OwnContext):
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name.startswith("promp_predictor:"):
-                self.diagnostics.append({kv.key: kv.value for kv in status.values})
+                self.diagnostics.append({kv.key: kv.value for kv in status.values}
+                                        | {"status": status.message})
 
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str,
                    node: NodeProcess | None = None) -> None:
@@ -355,9 +356,10 @@ def test_bad_input_is_rejected_counted_and_survived(client: Client, start_node,
     for key in ("input_rate_hz", "pose_rate_hz", "model_frame_rate_hz", "prediction_rate_hz",
                 "latency_mean_ms", "latency_max_ms",
                 "slot_overwrites", "resets", "gaps_filled", "gap_resets", "overlong_resets",
-                "model_path", "method"):
+                "model_path", "method", "followed_frame"):
         assert key in counts
     assert counts["model_path"] == str(models["table"]) and counts["method"] == "default"
+    assert counts["followed_frame"] == "world"  # the first pose's, the frame_id left empty
     log = node.stderr()
     assert "rejected pose" in log and "Traceback" not in log
     assert node.stop() == 0, node.stderr()
@@ -491,7 +493,8 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     mocap, sees evidence at another rate than its probabilities were calibrated for: both
     warn. The rate is the poses' stamps' (a replay at another speed is the same sensor), a
     faster sensor than a 100 Hz model's is fine (the grid takes 100 Hz), and a model file that
-    does not say its recordings' rate, or a rate not yet known, gives no warning."""
+    does not say its recordings' rate, or a rate not yet known, gives no warning; nor does
+    a time reset or two a window, where a storm of them does."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
     from promp_predictor.node_outputs import health, model_rates
@@ -512,6 +515,14 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
                                               "recordings at 20 Hz")
     assert level(5.0, camera)[0] == DiagnosticStatus.WARN
     assert level(20.0, mocap, received=0) == (DiagnosticStatus.OK, "waiting for poses")
+    # stamps that go back and forth (two players on one topic): a bag played again is one
+    # reset a window, this is no movement at all
+    for resets, ok in ((1, True), (2, True), (3, False), (300, False)):
+        status = health(StatsWindow({}, {"received": 200, "time_resets": resets}, []), 1.0,
+                        100.0, mocap)
+        assert (status[0] == DiagnosticStatus.OK) == ok, status
+    assert status[1].startswith("300 time resets in the last 1.0 s: the stamps go back and "
+                                "forth (two bag players or two clocks on one topic?)")
     demo = MovementModel.load(REPO / "promp_predictor" / "data" / "demo_model.npz")
     assert model_rates(demo) == (100.0, 100.0)
     assert model_rates(dataclasses.replace(demo, sensor_rate_hz=None)) is None
@@ -563,6 +574,12 @@ def test_a_replay_played_again_is_a_time_reset(client: Client, start_node,
         assert all(int(counts[k]) == 0 for k in REJECTIONS), counts
     assert int(counts["time_resets"]) == 1
     assert node.stderr().count("time reset:") == 1
+    assert not any("time resets in the last" in d["status"] for d in client.diagnostics)
+    # two players on one topic, 10 s apart: stamps back and forth, a warning
+    later = [client.pose(STAMP0_NS + 10 * NS + (i + 1) * STEP_NS, p) for i, p in enumerate(xyz)]
+    client.send([m for pair in zip(msgs, later) for m in pair])
+    client.settle(node)
+    assert any("time resets in the last" in d["status"] for d in client.diagnostics)
     assert node.stop() == 0, node.stderr()
 
 
