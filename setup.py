@@ -23,7 +23,7 @@ WHEEL_COMMANDS = {"bdist_wheel", "editable_wheel", "dist_info", "egg_info_for_wh
 building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
 console_scripts = ["promp-predictor = promp_predictor.cli:main"]
 if not building_wheel:
-    console_scripts.append("node = promp_predictor.node:main")
+    console_scripts.append("node = promp_predictor.node_entry:main")
 
 
 def develop_options() -> dict:

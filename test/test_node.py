@@ -470,6 +470,19 @@ def test_bad_startup_exits_nonzero_with_one_line(case: str, start_node,
     assert word in errors[0]
 
 
+@pytest.mark.parametrize("after_s", [0.05, 0.3, 0.8])
+def test_ctrl_c_while_the_node_starts_is_quiet(after_s: float, start_node) -> None:
+    """SIGINT at any moment of the start-up of the ``node`` command (``node_entry``, what
+    ``ros2 run`` runs): during the imports it exits 130 (or, where the signal comes inside
+    one of the compiled libraries' start-up, by the signal itself), after them 0; never with
+    a traceback."""
+    node = start_node(cmd=[sys.executable, "-m", "promp_predictor.node_entry"])
+    time.sleep(after_s)
+    code = node.stop(signal.SIGINT)
+    log = node.stderr()
+    assert code in (0, 130, -signal.SIGINT) and "Traceback" not in log, (code, log)
+
+
 @pytest.mark.skipif(not (REPO / "promp_predictor" / "data" / "demo_model.npz").exists(),
                     reason="no demo model built")
 def test_default_is_the_demo_model(client: Client, start_node) -> None:

@@ -1,0 +1,22 @@
+"""The ``node`` command (``ros2 run promp_predictor node``): the node's imports (rclpy, numba,
+the model code: most of a second) under the same SIGINT handling as the node itself, so that
+Ctrl-C while it starts up stops it quietly instead of with a traceback from an import."""
+
+from __future__ import annotations
+
+import sys
+
+INTERRUPTED = 130  # the shell's code for a command stopped by SIGINT
+
+
+def main(args: list[str] | None = None) -> int:
+    """Import and run ``node.main``; ``INTERRUPTED`` if SIGINT comes during the imports."""
+    try:
+        from .node import main as run_node
+    except KeyboardInterrupt:
+        return INTERRUPTED
+    return run_node(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
