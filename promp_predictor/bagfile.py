@@ -97,6 +97,16 @@ def _string_bytes(text: str) -> bytes:
     return bytes(ts.serialize_cdr(ts.types[STRING_TYPE](data=text), STRING_TYPE))
 
 
+# What a rosbag2 folder holds (its storage files, their SQLite journals and the metadata).
+BAG_SUFFIXES = (".yaml", ".db3", ".mcap", ".db3-shm", ".db3-wal", ".db3-journal", ".zstd")
+
+
+def is_bag_folder(path: Path) -> bool:
+    """Whether ``path`` is a rosbag2 folder: a ``metadata.yaml`` and nothing but bag files."""
+    return (path.is_dir() and (path / "metadata.yaml").is_file()
+            and all(f.is_file() and f.name.endswith(BAG_SUFFIXES) for f in path.iterdir()))
+
+
 def _remove(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
@@ -118,8 +128,11 @@ def _write_atomic(path: Path, force: bool, storage: str, pose_topic: str,
     is None, the ground-truth events (stamp ns, label), each before the first pose at or after
     its stamp. Written in a temporary folder and renamed; an existing bag needs ``force``."""
     plugin = _plugin(storage)
+    if path.exists() and not path.is_symlink() and not is_bag_folder(path):
+        raise FileExistsError(f"{path}: exists and is not a bag; not replacing it (a bag is "
+                              "written as a new folder: name another)")
     if (path.exists() or path.is_symlink()) and not force:
-        raise FileExistsError(f"{path}: bag exists; pass force=True to overwrite it")
+        raise FileExistsError(f"{path}: bag exists; overwrite it with --force (force=True)")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
@@ -379,7 +392,7 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
     bag_path, out_dir = Path(bag_path), Path(out_dir)
     person = person_name(bag_path, person)
     if not force and out_dir.exists() and any(out_dir.iterdir()):
-        raise FileExistsError(f"{out_dir}: not empty; pass force=True to write into it")
+        raise FileExistsError(f"{out_dir}: not empty; write into it with --force (force=True)")
     bag = read_bag(bag_path, pose_topic=pose_topic)
     return write_movements(out_dir, person, truth_movements(bag))
 

@@ -250,7 +250,7 @@ def write_sets(out_dir: str | Path, seed: int, force: bool = False) -> dict[str,
     folders = {name: out_dir / name for name in sets}
     for folder in folders.values():
         if not force and folder.exists() and any(folder.iterdir()):
-            raise FileExistsError(f"{folder}: not empty; pass force=True to write into it")
+            raise FileExistsError(f"{folder}: not empty; write into it with --force (force=True)")
     for name, movements in sets.items():
         write_dataset(folders[name], movements)
     return folders

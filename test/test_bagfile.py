@@ -91,6 +91,26 @@ def test_overwrite_is_refused_unless_forced(tmp_path: Path, stream: synth.Record
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]  # no temporary leftovers
 
 
+def test_force_replaces_a_bag_and_nothing_else(tmp_path: Path,
+                                               stream: synth.Recording) -> None:
+    """``--force`` overwrites a bag, never a folder that is not one (a dataset, a results
+    folder: ``label -o DATA --force`` used to delete it) nor a file (a model)."""
+    dataset = tmp_path / "dataset"
+    (dataset / "BC").mkdir(parents=True)
+    (dataset / "BC" / "anna_000.csv").write_text("t,x,y,z\n")
+    model = tmp_path / "model.npz"
+    model.write_bytes(b"PK\x03\x04 a model")
+    bag = tmp_path / "bag"
+    bagfile.write_bag(bag, stream)
+    (bag / "notes.txt").write_text("mine")  # a bag folder with a file of the user's in it
+    for path in (dataset, model, bag):
+        with pytest.raises(FileExistsError, match=f"{path}: exists and is not a bag"):
+            bagfile.write_bag(path, stream, force=True)
+    assert (dataset / "BC" / "anna_000.csv").read_text() == "t,x,y,z\n"
+    assert model.read_bytes() == b"PK\x03\x04 a model" and (bag / "notes.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "dataset", "model.npz"]
+
+
 def test_a_crash_leaves_no_half_bag(tmp_path: Path, stream: synth.Recording,
                                     monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
