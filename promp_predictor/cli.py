@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -13,8 +12,10 @@ from pathlib import Path
 
 from . import cli_recordings as rec
 from .calibration import train_model
+from .cli_types import number_in, sample_rate, whole_number
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, sensor_rate
+from .promp import MAX_BASIS, MIN_BASIS
 
 
 class CommandError(Exception):
@@ -49,28 +50,6 @@ def float_list(option: str, high: float):
 
 parse_fractions = float_list("--fractions", 1.0)
 parse_rates = float_list("--rate-hz", 10000.0)
-
-
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
-
-
-def sample_rate(text: str) -> float:
-    """An argparse type: a sample rate in Hz, in (0, 10000]."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0.0 < value <= 10000.0:
-        raise argparse.ArgumentTypeError(f"must be a rate in Hz in (0, 10000], got {text!r}")
-    return value
 
 
 def method_params(text: str) -> dict[str, dict]:
@@ -322,7 +301,7 @@ def cmd_bench(args) -> None:
                                   method=args.method or "default", progress=progress,
                                   domain_id=args.domain_id)
         else:
-            duration = args.duration or (15.0 if args.quick else 60.0)
+            duration = args.duration or (15.0 if args.quick else 60.0)  # > 0 if given
             results = run_e2e(duration, rates_hz=tuple(args.rate_hz),
                               method=args.method or "default", progress=progress,
                               domain_id=args.domain_id)
@@ -375,9 +354,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("synth", help="generate synthetic datasets, or a synthetic bag")
     s.add_argument("out", nargs="?", help="folder for the datasets (train800, test116, ...)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=whole_number(0, 2**32 - 1), default=0)
     s.add_argument("--bag", help="write a rosbag2 of continuous wrist motion instead")
-    s.add_argument("--movements-per-class", type=int, default=5, help="for --bag (default 5)")
+    s.add_argument("--movements-per-class", type=whole_number(1, 10000), default=5,
+                   help="for --bag (default 5)")
     rec.add_synth_bag(s)
     s.add_argument("--force", action="store_true", help="overwrite existing output")
     s.set_defaults(func=cmd_synth)
@@ -385,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("train", help="learn a model from a dataset")
     s.add_argument("dataset")
     s.add_argument("--output", "-o", required=True, help="model file to write (.npz)")
-    s.add_argument("--n-basis", type=positive_int, default=None,
+    s.add_argument("--n-basis", type=whole_number(MIN_BASIS, MAX_BASIS), default=None,
                    help="basis functions per DOF (default: chosen from the data)")
     s.add_argument("--rate", type=sample_rate, default=100.0,
                    help="sample rate in Hz (default 100)")
@@ -400,10 +380,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fractions", type=parse_fractions,
                    default=parse_fractions("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
     s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
-    s.add_argument("--threshold", type=float, help="override every method's threshold")
+    s.add_argument("--threshold", type=number_in(0.0, 1.0),
+                   help="override every method's threshold")
     s.add_argument("--params", type=method_params,
                    help='JSON of method parameters, e.g. {"default": {...}}')
-    s.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    s.add_argument("--jobs", type=whole_number(1, 64), default=2,
+                   help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
     s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
                                   "the reliability diagram (NAME_reliability.png)")
@@ -431,8 +413,9 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--method", help="override the method parameter")
         s.add_argument("--json", help="write the online report as JSON")
         if name == "replay":
-            s.add_argument("--rate", type=float, default=1.0, help="replay speed factor")
-            s.add_argument("--passes", type=int, default=1, metavar="N",
+            s.add_argument("--rate", type=number_in(0.0, 100.0, above_low=True), default=1.0,
+                           help="replay speed factor")
+            s.add_argument("--passes", type=whole_number(1, 1000), default=1, metavar="N",
                            help="play the bag N times in a row, as ros2 bag play again or "
                            "--loop (the same stamps again); each pass scored, and pooled")
             add_domain_id(s)
@@ -449,14 +432,16 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_topic(s)
     s.add_argument("--rate-hz", type=parse_rates, default=[100.0, 1000.0],
                    help="input rates for --e2e, comma-separated (default 100,1000)")
-    s.add_argument("--duration", type=float, help="seconds per --e2e run (default 60)")
+    s.add_argument("--duration", type=number_in(0.0, 86400.0, above_low=True),
+                   help="seconds per --e2e run (default 60)")
     add_domain_id(s)
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
 
     s = sub.add_parser("soak", help="the node over DDS for N minutes with model reloads and "
                        "threshold changes; checks that nothing degrades")
-    s.add_argument("--minutes", type=float, default=2.0, help="duration (default 2)")
+    s.add_argument("--minutes", type=number_in(0.0, 100000.0, above_low=True), default=2.0,
+                   help="duration (default 2)")
     s.add_argument("--model", help="model file to reload (default: the shipped demo model)")
     add_domain_id(s)
     s.add_argument("--json", help="write the figures as JSON")
@@ -470,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("demo", help="generate, train, evaluate, plot, replay: the whole system")
     s.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     s.add_argument("--icub", help="the icub_heights dataset, for leave-one-person-out")
-    s.add_argument("--jobs", type=int, default=2)
+    s.add_argument("--jobs", type=whole_number(1, 64), default=2)
     s.add_argument("--force", action="store_true", help="replace an earlier demo's output")
     s.set_defaults(func=cmd_demo)
     return p

@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from . import progress as bars
+from .cli_types import number_in, sample_rate, whole_number
 from .targets import DEFAULT_RADIUS_M
 
 
@@ -39,12 +40,12 @@ def add_labelling(s: argparse.ArgumentParser, model: bool) -> None:
                                          "the targets")
     else:
         how.add_argument("--label", help="label every forward movement with this class")
-    s.add_argument("--radius", type=float, default=DEFAULT_RADIUS_M,
+    s.add_argument("--radius", type=number_in(0.0, 10.0, above_low=True), default=DEFAULT_RADIUS_M,
                    help=f"a movement must end this close to a target (m, default "
                         f"{DEFAULT_RADIUS_M})")
     s.add_argument("--params", help="the node's parameter YAML: the segmenter's parameters")
-    s.add_argument("--rate", type=float, default=100.0,
-                   help="sample rate of the movements in Hz (default 100; --model: the model's)")
+    s.add_argument("--rate", type=sample_rate, default=100.0,
+                   help="sample rate of the movements in Hz (default 100)")
     add_topic(s)
     add_quiet(s)
 
@@ -79,7 +80,8 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
     add_topic(s)
     s.add_argument("--plot", metavar="DIR",
                    help="write confusion.png and timeline.png into DIR (--sweep: threshold.png)")
-    s.add_argument("--plot-movements", type=int, default=DEFAULT_MOVEMENTS, metavar="N",
+    s.add_argument("--plot-movements", type=whole_number(1, 10000), default=DEFAULT_MOVEMENTS,
+                   metavar="N",
                    help=f"movements shown in timeline.png (default {DEFAULT_MOVEMENTS})")
     add_quiet(s)
     if sweep:
@@ -88,7 +90,7 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
         s.add_argument("--sweep", type=parse_sweep, metavar="START:STOP:STEP",
                        help="score every threshold of the range from one pass, e.g. "
                             "0.5:0.95:0.05")
-        s.add_argument("--min-precision", type=float, default=DEFAULT_MIN_PRECISION,
+        s.add_argument("--min-precision", type=number_in(0.0, 1.0), default=DEFAULT_MIN_PRECISION,
                        help="--sweep proposes the lowest threshold with at least this "
                             f"precision (default {DEFAULT_MIN_PRECISION})")
         s.add_argument("--write-params", metavar="PARAMS_YAML",

@@ -6,6 +6,9 @@ from __future__ import annotations
 NS = 10**9
 """Nanoseconds per second: header stamps are integer ns."""
 
+MAX_RATE_HZ = 10000.0
+"""The fastest sample rate a model, ``train`` or a recording command takes (Hz)."""
+
 NODE_NAME = "promp_predictor"
 
 # Topics relative to the node (``~/...``); ``node_topic`` gives the absolute name.

@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import MAX_RATE_HZ
 from .dataset import MIN_SAMPLES, Movement, atomic_write_bytes, resample
 from .paths import PathIndex
-from .promp import N_DOF, ProMP, fit_weights
+from .promp import MAX_BASIS, MIN_BASIS, N_DOF, ProMP, fit_weights
 
 FORMAT = "promp_predictor.model"
 VERSION = 3  # 2: the calibration learned at training time; 3: the path records (paths.py)
@@ -136,6 +137,9 @@ class MovementModel:
                                  f"(n>={MIN_SAMPLES}, {N_DOF})")
         if n_basis is None:
             n_basis = choose_n_basis(trajs, labels)
+        elif not (isinstance(n_basis, int) and MIN_BASIS <= n_basis <= MAX_BASIS):
+            raise ValueError(f"n_basis must be a whole number from {MIN_BASIS} to {MAX_BASIS}, "
+                             f"got {n_basis!r}")
         absolute, relative, durations, ends = [], [], [], []
         for label in classes:
             demos = [x for x, lab in zip(trajs, labels) if lab == label]
@@ -270,9 +274,9 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         metadata = json.loads(str(f.need("metadata")))
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
-    rate_hz = f.positive("rate_hz")
+    rate_hz = f.rate("rate_hz")
     # Files written before the sensor rate was kept: as if recorded at rate_hz.
-    sensor = f.positive("sensor_rate_hz") if "sensor_rate_hz" in data else None
+    sensor = f.rate("sensor_rate_hz") if "sensor_rate_hz" in data else None
     paths = None
     if version >= 3:
         fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
@@ -328,11 +332,12 @@ class _Fields:
                              f"got {value!r}")
         return out
 
-    def positive(self, key: str) -> float:
-        """A scalar float field, finite and > 0."""
+    def rate(self, key: str) -> float:
+        """A scalar float field, a rate in Hz: finite, > 0 and at most ``MAX_RATE_HZ``."""
         value = self.number(key, float, 0.0)
-        if value <= 0.0:
-            raise ModelError(f"{self.path}: field {key!r} must be > 0, got {value!r}")
+        if not 0.0 < value <= MAX_RATE_HZ:
+            raise ModelError(f"{self.path}: field {key!r} must be a rate in (0, "
+                             f"{MAX_RATE_HZ:g}] Hz, got {value!r}")
         return value
 
     def classes(self) -> tuple[str, ...]:

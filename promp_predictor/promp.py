@@ -14,6 +14,9 @@ import numpy as np
 N_DOF = 3
 
 
+MIN_BASIS, MAX_BASIS = 2, 64  # the basis counts a model may have (two Gaussians at least)
+
+
 def basis(z: np.ndarray, n_basis: int) -> np.ndarray:
     """Normalised Gaussian basis at phases ``z``: shape (len(z), n_basis), rows sum to 1."""
     z = np.atleast_1d(np.asarray(z, dtype=float))

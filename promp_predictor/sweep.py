@@ -25,6 +25,9 @@ DEFAULT_MIN_PRECISION = 0.9
 COLUMNS = ("first_correct", "last_correct", "decision_fraction", "precision", "none_share")
 
 
+MAX_THRESHOLDS = 1001  # a sweep's thresholds: 0:1:0.001 at the finest
+
+
 def parse_sweep(text: str) -> list[float]:
     """``START:STOP:STEP`` (inclusive, in [0, 1]) as a list of thresholds."""
     try:
@@ -36,6 +39,9 @@ def parse_sweep(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"--sweep: need 0 <= START <= STOP <= 1 and STEP > 0, got {text!r}")
     count = math.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_THRESHOLDS:
+        raise argparse.ArgumentTypeError(
+            f"--sweep: {count} thresholds; at most {MAX_THRESHOLDS} (a larger STEP)")
     return [round(start + k * step, 10) for k in range(count)]
 
 

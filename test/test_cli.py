@@ -73,10 +73,11 @@ def test_synth_needs_an_output(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--n-basis", "0"], "--n-basis: must be an integer >= 1, got '0'"),
-    (["--n-basis", "-3"], "--n-basis: must be an integer >= 1"),
-    (["--rate", "-5"], "--rate: must be a rate in Hz in (0, 10000], got '-5'"),
-    (["--rate", "nan"], "--rate: must be a rate in Hz"),
+    (["--n-basis", "0"], "--n-basis: must be a whole number from 2 to 64, got '0'"),
+    (["--n-basis", "1"], "--n-basis: must be a whole number from 2 to 64"),  # was 1/0
+    (["--n-basis", "100000"], "--n-basis: must be a whole number from 2 to 64"),
+    (["--rate", "-5"], "--rate: must be a number in (0, 10000], got '-5'"),
+    (["--rate", "nan"], "--rate: must be a number in (0, 10000]"),
 ])
 def test_train_rejects_bad_arguments(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                      args: list[str], message: str) -> None:
@@ -326,3 +327,31 @@ def test_stream_of_the_shipped_bag_writes_the_online_report(tmp_path: Path, caps
                             "latency_ms", "method", "threshold", "counts"]
     assert report["movements"] == 12 and report["last_correct"]["all"] >= 0.9
     assert report["method"] == "default" and report["counts"]["accepted"] > 0
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["synth", "out", "--seed", "-1"], "--seed: must be a whole number from 0 to 4294967295"),
+    (["synth", "--bag", "b", "--movements-per-class", "0"],
+     "--movements-per-class: must be a whole number from 1 to 10000, got '0'"),
+    (["evaluate", "d", "--lopo", "--jobs", "0"], "--jobs: must be a whole number from 1 to 64"),
+    (["evaluate", "d", "--model", "m", "--threshold", "2"],
+     "--threshold: must be a number in [0, 1], got '2'"),
+    (["stream", "b", "--sweep", "0.5:0.9:0.1", "--min-precision", "5"],
+     "--min-precision: must be a number in [0, 1]"),
+    (["stream", "b", "--plot-movements", "0"], "--plot-movements: must be a whole number"),
+    (["replay", "b", "--rate", "0"], "--rate: must be a number in (0, 100], got '0'"),
+    (["replay", "b", "--passes", "0"], "--passes: must be a whole number from 1 to 1000"),
+    (["bench", "--e2e", "--duration", "-5"], "--duration: must be a number in (0, 86400]"),
+    (["bench", "--e2e", "--duration", "0"], "--duration: must be a number in (0, 86400]"),
+    (["bench", "--e2e", "--duration", "nan"], "--duration: must be a number in (0, 86400]"),
+    (["soak", "--minutes", "0"], "--minutes: must be a number in (0, 100000]"),
+    (["extract", "b", "-o", "d", "--label", "BC", "--rate", "1e9"],
+     "--rate: must be a number in (0, 10000], got '1e9'"),
+    (["extract", "b", "-o", "d", "--label", "BC", "--radius", "0"],
+     "--radius: must be a number in (0, 10]"),
+])
+def test_numbers_out_of_range_are_usage_errors(capsys: pytest.CaptureFixture[str],
+                                               argv: list[str], message: str) -> None:
+    """Each refused by argparse before anything is read (they were tracebacks, hangs, or
+    silently another value: bench --e2e --duration 0 ran 60 s, extract --rate 1e9 ran on)."""
+    assert_usage_error(capsys, argv, message)

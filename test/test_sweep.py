@@ -108,3 +108,10 @@ def test_sweep_needs_ground_truth(tmp_path: Path, capsys: pytest.CaptureFixture[
     err = capsys.readouterr().err
     assert rc == 1 and "promp-predictor label" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "p").exists()
+
+
+def test_a_sweep_of_too_many_thresholds_is_refused() -> None:
+    """0.5:0.95:1e-9 would be 450 million thresholds (it hung); 1001 is the most."""
+    assert len(sweep.parse_sweep("0:1:0.001")) == 1001
+    with pytest.raises(argparse.ArgumentTypeError, match="at most 1001"):
+        sweep.parse_sweep("0.5:0.95:1e-9")

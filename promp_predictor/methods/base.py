@@ -113,10 +113,12 @@ def checked_threshold(threshold: float) -> float:
 
 
 def checked_number(name: str, value: object, *, low: float | None = None,
-                   positive: bool = False, integer: bool = False) -> float | int:
-    """``value`` if it is a finite number (a whole one with ``integer``) at least ``low`` (and
-    above 0 with ``positive``), else ValueError naming ``name``: the constructors' checks, so
-    that ``evaluate --params`` and the library refuse a bad value before any model is read."""
+                   high: float | None = None, positive: bool = False,
+                   integer: bool = False) -> float | int:
+    """``value`` if it is a finite number (a whole one with ``integer``) at least ``low``, at
+    most ``high`` (and above 0 with ``positive``), else ValueError naming ``name``: the
+    constructors' checks, so that ``evaluate --params`` and the library refuse a bad value
+    before any model is read (and not with a 300 GiB allocation)."""
     kind = "a whole number" if integer else "a number"
     number = (isinstance(value, (int, float, np.integer, np.floating))
               and not isinstance(value, bool) and math.isfinite(value))
@@ -126,6 +128,8 @@ def checked_number(name: str, value: object, *, low: float | None = None,
         raise ValueError(f"{name} must be > 0, got {value!r}")
     if low is not None and value < low:
         raise ValueError(f"{name} must be >= {low:g}, got {value!r}")
+    if high is not None and value > high:
+        raise ValueError(f"{name} must be <= {high:g}, got {value!r}")
     return int(value) if integer else float(value)
 
 

@@ -49,6 +49,11 @@ from .posterior import (
 FRAMES = ("relative", "absolute")
 
 
+# duration_range: the candidate durations span these multiples of the demonstrations' shortest
+# and longest at most (a wider grid only thins the candidates out).
+DURATION_RANGE_BOUNDS = (0.05, 20.0)
+
+
 class DefaultMethod(Method):
     """Joint class, frame and speed posterior with incremental Kalman filters in ProMP weight
     space."""
@@ -72,21 +77,26 @@ class DefaultMethod(Method):
         if (isinstance(frames, str) or not isinstance(frames, (tuple, list)) or not frames
                 or any(f not in FRAMES for f in frames) or len(set(frames)) < len(frames)):
             raise ValueError(f"frames must be a non-empty subset of {FRAMES}, got {frames!r}")
-        if (isinstance(duration_range, str) or len(duration_range) != 2
-                or not 0 < checked_number("duration_range", duration_range[0])
-                <= checked_number("duration_range", duration_range[1])):
-            raise ValueError("duration_range must be two numbers 0 < low <= high, "
-                             f"got {duration_range!r}")
+        lo, hi = DURATION_RANGE_BOUNDS
+        if (not isinstance(duration_range, (tuple, list)) or len(duration_range) != 2
+                or not lo <= checked_number("duration_range", duration_range[0])
+                <= checked_number("duration_range", duration_range[1]) <= hi):
+            raise ValueError(f"duration_range must be two numbers {lo:g} <= low <= high <= "
+                             f"{hi:g} (multiples of the demonstrations' durations), got "
+                             f"{duration_range!r}")
         if not isinstance(calibrated, bool):
             raise ValueError(f"calibrated must be true or false, got {calibrated!r}")
-        self.n_durations = checked_number("n_durations", n_durations, low=1, integer=True)
+        self.n_durations = checked_number("n_durations", n_durations, low=1, high=1000,
+                                          integer=True)
         self.duration_range = (float(duration_range[0]), float(duration_range[1]))
-        self.duration_spread = checked_number("duration_spread", duration_spread, positive=True)
-        self.noise_floor = checked_number("noise_floor", noise_floor, low=0.0)
-        self.temperature = checked_number("temperature", temperature, positive=True)
-        self.path_points = checked_number("path_points", path_points, low=2, integer=True)
+        self.duration_spread = checked_number("duration_spread", duration_spread, low=0.01,
+                                              high=1e6)
+        self.noise_floor = checked_number("noise_floor", noise_floor, low=0.0, high=1.0)
+        self.temperature = checked_number("temperature", temperature, positive=True, high=1e6)
+        self.path_points = checked_number("path_points", path_points, low=2, high=10000,
+                                          integer=True)
         self.frames = tuple(frames)
-        self.max_table_mb = checked_number("max_table_mb", max_table_mb, low=0.0)
+        self.max_table_mb = checked_number("max_table_mb", max_table_mb, low=0.0, high=1e6)
         self.calibrated = calibrated
 
 

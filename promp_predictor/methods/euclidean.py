@@ -19,7 +19,7 @@ class EuclideanMethod(Method):
 
     def __init__(self, threshold: float = 0.0, scale: float = 0.05) -> None:
         super().__init__(threshold)
-        self.scale = checked_number("scale", scale, positive=True)
+        self.scale = checked_number("scale", scale, positive=True, high=10.0)
 
     def _predict_one(self, x: np.ndarray) -> Prediction:
         ends = self.model_.end_points

@@ -67,8 +67,9 @@ class PaperMethod(Method):
     def __init__(self, threshold: float = 0.8, radius: int = 1,
                  noise_floor: float = 0.005) -> None:
         super().__init__(threshold)
-        self.radius = checked_number("radius (fastdtw)", radius, low=1, integer=True)
-        self.noise_floor = checked_number("noise_floor", noise_floor, positive=True)
+        self.radius = checked_number("radius (fastdtw)", radius, low=1, high=1000,
+                                     integer=True)
+        self.noise_floor = checked_number("noise_floor", noise_floor, positive=True, high=1.0)
 
     def _prepare(self) -> None:
         warn_if_pure_fastdtw()
