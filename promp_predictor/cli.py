@@ -136,6 +136,8 @@ def cmd_synth(args) -> None:
 
 
 def cmd_train(args) -> None:
+    if Path(args.output).exists() and not args.force:  # before minutes of training
+        raise FileExistsError(f"{args.output}: exists; not overwriting a model without --force")
     movements = load_dataset(args.dataset)
     progress(f"learning from {len(movements)} movements of {args.dataset}")
     meta = {"dataset": str(args.dataset), "movements": len(movements)}

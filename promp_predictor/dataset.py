@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .constants import NONE_LABEL
+
 HEADER = ("t", "x", "y", "z")
 MIN_SAMPLES = 3  # samples a movement needs (to learn from, or to predict)
 
@@ -105,9 +107,17 @@ def load_dataset(root: str | Path) -> list[Movement]:
         raise DatasetError(f"{root}: no class folders (expected DATASET/<label>/<name>.csv)")
     movements: list[Movement] = []
     for class_dir in class_dirs:
-        files = sorted(class_dir.glob("*.csv"))
+        if class_dir.name == NONE_LABEL:
+            raise DatasetError(f"{class_dir}: {NONE_LABEL!r} cannot be a class: it is the label "
+                               "published when no class reaches the threshold")
+        # hidden files (an editor's or a file manager's) are not movements
+        files = sorted(f for f in class_dir.glob("*.csv") if not f.name.startswith("."))
         if not files:
             raise DatasetError(f"{class_dir}: empty class folder, no .csv files")
+        for f in files:
+            if not person_of(f.name):
+                raise DatasetError(f"{f}: the file name names no person (the part before the "
+                                   "first '_')")
         movements.extend(read_movement(f, class_dir.name) for f in files)
     return movements
 

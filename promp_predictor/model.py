@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .constants import MAX_RATE_HZ
+from .constants import MAX_RATE_HZ, NONE_LABEL
 from .dataset import MIN_SAMPLES, Movement, atomic_write_bytes, resample
 from .paths import PathIndex
 from .promp import MAX_BASIS, MIN_BASIS, N_DOF, ProMP, fit_weights
@@ -130,6 +130,9 @@ class MovementModel:
         classes = tuple(sorted(set(labels)))
         if len(classes) < 2:
             raise ModelError(f"need at least 2 classes to classify, got {list(classes)}")
+        if NONE_LABEL in classes:
+            raise ModelError(f"{NONE_LABEL!r} cannot be a class: it is the label published "
+                             "when no class reaches the threshold")
         trajs = [np.asarray(x, dtype=float) for x in trajectories]
         for i, x in enumerate(trajs):
             if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < MIN_SAMPLES:
@@ -217,7 +220,8 @@ class MovementModel:
         """Write the model atomically; an existing file is replaced only with ``force``."""
         path = Path(path)
         if path.exists() and not force:
-            raise FileExistsError(f"{path}: exists; not overwriting a model without force")
+            raise FileExistsError(f"{path}: exists; not overwriting a model without --force "
+                                  "(force=True)")
         atomic_write_bytes(path, self.to_bytes())
 
     @classmethod

@@ -104,7 +104,8 @@ def test_train_writes_a_model_and_refuses_to_overwrite(
     before = model_path.read_bytes()
     assert main(["train", str(data / "train200"), "--output", str(model_path)]) == 1
     err = capsys.readouterr().err
-    assert f"promp-predictor train: error: {model_path}: exists" in err
+    assert f"promp-predictor train: error: {model_path}: exists" in err and "--force" in err
+    assert "learning from" not in err  # refused before any training
     assert model_path.read_bytes() == before
     # --force replaces it (here with other options, to see that it did).
     assert main(["train", str(data / "test116"), "-o", str(model_path), "--force",

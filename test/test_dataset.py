@@ -135,6 +135,18 @@ def test_load_dataset_errors(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match=at(root / "LT") + " empty class folder"):
         load_dataset(root)
 
+    # "None" is the label of no decision, not a class; a file name must name a person.
+    root = tmp_path / "none_class"
+    write(root / "Box" / "anna_000.csv", GOOD)
+    write(root / "None" / "anna_000.csv", GOOD)
+    with pytest.raises(DatasetError, match=at(root / "None") + " 'None' cannot be a class"):
+        load_dataset(root)
+    root = tmp_path / "no_person"
+    write(root / "Box" / "_000.csv", GOOD)
+    with pytest.raises(DatasetError, match=at(root / "Box" / "_000.csv") + " the file name "
+                                           "names no person"):
+        load_dataset(root)
+
     # A bad file deep in a dataset is reported by its own path and line.
     root = tmp_path / "bad_file"
     write(root / "Box" / "anna_000.csv", GOOD)
@@ -149,6 +161,7 @@ def test_load_dataset_labels_persons_and_order(tmp_path: Path) -> None:
                 "Box/anna_002.csv", "BC/ben_000.csv"):
         write(root / rel, GOOD)
     write(root / "Box" / "README.txt", "ignored")
+    write(root / "Box" / ".anna_002.csv", GOOD)  # hidden: an editor's copy, not a movement
     (root / ".cache").mkdir()
     movements = load_dataset(root)
     got = [(m.label, m.person, Path(m.source).name) for m in movements]
