@@ -193,6 +193,9 @@ def cmd_evaluate(args) -> None:
     if args.threshold is not None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
+    if args.lopo and (args.model or args.train):
+        raise CommandError("evaluate: --lopo trains a model of each fold's training persons: "
+                           "--model and --train are for an evaluation without it")
     movements = load_dataset(args.dataset)
     say = (lambda _m: None) if args.quiet else progress
     total = len(movements) * len(args.methods)
@@ -207,6 +210,15 @@ def cmd_evaluate(args) -> None:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
+        unknown = sorted({m.label for m in movements} - set(model.classes))
+        if len(unknown) == len({m.label for m in movements}):
+            raise CommandError(f"{args.dataset}: none of its classes ({', '.join(unknown)}) "
+                               f"is in the model {args.model} ({', '.join(model.classes)})")
+        if unknown:
+            from .report import unknown_classes_warning
+
+            print(unknown_classes_warning(unknown, model.classes, str(args.dataset)),
+                  file=sys.stderr)
         train = load_dataset(args.train) if args.train else None
         with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
             results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
@@ -240,13 +252,18 @@ def cmd_plot(args) -> None:
 
 
 def _online_output(report: dict, args) -> None:
-    from .report import format_online_report
+    from .report import format_online_report, unknown_classes_warning
 
+    unknown = report.get("unknown_classes") or []
+    if unknown:
+        known = [c for c in report["classes"] if c not in unknown]
+        print(unknown_classes_warning(unknown, known, args.bag), file=sys.stderr)
     print(format_online_report(report))
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
-                "method", "threshold", "counts", "replay", "passes")  # stream: no replay;
+                "method", "threshold", "counts", "replay", "passes",
+                "unknown_classes")  # stream: no replay;
         # passes: a replay whose stamps went back in time (played twice, --passes)
         atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")

@@ -66,9 +66,12 @@ def online_report(
       correct and stayed correct to the end; movements that do not end correct are left out.
     - ``latency_ms``: p50, p99 and max of ``latencies_ms``; None values without latencies.
 
-    Labels in ``segments`` or ``predictions`` that are not in ``classes`` are appended to it.
+    Labels in ``segments`` or ``predictions`` that are not in ``classes`` are appended to it;
+    ``unknown_classes`` lists the movements' labels that are not in ``classes`` (what the model
+    cannot name: their movements count as wrong).
     """
     labels = list(dict.fromkeys(classes))
+    unknown = sorted({s[2] for s in segments} - set(labels))
     extra = {s[2] for s in segments} | {p[1] for p in predictions if p[1] is not None}
     labels += sorted(extra - set(labels))
     per = _assign(segments, predictions)
@@ -104,7 +107,14 @@ def online_report(
         "precision": {c: _ratio(confusion[c][c], predicted[c]) or 0.0 for c in labels},
         "decision_fraction": float(np.mean(fractions)) if fractions else None,
         "latency_ms": latency,
+        "unknown_classes": unknown,
     }
+
+
+def unknown_classes_warning(unknown: Sequence[str], known: Sequence[str], where: str) -> str:
+    """The warning for movements of classes the model does not know."""
+    return (f"warning: {where}: class(es) {', '.join(unknown)} not in the model "
+            f"({', '.join(known)}): their movements count as wrong")
 
 
 def latency_summary(latencies_ms: Sequence[float] | np.ndarray | None) -> dict:

@@ -325,7 +325,8 @@ def test_stream_of_the_shipped_bag_writes_the_online_report(tmp_path: Path, caps
     report = json.loads(out.read_text())
     assert list(report) == ["classes", "movements", "predictions", "confusion", "first_correct",
                             "last_correct", "accuracy", "precision", "decision_fraction",
-                            "latency_ms", "method", "threshold", "counts"]
+                            "latency_ms", "method", "threshold", "counts", "unknown_classes"]
+    assert report["unknown_classes"] == []  # every labelled class is one of the model's
     assert report["movements"] == 12 and report["last_correct"]["all"] >= 0.9
     assert report["method"] == "default" and report["counts"]["accepted"] > 0
 
@@ -356,3 +357,43 @@ def test_numbers_out_of_range_are_usage_errors(capsys: pytest.CaptureFixture[str
     """Each refused by argparse before anything is read (they were tracebacks, hangs, or
     silently another value: bench --e2e --duration 0 ran 60 s, extract --rate 1e9 ran on)."""
     assert_usage_error(capsys, argv, message)
+
+
+def test_evaluate_says_which_classes_the_model_does_not_know(
+        data: Path, model_path: Path, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A dataset of other class names is no silent 0%: a class the model lacks is a warning
+    (its movements count as wrong), none it knows is an error; and --lopo, which trains its own
+    models, refuses --model."""
+    import shutil
+
+    mixed = tmp_path / "mixed"
+    for src, dst in (("BC", "BC"), ("Box", "Foo")):
+        (mixed / dst).mkdir(parents=True)
+        for f in sorted((data / "test116" / src).glob("*.csv"))[:3]:
+            shutil.copy(f, mixed / dst / f.name)
+    assert main(["evaluate", str(mixed), "--model", str(model_path), "--methods", "euclidean",
+                 "--quiet"]) == 0
+    assert (f"warning: {mixed}: class(es) Foo not in the model (BC, Box, LB, LT): their "
+            "movements count as wrong") in capsys.readouterr().err
+    shutil.rmtree(mixed / "BC")
+    (mixed / "Bar").mkdir()
+    shutil.copy(next((data / "test116" / "LT").glob("*.csv")), mixed / "Bar" / "anna_000.csv")
+    assert main(["evaluate", str(mixed), "--model", str(model_path), "--quiet"]) == 1
+    assert f"{mixed}: none of its classes (Bar, Foo) is in the model" in capsys.readouterr().err
+    assert main(["evaluate", str(mixed), "--lopo", "--model", str(model_path)]) == 1
+    assert "--model and --train are for an evaluation without it" in capsys.readouterr().err
+
+
+def test_stream_warns_of_labels_the_model_does_not_know(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from promp_predictor import bagfile
+
+    bag = bagfile.read_bag(Path(__file__).resolve().parents[1] / "bags" / "demo")
+    segments = bagfile.labelled_segments(bag)
+    renamed = [(a, b, "Cup" if k == 0 else lab) for k, (a, b, lab) in enumerate(segments)]
+    path = tmp_path / "renamed"
+    bagfile.write_labelled_bag(path, bag, renamed)
+    assert main(["stream", str(path), "--quiet"]) == 0
+    assert (f"warning: {path}: class(es) Cup not in the model (BC, Box, LB, LT): their "
+            "movements count as wrong") in capsys.readouterr().err

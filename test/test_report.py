@@ -19,7 +19,7 @@ PREDICTIONS = [
     (550, "b"),  # ignored; the last movement gets no prediction at all
 ]
 KEYS = {"classes", "movements", "predictions", "confusion", "first_correct", "last_correct",
-        "accuracy", "precision", "decision_fraction", "latency_ms"}
+        "accuracy", "precision", "decision_fraction", "latency_ms", "unknown_classes"}
 
 
 @pytest.fixture
@@ -32,6 +32,9 @@ def test_keys(report: dict) -> None:
     assert set(report["latency_ms"]) == {"p50", "p99", "max"}
     assert set(report["first_correct"]) == set(report["last_correct"]) == {"a", "b", "c", "all"}
     assert set(report["precision"]) == {"a", "b", "c"}
+    assert report["unknown_classes"] == []
+    assert online_report(["a"], SEGMENTS, PREDICTIONS)["unknown_classes"] == sorted(
+        {s[2] for s in SEGMENTS} - {"a"})  # what the model cannot name
     json.dumps(report, allow_nan=False)
 
 
