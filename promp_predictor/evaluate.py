@@ -129,18 +129,25 @@ def score(
     return out
 
 
-def pooled_calibration(per_fraction: dict,
-                       fractions: Sequence[float] = CALIBRATION_FRACTIONS) -> dict:
-    """ECE and Brier of one method pooled over ``fractions`` (those present)."""
-    keys = [str(float(f)) for f in fractions if str(float(f)) in per_fraction]
-    top = np.concatenate([per_fraction[k]["top_proba"] for k in keys]) if keys else np.zeros(0)
-    correct = (np.concatenate([per_fraction[k]["top_correct"] for k in keys]) if keys
-               else np.zeros(0))
-    brier = np.concatenate([per_fraction[k]["brier_each"] for k in keys]) if keys else np.zeros(0)
-    return {"ece": expected_calibration_error(top, correct),
-            "brier": float(brier.mean()) if len(brier) else 0.0,
-            "mean_top_proba": float(top.mean()) if len(top) else 0.0,
-            "accuracy_of_top": float(correct.mean()) if len(correct) else 0.0,
+def pooled_keys(per_fraction: dict) -> list[str]:
+    """The fractions of ``per_fraction`` (its keys) that are pooled: those evaluated from
+    ``CALIBRATION_FRACTIONS``' first to its last (30% to 90% observed), whichever they are."""
+    lo, hi = CALIBRATION_FRACTIONS[0] - 1e-9, CALIBRATION_FRACTIONS[-1] + 1e-9
+    return sorted((k for k in per_fraction if lo <= float(k) <= hi), key=float)
+
+
+def pooled_calibration(per_fraction: dict) -> dict:
+    """ECE and Brier of one method pooled over the fractions of ``pooled_keys``; None for each
+    figure where none was evaluated (not a perfect 0)."""
+    keys = pooled_keys(per_fraction)
+    if not keys:
+        return {"ece": None, "brier": None, "mean_top_proba": None, "accuracy_of_top": None,
+                "predictions": 0, "fractions": []}
+    top = np.concatenate([per_fraction[k]["top_proba"] for k in keys])
+    correct = np.concatenate([per_fraction[k]["top_correct"] for k in keys])
+    brier = np.concatenate([per_fraction[k]["brier_each"] for k in keys])
+    return {"ece": expected_calibration_error(top, correct), "brier": float(brier.mean()),
+            "mean_top_proba": float(top.mean()), "accuracy_of_top": float(correct.mean()),
             "predictions": len(top), "fractions": [float(k) for k in keys]}
 
 

@@ -98,13 +98,13 @@ def plot_reliability(results: dict[str, dict], path: str | Path, title: str = ""
                      bins: int = 10) -> Path:
     """Reliability diagram: accuracy of the top class against its probability, in ``bins`` bins,
     pooled over the observed fractions 30% to 90%, one line per method (ECE in the legend)."""
-    from .evaluate import CALIBRATION_FRACTIONS, pooled_calibration
+    from .evaluate import pooled_calibration, pooled_keys
 
     fig, ax = plt.subplots(figsize=(5.2, 5.0))
     ax.plot([0, 1], [0, 1], color="0.6", linestyle=":", label="perfect calibration")
     edges = np.linspace(0.0, 1.0, bins + 1)
     for name, per_fraction in results.items():
-        keys = [str(float(f)) for f in CALIBRATION_FRACTIONS if str(float(f)) in per_fraction]
+        keys = pooled_keys(per_fraction)
         if not keys:
             continue
         top = np.concatenate([per_fraction[k]["top_proba"] for k in keys])

@@ -59,8 +59,11 @@ def calibration_table(results: dict[str, dict], pooled: dict[str, dict]) -> str:
     for f in fractions:
         rows.append([percent(float(f))] + [f"{results[n][f][k]:.3f}" for n in names
                                            for k in ("ece", "brier")])
+    pooled_at = pooled[names[0]]["fractions"]
+    if not pooled_at:
+        return (f"calibration (ECE: {10} bins of the top probability; nothing pooled: no "
+                f"fraction from 30% to 90% observed)\n" + format_rows(rows))
     rows.append(["pooled"] + [f"{pooled[n][k]:.3f}" for n in names for k in ("ece", "brier")])
-    span = ", ".join(percent(f) for f in (min(pooled[names[0]]["fractions"], default=0),
-                                         max(pooled[names[0]]["fractions"], default=0)))
+    span = f"{percent(min(pooled_at))} to {percent(max(pooled_at))}"
     return (f"calibration (ECE: {10} bins of the top probability; pooled over {span})\n"
             + format_rows(rows))

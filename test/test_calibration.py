@@ -532,3 +532,25 @@ def test_the_peer_told_nothing_matches_every_cut(monkeypatch: pytest.MonkeyPatch
     assert _NearestSeries.fitted == [2, 2 * len(reference.CUTS)]  # once, every cut of each
     assert told[0][0][0] == "near" and cuts[0][0][0] == "far"
     assert len(cuts[0]) == 2 and cuts[0][1][1].sum() == pytest.approx(1.0)
+
+
+def test_pooling_takes_whichever_fractions_lie_from_30_to_90_percent() -> None:
+    """--fractions 0.25,0.5,0.75 pools 50% and 75%; 0.95,0.99 pools nothing, and says so
+    (it printed a perfect ECE and Brier of 0 over no prediction)."""
+    from promp_predictor.evaluate import pooled_calibration
+    from promp_predictor.tables import calibration_table
+
+    def at(n: int) -> dict:
+        return {"top_proba": np.full(n, 0.8), "top_correct": np.ones(n, bool),
+                "brier_each": np.full(n, 0.04), "ece": 0.2, "brier": 0.04}
+
+    some = {"0.25": at(2), "0.5": at(3), "0.75": at(4)}
+    pooled = pooled_calibration(some)
+    assert pooled["fractions"] == [0.5, 0.75] and pooled["predictions"] == 7
+    assert "pooled over 50.0% to 75.0%" in calibration_table({"m": some}, {"m": pooled})
+    none = {"0.95": at(2), "0.99": at(2)}
+    pooled = pooled_calibration(none)
+    assert pooled["ece"] is None and pooled["brier"] is None and pooled["predictions"] == 0
+    table = calibration_table({"m": none}, {"m": pooled})
+    assert "nothing pooled: no fraction from 30% to 90% observed" in table
+    assert "pooled " not in table.splitlines()[-1]

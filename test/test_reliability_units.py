@@ -124,3 +124,4 @@ def test_pin_mmap_threshold_with_glibc() -> None:
     if platform.libc_ver()[0] != "glibc":
         pytest.skip(f"not glibc ({platform.libc_ver()}): the call is a no-op there")
     assert pin_mmap_threshold() is True
+
