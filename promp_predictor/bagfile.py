@@ -9,6 +9,7 @@ rosbag2 version 9 (sqlite3 unless asked for mcap); reading accepts either storag
 
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Sequence
@@ -95,6 +96,21 @@ def pose_bytes(stamp_ns: int, xyz: np.ndarray, frame_id: str = "world") -> bytes
 def _string_bytes(text: str) -> bytes:
     ts = typestore()
     return bytes(ts.serialize_cdr(ts.types[STRING_TYPE](data=text), STRING_TYPE))
+
+
+_TOPIC_NAME = re.compile(r"/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+
+
+def check_topic(name: str, truth: bool = True) -> None:
+    """ValueError unless ``name`` is a fully qualified ROS topic name (``/a/b``: letters,
+    digits and ``_``, no part starting with a digit) other than the ground-truth topic of a bag
+    with ``truth``."""
+    if not _TOPIC_NAME.fullmatch(name):
+        raise ValueError(f"{name!r} is not a ROS topic name (e.g. /wrist/pose: '/'-separated "
+                         "parts of letters, digits and '_', each starting with a letter)")
+    if truth and name == TRUTH_TOPIC:
+        raise ValueError(f"{name}: the ground-truth topic; the poses need another (or "
+                         "--no-truth)")
 
 
 # What a rosbag2 folder holds (its storage files, their SQLite journals and the metadata).
@@ -405,6 +421,9 @@ def synth_bag(path: str | Path, seed: int, movements_per_class: int,
     ``truth`` False and a ``pose_topic`` such as ``/vrpn_mocap/wrist/pose`` give a bag as a user
     records it with ``ros2 bag record``.
     """
+    check_topic(pose_topic, truth)
+    if movements_per_class < 1:
+        raise ValueError(f"movements_per_class must be at least 1, got {movements_per_class}")
     stream = continuous_stream(seed, movements_per_class, person=person)
     write_bag(path, stream, force=force, pose_topic=pose_topic, truth=truth, storage=storage)
     return stream

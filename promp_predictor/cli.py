@@ -282,6 +282,10 @@ def cmd_stream(args) -> None:
     from .pipeline import stream_bag
     from .trace import OnlineTrace
 
+    alone = [o for o, on in (("--min-precision", args.min_precision is not None),
+                             ("--write-params", bool(args.write_params))) if on]
+    if alone and not args.sweep:
+        raise CommandError(f"stream: {', '.join(alone)} only go with --sweep")
     params = _params(args)
     if args.sweep:
         rec.cmd_sweep(args, params)
@@ -309,9 +313,26 @@ def cmd_replay(args) -> None:
         rec.online_pictures(args, report, trace)
 
 
+def _bench_options(args) -> None:
+    """Refuse the options a bench of this kind would ignore."""
+    given = {o: on for o, on in (
+        ("--method", args.method), ("--bag", args.bag), ("--model", args.model),
+        ("--topic", args.topic), ("--rate-hz", args.rate_hz is not None),
+        ("--duration", args.duration is not None), ("--domain-id", args.domain_id is not None))
+        if on}
+    kinds = ((not args.e2e, list(given), "--e2e"),
+             (args.e2e and bool(args.bag), ["--rate-hz", "--duration"], "--e2e without --bag"),
+             (args.e2e and not args.bag, ["--model", "--topic"], "--e2e --bag"))
+    for applies, options, kind in kinds:
+        wrong = [o for o in options if o in given]
+        if applies and wrong:
+            raise CommandError(f"bench: {', '.join(wrong)} only go with {kind}")
+
+
 def cmd_bench(args) -> None:
     from . import bench
 
+    _bench_options(args)
     if args.e2e:
         from .bench_e2e import format_e2e, run_e2e, run_e2e_bag
 
@@ -321,7 +342,7 @@ def cmd_bench(args) -> None:
                                   domain_id=args.domain_id)
         else:
             duration = args.duration or (15.0 if args.quick else 60.0)  # > 0 if given
-            results = run_e2e(duration, rates_hz=tuple(args.rate_hz),
+            results = run_e2e(duration, rates_hz=tuple(args.rate_hz or (100.0, 1000.0)),
                               method=args.method or "default", progress=progress,
                               domain_id=args.domain_id)
         print(format_e2e(results))
@@ -375,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("out", nargs="?", help="folder for the datasets (train800, test116, ...)")
     s.add_argument("--seed", type=whole_number(0, 2**32 - 1), default=0)
     s.add_argument("--bag", help="write a rosbag2 of continuous wrist motion instead")
-    s.add_argument("--movements-per-class", type=whole_number(1, 10000), default=5,
+    s.add_argument("--movements-per-class", type=whole_number(1, 10000),
                    help="for --bag (default 5)")
     rec.add_synth_bag(s)
     s.add_argument("--force", action="store_true", help="overwrite existing output")
@@ -449,7 +470,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
     s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
     rec.add_topic(s)
-    s.add_argument("--rate-hz", type=parse_rates, default=[100.0, 1000.0],
+    s.add_argument("--rate-hz", type=parse_rates,
                    help="input rates for --e2e, comma-separated (default 100,1000)")
     s.add_argument("--duration", type=number_in(0.0, 86400.0, above_low=True),
                    help="seconds per --e2e run (default 60)")

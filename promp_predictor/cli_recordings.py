@@ -10,6 +10,7 @@ from pathlib import Path
 
 from . import progress as bars
 from .cli_types import number_in, sample_rate, whole_number
+from .model import DEFAULT_RATE_HZ
 from .targets import DEFAULT_RADIUS_M
 
 
@@ -44,8 +45,9 @@ def add_labelling(s: argparse.ArgumentParser, model: bool) -> None:
                    help=f"a movement must end this close to a target (m, default "
                         f"{DEFAULT_RADIUS_M})")
     s.add_argument("--params", help="the node's parameter YAML: the segmenter's parameters")
-    s.add_argument("--rate", type=sample_rate, default=100.0,
-                   help="sample rate of the movements in Hz (default 100)")
+    s.add_argument("--rate", type=sample_rate,
+                   help="sample rate of the movements in Hz (default 100"
+                        + ("; with --model the model's)" if model else ")"))
     add_topic(s)
     add_quiet(s)
 
@@ -90,7 +92,7 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
         s.add_argument("--sweep", type=parse_sweep, metavar="START:STOP:STEP",
                        help="score every threshold of the range from one pass, e.g. "
                             "0.5:0.95:0.05")
-        s.add_argument("--min-precision", type=number_in(0.0, 1.0), default=DEFAULT_MIN_PRECISION,
+        s.add_argument("--min-precision", type=number_in(0.0, 1.0),
                        help="--sweep proposes the lowest threshold with at least this "
                             f"precision (default {DEFAULT_MIN_PRECISION})")
         s.add_argument("--write-params", metavar="PARAMS_YAML",
@@ -102,7 +104,7 @@ def add_synth_bag(s: argparse.ArgumentParser) -> None:
     s.add_argument("--no-truth", action="store_true",
                    help="--bag: no ground-truth topic (a bag as ros2 bag record writes it)")
     s.add_argument("--targets-out", metavar="YAML", help="--bag: write the targets file too")
-    s.add_argument("--person", default="anna",
+    s.add_argument("--person",
                    help="--bag: whose movement style: anna, ben, carla or dmitri (default anna)")
     s.add_argument("--storage", default="sqlite3", choices=("sqlite3", "mcap"))
 
@@ -113,7 +115,9 @@ def check_synth_sets(args) -> None:
     given = [name for name, on in (("--topic", args.topic is not None),
                                    ("--no-truth", args.no_truth),
                                    ("--targets-out", bool(args.targets_out)),
-                                   ("--storage", args.storage != "sqlite3")) if on]
+                                   ("--storage", args.storage != "sqlite3"),
+                                   ("--movements-per-class", args.movements_per_class is not None),
+                                   ("--person", args.person is not None)) if on]
     if given:
         raise ValueError(f"{', '.join(given)} only go with --bag BAG")
 
@@ -123,12 +127,14 @@ def synth_bag(args) -> None:
     from .dataset import atomic_write_text
     from .targets import targets_text
 
+    if args.targets_out and Path(args.targets_out).is_dir():
+        raise IsADirectoryError(f"{args.targets_out}: a folder; --targets-out names a file")
     if args.targets_out and Path(args.targets_out).exists() and not args.force:
         raise FileExistsError(f"{args.targets_out}: exists; pass --force to overwrite it")
     topic = args.topic or bagfile.POSE_TOPIC
-    stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class, force=args.force,
-                               pose_topic=topic, truth=not args.no_truth, person=args.person,
-                               storage=args.storage)
+    stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class or 5,
+                               force=args.force, pose_topic=topic, truth=not args.no_truth,
+                               person=args.person or "anna", storage=args.storage)
     print(f"wrote {args.bag}: {len(stream.t)} poses on {topic}, {len(stream.segments)} "
           f"movements{' (no ground truth)' if args.no_truth else ''}, {stream.dropped} "
           "dropped frames")
@@ -162,13 +168,16 @@ def cmd_extract(args) -> None:
     from .recordings import extract_bags
 
     how = _labelling(args)
-    config = _segmenter(args, args.rate)
+    config = _segmenter(args, args.rate or DEFAULT_RATE_HZ)
     bags = [read_bag(path, args.topic) for path in args.bag]
     with bars.bar(sum(len(b.poses) for b in bags), "extract", quiet=args.quiet) as advance:
         paths, lines = extract_bags(bags, args.output, config, how, args.person, args.force,
                                     advance)
     for line in lines:
         print(line)
+    if not paths:
+        raise ValueError(f"{', '.join(args.bag)}: no movement to write (see above); "
+                         f"{args.output} not written")
     print(f"wrote {len(paths)} movements to {args.output}")
 
 
@@ -178,8 +187,10 @@ def cmd_label(args) -> None:
     from .recordings import label_bag
 
     model = MovementModel.load(args.model) if args.model else None
+    if model is not None and args.rate is not None:
+        raise ValueError(f"--rate: label --model cuts at the model's rate ({model.rate_hz:g} Hz)")
     how = _labelling(args, model)
-    config = _segmenter(args, model.rate_hz if model else args.rate)
+    config = _segmenter(args, model.rate_hz if model else args.rate or DEFAULT_RATE_HZ)
     bag = read_bag(args.bag, args.topic)
     with bars.bar(len(bag.poses), "label", quiet=args.quiet) as advance:
         line = label_bag(bag, args.output, config, how, args.force, args.storage, advance)
@@ -209,9 +220,18 @@ def cmd_sweep(args, params: dict) -> None:
     from .dataset import atomic_write_json
     from .online_plots import plot_threshold
     from .pipeline import stream_bag
-    from .sweep import SWEEPABLE, choose, format_sweep, sweep, write_threshold
+    from .sweep import (
+        DEFAULT_MIN_PRECISION,
+        SWEEPABLE,
+        choose,
+        format_sweep,
+        sweep,
+        write_threshold,
+    )
     from .trace import OnlineTrace
 
+    if args.min_precision is None:
+        args.min_precision = DEFAULT_MIN_PRECISION
     method = params.get("method", "default")
     if method not in SWEEPABLE:
         raise ValueError(f"--sweep needs a method that thresholds its probabilities "

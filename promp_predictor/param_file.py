@@ -23,13 +23,15 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
         return dict(DEFAULT_PARAMS)
     import yaml  # only needed here
 
+    from .yaml_unique import safe_load_unique
+
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"{path}: cannot read parameter file: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_load_unique(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from None
     if data is None:

@@ -93,6 +93,8 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
     checked = check_params(dict(params or {}), "stream_bag parameters")
     path, model = load_model(model_path or checked["model_path"])
     bag = read_bag(bag_path, pose_topic)
+    if not bag.poses:
+        raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
     segments = labelled_segments(bag)
     method = make_method(checked["method"], model)
     latencies: list[float] = []

@@ -96,13 +96,15 @@ def load_targets(path: str | Path, radius: float = DEFAULT_RADIUS_M) -> Targets:
     """Read and check a targets file, including the spacing for ``radius``."""
     import yaml
 
+    from .yaml_unique import safe_load_unique
+
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"{path}: cannot read targets file: {exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_load_unique(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)

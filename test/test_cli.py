@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -397,3 +398,52 @@ def test_stream_warns_of_labels_the_model_does_not_know(
     assert main(["stream", str(path), "--quiet"]) == 0
     assert (f"warning: {path}: class(es) Cup not in the model (BC, Box, LB, LT): their "
             "movements count as wrong") in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["synth", "out", "--movements-per-class", "3"], "--movements-per-class only go with --bag"),
+    (["synth", "out", "--person", "ben"], "--person only go with --bag"),
+    (["synth", "--bag", "b", "--topic", "/wrist/ground_truth"], "the ground-truth topic"),
+    (["synth", "--bag", "b", "--topic", "notaslash"], "'notaslash' is not a ROS topic name"),
+    (["synth", "--bag", "b", "--topic", "/a b"], "'/a b' is not a ROS topic name"),
+    (["stream", "b", "--min-precision", "0.9"], "--min-precision only go with --sweep"),
+    (["stream", "b", "--write-params", "p.yaml"], "--write-params only go with --sweep"),
+    (["bench", "--quick", "--bag", "b", "--method", "paper"],
+     "bench: --method, --bag only go with --e2e"),
+    (["bench", "--e2e", "--bag", "b", "--duration", "5"],
+     "bench: --duration only go with --e2e without --bag"),
+    (["bench", "--e2e", "--model", "m.npz"], "bench: --model only go with --e2e --bag"),
+    (["label", str(Path(__file__).resolve().parents[1] / "bags" / "demo"), "-o", "out",
+      "--model", str(Path(__file__).resolve().parents[1] / "promp_predictor" / "data"
+                     / "demo_model.npz"), "--rate", "20"],
+     "--rate: label --model cuts at the model's rate (100 Hz)"),
+])
+def test_options_that_would_be_ignored_are_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str],
+        message: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each was accepted and then did nothing (or wrote a bag stream could not read)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_extract_of_nothing_and_stream_of_no_poses_are_errors(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from promp_predictor import bagfile
+
+    bag = bagfile.read_bag(Path(__file__).resolve().parents[1] / "bags" / "demo")
+    empty = tmp_path / "empty"
+    bagfile.write_labelled_bag(empty, dataclasses.replace(bag, poses=[]), [])
+    assert main(["stream", str(empty), "--quiet"]) == 1
+    assert f"{empty}: no poses to stream" in capsys.readouterr().err
+    still = tmp_path / "still"  # poses, but no movement in them
+    at = bag.poses[0].xyz
+    rest = [dataclasses.replace(p, xyz=at, raw=bagfile.pose_bytes(p.stamp_ns, at))
+            for p in bag.poses[:300]]
+    bagfile.write_labelled_bag(still, dataclasses.replace(bag, poses=rest), [])
+    assert main(["extract", str(still), "-o", str(tmp_path / "ds"), "--label", "BC",
+                 "--quiet"]) == 1
+    assert f"{still}: no movement to write" in capsys.readouterr().err
+    assert not (tmp_path / "ds").exists()

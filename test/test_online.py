@@ -381,6 +381,8 @@ def test_load_params(tmp_path: Path) -> None:
     ("/left/promp_predictor:\n  ros__parameters:\n    threshold: 0.9\n",
      "no entry for node 'promp_predictor' \\(the file has '/left/promp_predictor'\\)"),
     ("promp_predicter:\n  ros__parameters:\n    threshold: 0.9\n", "no entry for node"),
+    ("promp_predictor:\n  ros__parameters:\n    threshold: 0.9\n    threshold: 0.5\n",
+     "key 'threshold' given twice"),
 ])
 def test_load_params_errors_name_the_file(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "bad.yaml"

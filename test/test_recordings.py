@@ -271,6 +271,8 @@ def _targets(tmp_path: Path, text: str) -> str:
      "a and b are 0.100 m apart, closer than 2 x radius"),
     ("frame_id: map\ntargets:\n  a: [0.0, 0.0, 0.0]\n", "frame_id 'map' differs .*'world'"),
     ("targets:\n  a: [0.0, 0.0, 0.0]\n", "frame_id must be"),
+    ("frame_id: world\ntargets:\n  a: [0.0, 0.0, 0.0]\n  b: [0.5, 0.0, 0.0]\n"
+     "  a: [0.0, 0.5, 0.0]\n", r"targets.yaml:5: not valid YAML: key 'a' given twice"),
 ])
 def test_bad_targets_are_one_line_and_write_nothing(
         recordings: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str,
