@@ -198,6 +198,9 @@ class PredictorNode(Node):
             except Exception as exc:
                 self._worker_error("prediction", exc)
                 continue
+            if snap.method is not self._active.method:  # a model swapped in meanwhile: its
+                self._stats.add("stale_predictions")  # classes are latched, not these
+                continue
             try:
                 self._publish.prediction(snap, prediction)
             except Exception as exc:  # e.g. the context shut down under us

@@ -172,7 +172,8 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "received": stats.totals.get("received", 0),
         **segmenter.counts,
         "slot_overwrites": slot_overwrites,
-        **{k: stats.totals.get(k, 0) for k in ("predictions", "model_swaps", *ERRORS)},
+        **{k: stats.totals.get(k, 0)
+           for k in ("predictions", "stale_predictions", "model_swaps", *ERRORS)},
         "movement_id": segmenter.movement_id,
         "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)
         "model_path": active.path, "method": active.method_name,

@@ -113,3 +113,23 @@ def test_a_failed_build_behind_a_newer_change_sets_nothing_back(
     spin_until(executor, lambda: node._active.method_name == "euclidean", "euclidean")
     assert node._stats.total("model_errors") == 1
     assert node.get_parameter("method").value == "euclidean"
+
+
+def test_a_prediction_of_a_swapped_out_model_is_not_published(running) -> None:
+    """A snapshot the worker takes after a model swap, made with the model before it: its
+    probabilities follow the old classes, which ``~/classes`` no longer says, so it is dropped
+    and counted (``stale_predictions``), not published."""
+    import numpy as np
+
+    from promp_predictor.handoff import Snapshot
+    from promp_predictor.methods import make_method
+
+    node, executor = running
+    old = make_method("euclidean", node._active.model)  # any method but the active one's
+    before = node._stats.total("predictions")
+    points = np.linspace([0.0, 0.0, 0.0], [0.2, 0.1, 0.0], 20)
+    node._slot.put(Snapshot(1, points, 1, old, 0.0, "world", None))
+    spin_until(executor, lambda: node._stats.total("stale_predictions") == 1, "the drop")
+    assert node._stats.total("predictions") == before
+    node._slot.put(Snapshot(1, points, 2, node._active.method, 0.0, "world", None))
+    spin_until(executor, lambda: node._stats.total("predictions") == before + 1, "a prediction")
