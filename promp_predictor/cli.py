@@ -12,7 +12,7 @@ from pathlib import Path
 
 from . import cli_recordings as rec
 from .calibration import train_model
-from .cli_types import number_in, sample_rate, whole_number
+from .cli_types import number_in, png_path, sample_rate, whole_number
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
@@ -381,7 +381,7 @@ def cmd_demo(args) -> None:
     from .demo import run_demo
 
     run_demo(Path(args.out), icub=args.icub, jobs=args.jobs, progress=progress,
-             force=args.force)
+             force=args.force, domain_id=args.domain_id)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -427,7 +427,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=whole_number(1, 64), default=2,
                    help="worker processes (default 2)")
     s.add_argument("--json", help="write the results as JSON")
-    s.add_argument("--plot", help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
+    s.add_argument("--plot", type=png_path,
+                   help="write the accuracy-vs-fraction plot (PNG) and, beside it, "
                                   "the reliability diagram (NAME_reliability.png)")
     s.add_argument("--train", help="the training dataset, for the reference methods "
                                    "(aeon_knn_dtw, aeon_knn_dtw_cuts) when not --lopo")
@@ -497,6 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--icub", help="the icub_heights dataset, for leave-one-person-out")
     s.add_argument("--jobs", type=whole_number(1, 64), default=2)
     s.add_argument("--force", action="store_true", help="replace an earlier demo's output")
+    add_domain_id(s)
     s.set_defaults(func=cmd_demo)
     return p
 

@@ -43,3 +43,11 @@ def number_in(low: float, high: float, above_low: bool = False):
 
 
 sample_rate = number_in(0.0, MAX_RATE_HZ, above_low=True)  # Hz
+
+
+def png_path(text: str) -> str:
+    """An argparse type: a file name ending in ``.png`` (matplotlib would write a PNG under
+    any name, ``acc`` without one)."""
+    if not text.lower().endswith(".png"):
+        raise argparse.ArgumentTypeError(f"must be a .png file name, got {text!r}")
+    return text

@@ -47,8 +47,10 @@ def _table(title: str, results: dict, out: Path, name: str, fractions) -> None:
 
 
 def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
-             progress: Callable[[str], None] = print, force: bool = False) -> None:
-    """Generate, train, evaluate, plot and replay; tables on stdout, files under ``out``."""
+             progress: Callable[[str], None] = print, force: bool = False,
+             domain_id: int | None = None) -> None:
+    """Generate, train, evaluate, plot and replay (in DDS domain ``domain_id``; None: the
+    replay's own default); tables on stdout, files under ``out``."""
     from .plots import plot_accuracy, plot_dtw_rescaling, plot_promps
 
     fractions = evaluate.PAPER_FRACTIONS
@@ -98,10 +100,10 @@ def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
         else:
             progress(f"skipping the real dataset: {icub} is not a folder")
 
-    run_online(out, progress)
+    run_online(out, progress, domain_id)
 
 
-def run_online(out: Path, progress: Callable[[str], None]) -> None:
+def run_online(out: Path, progress: Callable[[str], None], domain_id: int | None = None) -> None:
     """The shipped bag through the deterministic stream and through the node over DDS; the
     confusion matrix and the timeline of each in ``out/plots/online_{stream,replay}``."""
     from .online_plots import plot_online
@@ -118,7 +120,7 @@ def run_online(out: Path, progress: Callable[[str], None]) -> None:
     print(f"Online, stream (deterministic), {bag.name}:\n{format_online_report(streamed)}\n")
     progress(f"online: replay {bag} through the node over DDS on loopback")
     replayed = replay_bag(bag, model_path=model, rate=1.0, method="default",
-                          trace=traces["online_replay"])
+                          trace=traces["online_replay"], domain_id=domain_id)
     print(f"Online, replay through the node, {bag.name}:\n{format_online_report(replayed)}\n")
     for name, report in (("online_stream", streamed), ("online_replay", replayed)):
         atomic_write_json(out / "results" / f"{name}.json", report)

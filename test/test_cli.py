@@ -352,6 +352,7 @@ def test_stream_of_the_shipped_bag_writes_the_online_report(tmp_path: Path, caps
      "--rate: must be a number in (0, 10000], got '1e9'"),
     (["extract", "b", "-o", "d", "--label", "BC", "--radius", "0"],
      "--radius: must be a number in (0, 10]"),
+    (["evaluate", "d", "--lopo", "--plot", "acc"], "--plot: must be a .png file name"),
 ])
 def test_numbers_out_of_range_are_usage_errors(capsys: pytest.CaptureFixture[str],
                                                argv: list[str], message: str) -> None:
