@@ -123,6 +123,16 @@ def is_bag_folder(path: Path) -> bool:
             and all(f.is_file() and f.name.endswith(BAG_SUFFIXES) for f in path.iterdir()))
 
 
+def check_output(path: Path, force: bool) -> None:
+    """FileExistsError unless a bag may be written at ``path``: nothing there, or a bag (or a
+    symlink) and ``force``; never anything else (a dataset, a model file)."""
+    if path.exists() and not path.is_symlink() and not is_bag_folder(path):
+        raise FileExistsError(f"{path}: exists and is not a bag; not replacing it (a bag is "
+                              "written as a new folder: name another)")
+    if (path.exists() or path.is_symlink()) and not force:
+        raise FileExistsError(f"{path}: bag exists; overwrite it with --force (force=True)")
+
+
 def _remove(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path)
@@ -144,11 +154,7 @@ def _write_atomic(path: Path, force: bool, storage: str, pose_topic: str,
     is None, the ground-truth events (stamp ns, label), each before the first pose at or after
     its stamp. Written in a temporary folder and renamed; an existing bag needs ``force``."""
     plugin = _plugin(storage)
-    if path.exists() and not path.is_symlink() and not is_bag_folder(path):
-        raise FileExistsError(f"{path}: exists and is not a bag; not replacing it (a bag is "
-                              "written as a new folder: name another)")
-    if (path.exists() or path.is_symlink()) and not force:
-        raise FileExistsError(f"{path}: bag exists; overwrite it with --force (force=True)")
+    check_output(path, force)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
@@ -359,13 +365,15 @@ def person_name(bag_path: str | Path, person: str | None = None) -> str:
     return name
 
 
-def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_gap"] * NS)
-                    ) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_gap"] * NS),
+                    frame: str = "") -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(label, t from 0 in s, xyz) of each movement of the bag's ground truth. A bag played
     more than once is read pass by pass (``passes``: the ground truth of its passes end to
     end, as ``label`` writes it). Poses the node would reject for what they are (a zero stamp,
-    a position that is not finite, another frame: ``passes.counted``) are left out."""
-    counts = np.array(counted((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), dtype=bool)
+    a position that is not finite, another frame than ``frame``, the node's ``frame_id``:
+    ``passes.counted``) are left out."""
+    counts = np.array(counted(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), frame),
+                      dtype=bool)
     laid = np.array(unrolled(bag.stamps_ns.tolist(), max_gap_ns, counts.tolist()),
                     dtype=np.int64)[counts]
     order = np.argsort(laid, kind="stable")  # poses come in recorded order

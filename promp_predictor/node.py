@@ -107,6 +107,10 @@ class PredictorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
+        # ~/classes as last latched; a prediction of other classes (a model swapped out while
+        # it was computed) is dropped under this lock, not published against them
+        self._classes_lock = threading.Lock()
+        self._published_classes: tuple[str, ...] = ()
         self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
         self._stats = NodeStats()
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
@@ -150,7 +154,9 @@ class PredictorNode(Node):
         demo = "" if self._values["model_path"] else " (the demo model shipped with the package)"
         self.get_logger().info(f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
                                f"{', '.join(a.classes)}")
-        self._publish.classes(a.classes)
+        with self._classes_lock:  # no prediction of the old classes is published after this
+            self._publish.classes(a.classes)
+            self._published_classes = tuple(a.classes)
 
     # ----- input (executor thread) -----
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -198,11 +204,12 @@ class PredictorNode(Node):
             except Exception as exc:
                 self._worker_error("prediction", exc)
                 continue
-            if snap.method is not self._active.method:  # a model swapped in meanwhile: its
-                self._stats.add("stale_predictions")  # classes are latched, not these
-                continue
             try:
-                self._publish.prediction(snap, prediction)
+                with self._classes_lock:  # the latched classes cannot change meanwhile
+                    if tuple(snap.method.model_.classes) != self._published_classes:
+                        self._stats.add("stale_predictions")  # of a model swapped out since
+                        continue
+                    self._publish.prediction(snap, prediction)
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return

@@ -4,6 +4,7 @@ against the schema in ``params``. Pure core: no rclpy.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -11,10 +12,21 @@ from .constants import NODE_NAME
 from .params import DEFAULT_PARAMS, PARAMS, ROS_OWN, check_params
 
 
+def applies(key: str, node: str) -> bool:
+    """Whether a parameter file's entry ``key`` is for the node of fully qualified name
+    ``node`` as ROS reads it: ``*`` one part of the name, ``**`` any number of parts, a key
+    without a leading ``/`` relative to the root."""
+    pattern = ""
+    for part in key.strip("/").split("/"):
+        pattern += {"**": r"(/[^/]+)*", "*": r"/[^/]+"}.get(part, "/" + re.escape(part))
+    return re.fullmatch(pattern, node) is not None
+
+
 def load_params(path: str | Path | None, node_name: str = NODE_NAME,
                 extra_keys: Iterable[str] = ()) -> dict:
-    """Parameters from a ROS parameter file (``node_name: ros__parameters: {...}``; the ``/**``
-    wildcard and ``/node_name`` keys count too, the node's own entry winning), over
+    """Parameters from a ROS parameter file (``node_name: ros__parameters: {...}``; every
+    entry that ``applies`` to the node counts, e.g. ``/**`` and ``/node_name``, a later one
+    winning, as in ROS), over
     ``DEFAULT_PARAMS``. None gives the defaults. ``extra_keys`` are accepted as they are (the
     node's own parameters) and ROS's own (``params.ROS_OWN``, e.g. ``use_sim_time``) are left
     out, as the node leaves them to ROS; any other unknown key is an error naming the file.
@@ -39,14 +51,12 @@ def load_params(path: str | Path | None, node_name: str = NODE_NAME,
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of node names, got {type(data).__name__}")
     params: dict = {}
-    keys = ("/**", f"/{node_name}", node_name)
-    if data and not any(key in data for key in keys):
+    keys = [key for key in data if applies(str(key), f"/{node_name}")]
+    if data and not keys:
         raise ValueError(f"{path}: no entry for node {node_name!r} (the file has "
-                         f"{', '.join(repr(str(k)) for k in data)}); ROS gives the node those of "
-                         f"{', '.join(repr(k) for k in keys)}")
-    for key in keys:
-        if key not in data:
-            continue
+                         f"{', '.join(repr(str(k)) for k in data)}); ROS gives the node those "
+                         f"such as '/**', '/{node_name}' or '{node_name}'")
+    for key in keys:  # in the file's order: a later entry wins, as in ROS
         entry = data[key]
         inner = entry.get("ros__parameters") if isinstance(entry, dict) else None
         if not isinstance(inner, dict) or set(entry) != {"ros__parameters"}:

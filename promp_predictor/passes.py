@@ -69,6 +69,13 @@ def pass_span(stamps: Sequence[int]) -> int:
     return int(max(stamps)) - int(min(stamps)) + NS if len(stamps) else NS
 
 
+def timeline_span(poses: Sequence[tuple[int, str, Sequence[float]]], frame: str = "") -> int:
+    """``pass_span`` of the stamps of ``poses`` that count (``counted``, ``frame`` as there):
+    the one shift that ``label`` writes a recording's passes with and every reader takes."""
+    stamps = [int(p[0]) for p in poses]
+    return pass_span(counted_stamps(stamps, counted(poses, frame)))
+
+
 def counted_stamps(stamps: Sequence[int], counts: Sequence[bool] | None) -> list[int]:
     """The stamps that count (all where ``counts`` is None): what ``pass_span`` is taken over."""
     return list(stamps) if counts is None else [s for s, c in zip(stamps, counts) if c]

@@ -18,6 +18,7 @@ from .bagfile import (
     NS,
     TRUTH_TOPIC,
     BagData,
+    check_output,
     person_name,
     truth_movements,
     write_labelled_bag,
@@ -25,7 +26,7 @@ from .bagfile import (
 )
 from .labelling import Cut, cut_poses, format_counts, label_cuts, main_frame
 from .model import MovementModel, median_rate
-from .passes import pass_span
+from .passes import timeline_span
 from .segmenter import SegmenterConfig
 from .targets import DEFAULT_RADIUS_M, Targets, check_class_name
 
@@ -73,7 +74,7 @@ def _movements_of(bag: BagData, config: SegmenterConfig, how: Labelling | None,
         if not bag.has_truth:
             raise ValueError(f"{bag.path}: no {TRUTH_TOPIC} topic; label the movements with "
                              "--targets FILE or --label NAME")
-        movements = truth_movements(bag, round(config.max_gap * NS))
+        movements = truth_movements(bag, round(config.max_gap * NS), config.frame_id)
         if advance is not None:
             advance(len(bag.poses))
         per = Counter(label for label, _, _ in movements)
@@ -130,10 +131,9 @@ def label_bag(bag: BagData, out_path: str | Path, config: SegmenterConfig, how: 
     time) gets the ground truth of its passes laid end to end (``passes``), which ``stream``,
     ``replay`` and ``extract`` read back pass by pass."""
     out_path = Path(out_path)
-    if (out_path.exists() or out_path.is_symlink()) and not force:
-        raise FileExistsError(f"{out_path}: bag exists; pass --force to overwrite it")
+    check_output(out_path, force)  # before the labelling, not after it
     kept, dropped = label_recording(bag, config, how, advance)
-    span = pass_span([p.stamp_ns for p in bag.poses])  # passes laid end to end (``passes``)
+    span = timeline_span([(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses], config.frame_id)
     segments = [(c.onset_ns + c.pass_index * span, c.end_ns + c.pass_index * span, lab)
                 for c, lab in kept]
     write_labelled_bag(out_path, bag, segments, force=force, storage=storage)

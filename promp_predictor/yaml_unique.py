@@ -11,11 +11,21 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """SafeLoader whose mappings refuse a repeated key."""
 
 
+_MERGE = "tag:yaml.org,2002:merge"
+
+
 def _mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode) -> dict:
     seen = set()
     for key_node, _ in node.value:
+        if key_node.tag == _MERGE:  # ``<<: *anchor``: its keys may be given again
+            continue
         key = loader.construct_object(key_node, deep=True)
-        if key in seen:
+        try:
+            repeated = key in seen
+        except TypeError:  # a list or a mapping as a key
+            raise yaml.constructor.ConstructorError(
+                None, None, f"unhashable key {key!r}", key_node.start_mark) from None
+        if repeated:
             raise yaml.constructor.ConstructorError(
                 None, None, f"key {key!r} given twice", key_node.start_mark)
         seen.add(key)

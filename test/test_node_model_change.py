@@ -115,21 +115,25 @@ def test_a_failed_build_behind_a_newer_change_sets_nothing_back(
     assert node.get_parameter("method").value == "euclidean"
 
 
-def test_a_prediction_of_a_swapped_out_model_is_not_published(running) -> None:
-    """A snapshot the worker takes after a model swap, made with the model before it: its
-    probabilities follow the old classes, which ``~/classes`` no longer says, so it is dropped
-    and counted (``stale_predictions``), not published."""
+def test_a_prediction_of_a_swapped_out_model_is_not_published(
+        running, models: dict[str, Path]) -> None:
+    """A snapshot the worker takes after a model swap, made with a model of other classes: its
+    probabilities follow classes that ``~/classes`` no longer says, so it is dropped and counted
+    (``stale_predictions``), not published. One of the same classes (the same file reloaded,
+    as ``soak`` does every 10 s) is published."""
     import numpy as np
 
     from promp_predictor.handoff import Snapshot
     from promp_predictor.methods import make_method
 
     node, executor = running
-    old = make_method("euclidean", node._active.model)  # any method but the active one's
+    other = make_method("euclidean", MovementModel.load(models["five"]))
+    same = make_method("euclidean", node._active.model)  # not the active method object
     before = node._stats.total("predictions")
     points = np.linspace([0.0, 0.0, 0.0], [0.2, 0.1, 0.0], 20)
-    node._slot.put(Snapshot(1, points, 1, old, 0.0, "world", None))
+    node._slot.put(Snapshot(1, points, 1, other, 0.0, "world", None))
     spin_until(executor, lambda: node._stats.total("stale_predictions") == 1, "the drop")
     assert node._stats.total("predictions") == before
-    node._slot.put(Snapshot(1, points, 2, node._active.method, 0.0, "world", None))
+    node._slot.put(Snapshot(1, points, 2, same, 0.0, "world", None))
     spin_until(executor, lambda: node._stats.total("predictions") == before + 1, "a prediction")
+    assert node._stats.total("stale_predictions") == 1

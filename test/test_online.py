@@ -367,6 +367,12 @@ def test_load_params(tmp_path: Path) -> None:
     assert load_params(path) == {**DEFAULT_PARAMS, "threshold": 0.6}
     config = segmenter_config(params, 120.0)
     assert config.rate_hz == 120.0 and config.min_points == 4
+    # ROS's wildcards reach the node too, and a later entry wins over an earlier one
+    path.write_text("promp_predictor:\n  ros__parameters:\n    threshold: 0.7\n"
+                    "/**/promp_predictor:\n  ros__parameters:\n    min_points: 7\n"
+                    "/*:\n  ros__parameters:\n    threshold: 0.55\n")
+    params = load_params(path)
+    assert params["threshold"] == 0.55 and params["min_points"] == 7
 
 
 @pytest.mark.parametrize("text, message", [

@@ -74,3 +74,17 @@ def test_check_params_names_where_and_converts_ints() -> None:
     with pytest.raises(ValueError, match="here: parameter threshold"):
         check_params({"threshold": 2.0}, "here")
     assert check_params({"x": object}, "here", extra_keys=("x",))["x"] is object
+
+
+def test_yaml_files_refuse_a_key_twice_but_keep_merges() -> None:
+    import yaml
+
+    from promp_predictor.yaml_unique import safe_load_unique
+
+    assert safe_load_unique("a: &x {b: 1, c: 2}\nd:\n  <<: *x\n  c: 3\n") == {
+        "a": {"b": 1, "c": 2}, "d": {"b": 1, "c": 3}}
+    for text, problem, line in (("a: 1\nb: 2\na: 3\n", "key 'a' given twice", 3),
+                                ("? [1, 2]\n: 3\n", "unhashable key [1, 2]", 1)):
+        with pytest.raises(yaml.YAMLError) as err:
+            safe_load_unique(text)
+        assert err.value.problem == problem and err.value.problem_mark.line + 1 == line

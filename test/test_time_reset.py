@@ -167,6 +167,35 @@ def test_label_of_a_looped_recording_is_scored_pass_by_pass(tmp_path: Path) -> N
 
 
 @pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
+def test_label_of_a_looped_recording_with_a_zero_stamp_reads_back_alike(
+        tmp_path: Path) -> None:
+    """The looped demo bag with one pose of zero stamp in it: ``label`` lays its passes end to
+    end by the span that ``stream`` and ``extract`` read them with (``passes.timeline_span``;
+    the zero stamp made label's span 1.7e18 ns and half the movements unscored)."""
+    import dataclasses
+
+    looped = tmp_path / "looped"
+    write_looped_bag(DEMO_BAG, looped)
+    bag = bagfile.read_bag(looped)
+    poses, p = list(bag.poses), bag.poses[100]
+    poses.insert(101, dataclasses.replace(p, stamp_ns=0, raw=bagfile.pose_bytes(0, p.xyz),
+                                          bag_ns=p.bag_ns + 1))
+    odd = tmp_path / "odd"
+    bagfile.write_labelled_bag(odd, dataclasses.replace(bag, poses=poses), [])
+    reports = {}
+    for name, src in (("looped", looped), ("odd", odd)):
+        out = tmp_path / f"{name}_labelled"
+        assert main(["label", str(src), "--model", load_model(None)[0], "-o", str(out),
+                     "--quiet"]) == 0
+        reports[name] = stream_json(out, tmp_path / f"{name}.json")
+        assert main(["extract", str(out), "-o", str(tmp_path / f"{name}_set"), "--person", "p",
+                     "--quiet"]) == 0
+    for key in ("movements", "predictions", "first_correct", "last_correct", "confusion"):
+        assert reports["odd"][key] == reports["looped"][key], key
+    assert reports["odd"]["movements"] == 24
+
+
+@pytest.mark.skipif(not DEMO_BAG.exists(), reason="no bags/demo in this tree")
 def test_ground_truth_overlapping_within_one_pass_is_a_one_line_error(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = bagfile.read_bag(DEMO_BAG)
