@@ -24,7 +24,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from .dataset import MIN_SAMPLES, write_movement
+from .dataset import MIN_SAMPLES, check_class_name, write_movement
 from .params import DEFAULT_PARAMS
 from .passes import counted, unrolled
 from .synth import Recording, continuous_stream
@@ -107,7 +107,7 @@ def check_topic(name: str, truth: bool = True) -> None:
     with ``truth``."""
     if not _TOPIC_NAME.fullmatch(name):
         raise ValueError(f"{name!r} is not a ROS topic name (e.g. /wrist/pose: '/'-separated "
-                         "parts of letters, digits and '_', each starting with a letter)")
+                         "parts of letters, digits and '_', none starting with a digit)")
     if truth and name == TRUTH_TOPIC:
         raise ValueError(f"{name}: the ground-truth topic; the poses need another (or "
                          "--no-truth)")
@@ -380,9 +380,7 @@ def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_ga
     stamps, xyz = laid[order], bag.xyz[counts][order]
     out = []
     for onset, end, label in labelled_segments(bag):
-        if "/" in label or label.startswith(".") or label != label.strip():
-            raise ValueError(f"{bag.path}: label {label!r} at bag time {onset} ns cannot be a "
-                             "class folder name")
+        check_class_name(label, f"{bag.path}: label at bag time {onset} ns")
         lo, hi = np.searchsorted(stamps, onset, "left"), np.searchsorted(stamps, end, "right")
         if hi - lo < MIN_SAMPLES:
             raise ValueError(f"{bag.path}: movement {label!r} at bag time {onset} ns has "

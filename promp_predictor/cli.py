@@ -13,6 +13,7 @@ from pathlib import Path
 from . import cli_recordings as rec
 from .calibration import train_model
 from .cli_types import number_in, png_path, sample_rate, whole_number
+from .constants import MAX_RATE_HZ
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
@@ -49,7 +50,7 @@ def float_list(option: str, high: float):
 
 
 parse_fractions = float_list("--fractions", 1.0)
-parse_rates = float_list("--rate-hz", 10000.0)
+parse_rates = float_list("--rate-hz", MAX_RATE_HZ)
 
 
 def method_params(text: str) -> dict[str, dict]:

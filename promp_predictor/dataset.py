@@ -40,6 +40,17 @@ class Movement:
         return len(self.t)
 
 
+def check_class_name(name: object, where: str) -> str:
+    """``name`` if it can be a class of the dataset layout: a folder name (not empty, no ``/``,
+    not hidden, no spaces around it) other than ``None``, the label of no decision. ValueError
+    naming ``where`` otherwise (a DatasetError: ``where`` is a path or a field)."""
+    if not isinstance(name, str) or not name or name != name.strip() or "/" in name \
+            or name.startswith(".") or name == NONE_LABEL:
+        raise DatasetError(f"{where}: {name!r} cannot be a class name (a folder name, not "
+                           f"{NONE_LABEL!r}: the label of no decision)")
+    return name
+
+
 def person_of(name: str) -> str:
     """The person named by a file name: the part before the first ``_``."""
     stem = Path(name).stem
@@ -107,9 +118,7 @@ def load_dataset(root: str | Path) -> list[Movement]:
         raise DatasetError(f"{root}: no class folders (expected DATASET/<label>/<name>.csv)")
     movements: list[Movement] = []
     for class_dir in class_dirs:
-        if class_dir.name == NONE_LABEL:
-            raise DatasetError(f"{class_dir}: {NONE_LABEL!r} cannot be a class: it is the label "
-                               "published when no class reaches the threshold")
+        check_class_name(class_dir.name, str(class_dir))
         # hidden files (an editor's or a file manager's) are not movements
         files = sorted(f for f in class_dir.glob("*.csv") if not f.name.startswith("."))
         if not files:

@@ -280,7 +280,7 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
     rate_hz = f.rate("rate_hz")
     # Files written before the sensor rate was kept: as if recorded at rate_hz.
-    sensor = f.rate("sensor_rate_hz") if "sensor_rate_hz" in data else None
+    sensor = f.positive("sensor_rate_hz") if "sensor_rate_hz" in data else None
     paths = None
     if version >= 3:
         fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
@@ -302,6 +302,9 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         paths=paths,
         sensor_rate_hz=sensor,
     )
+    if not MIN_BASIS <= model.n_basis <= MAX_BASIS:
+        raise ModelError(f"{path}: {model.n_basis} basis functions; a model has {MIN_BASIS} to "
+                         f"{MAX_BASIS}")
     frames = model.calibration.get("samples_per_frame", 1.0)
     if frames != 1.0 and not math.isclose(frames, model.samples_per_frame, rel_tol=1e-6):
         raise ModelError(f"{path}: field 'calibration': samples_per_frame {frames:g} does not "
@@ -336,6 +339,13 @@ class _Fields:
                              f"got {value!r}")
         return out
 
+    def positive(self, key: str) -> float:
+        """A scalar float field, finite and > 0."""
+        value = self.number(key, float, 0.0)
+        if value <= 0.0:
+            raise ModelError(f"{self.path}: field {key!r} must be > 0, got {value!r}")
+        return value
+
     def rate(self, key: str) -> float:
         """A scalar float field, a rate in Hz: finite, > 0 and at most ``MAX_RATE_HZ``."""
         value = self.number(key, float, 0.0)
@@ -350,6 +360,9 @@ class _Fields:
         if len(classes) < 2 or len(set(classes)) != len(classes) or not all(classes):
             raise ModelError(f"{self.path}: field 'classes' must name 2 or more distinct "
                              f"classes, got {names!r}")
+        if NONE_LABEL in classes:
+            raise ModelError(f"{self.path}: field 'classes' holds {NONE_LABEL!r}, the label of "
+                             "no decision")
         return classes
 
     def promps(self, name: str, n: int) -> tuple[ProMP, ...]:

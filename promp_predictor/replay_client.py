@@ -31,7 +31,7 @@ from .constants import (
 )
 from .replay_scoring import ReplayCapture
 
-TEXT_KEYS = ("model_path", "method", "classes")  # diagnostics values kept as text
+TEXT_KEYS = ("model_path", "method", "classes", "followed_frame")  # values kept as text
 
 
 def diagnostic_value(text: str) -> int | float | str:

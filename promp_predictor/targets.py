@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .dataset import check_class_name
+
 DEFAULT_RADIUS_M = 0.08
 
 
@@ -51,15 +53,6 @@ class Targets:
                         f"{self.source or 'targets'}: targets {self.names[i]} and "
                         f"{self.names[j]} are {d:.3f} m apart, closer than 2 x radius "
                         f"({2 * radius:.3f} m); move them apart or lower --radius")
-
-
-def check_class_name(name: object, where: str) -> str:
-    """``name`` if it can be a class folder of the dataset layout."""
-    if not isinstance(name, str) or not name or name != name.strip() or "/" in name \
-            or name.startswith(".") or name == "None":
-        raise ValueError(f"{where}: {name!r} cannot be a class name (a folder name, not "
-                         "'None')")
-    return name
 
 
 def _position(value: object, where: str) -> list[float]:

@@ -191,3 +191,16 @@ def test_extract_rejects_too_short_movements(tmp_path: Path) -> None:
         mp.setattr(bagfile, "read_bag", lambda *a, **k: fake)
         with pytest.raises(ValueError, match="at least 3"):
             bagfile.extract(tmp_path / "b", tmp_path / "out")
+
+
+def test_a_ground_truth_label_that_cannot_be_a_class_is_refused(tmp_path: Path) -> None:
+    """'None' (the label of no decision) or a path cannot name a class: one rule for targets,
+    datasets and a bag's ground truth (dataset.check_class_name)."""
+    bag = bagfile.read_bag(Path(__file__).resolve().parents[1] / "bags" / "demo")
+    (onset, end, _), *rest = bagfile.labelled_segments(bag)
+    for label in ("None", "a/b"):
+        path = tmp_path / f"bag_{len(label)}"
+        bagfile.write_labelled_bag(path, bag, [(onset, end, label), *rest])
+        with pytest.raises(ValueError, match=f"label at bag time {onset} ns: '{label}' cannot "
+                                             "be a class name"):
+            bagfile.extract(path, tmp_path / f"out_{len(label)}")

@@ -24,6 +24,7 @@ from promp_predictor.model import (
     median_rate,
     sensor_rate,
 )
+from promp_predictor.promp import ProMP
 
 FIELDS = (
     "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",
@@ -326,7 +327,7 @@ def test_inconsistent_fields(tmp_path: Path, model_file: Path) -> None:
     ("rate_hz", np.array(0.0), "'rate_hz' must be a rate in (0, 10000] Hz"),
     ("rate_hz", np.array(1e12), "'rate_hz' must be a rate in (0, 10000] Hz, got 1000000000000.0"),
     ("rate_hz", np.array(np.nan), "'rate_hz' must be a number"),
-    ("sensor_rate_hz", np.array(0.0), "'sensor_rate_hz' must be a rate in (0, 10000] Hz"),
+    ("sensor_rate_hz", np.array(0.0), "'sensor_rate_hz' must be > 0"),
     ("sensor_rate_hz", np.array(np.inf), "'sensor_rate_hz' must be a number"),
     ("template_len", np.array(-1), "'template_len' must be an integer >= 1"),
     ("durations", "negative", "'durations' holds values that are not positive"),
@@ -455,3 +456,19 @@ def test_the_sensor_rate_ignores_repeated_stamps_and_needs_two_times() -> None:
     still = Movement("a", "p", np.zeros(3), np.zeros((3, 3)))
     assert sensor_rate([still]) is None
     assert median_rate([]) is None and median_rate([0.0, -1.0]) is None
+
+
+def test_a_file_of_one_basis_function_is_refused(tmp_path: Path,
+                                                 table_model: MovementModel) -> None:
+    """One Gaussian has no width (basis() divides by n_basis - 1): a file that says so is
+    refused at load, as fit refuses it, not a ZeroDivisionError at the first prediction."""
+    one = ProMP(np.zeros(3), np.eye(3), np.full(3, 1e-6))
+    n = len(table_model.classes)
+    odd = dataclasses.replace(table_model, absolute=(one,) * n, relative=(one,) * n)
+    path = tmp_path / "one.npz"
+    odd.save(path)
+    with pytest.raises(ModelError, match=re.escape(f"{path}: 1 basis functions; a model has 2 "
+                                                   "to 64")):
+        MovementModel.load(path)
+    with pytest.raises(ValueError, match="n_basis must be a whole number from 2 to 64"):
+        MovementModel.fit([np.zeros((10, 3))] * 4, ["a", "a", "b", "b"], n_basis=1)
