@@ -43,6 +43,7 @@ import gc
 import sys
 import threading
 import time
+from functools import partial
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -60,6 +61,7 @@ from .model import ModelError
 from .model_loading import ActiveModel, ModelChange, load_active
 from .model_swap import ModelSwap, pin_mmap_threshold
 from .node_outputs import (
+    LatchedClasses,
     Publishers,
     diagnostic_array,
     diagnostic_values,
@@ -100,17 +102,13 @@ class StartupError(Exception):
 
 
 class PredictorNode(Node):
-    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs; with the
-    parameters and the diagnostics. Counters live in ``NodeStats`` and the segmenter."""
+    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        # ~/classes as last latched; a prediction of other classes (a model swapped out while
-        # it was computed) is dropped under this lock, not published against them
-        self._classes_lock = threading.Lock()
-        self._published_classes: tuple[str, ...] = ()
+        self._latched = LatchedClasses()  # ~/classes, and no prediction of others after it
         self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
         self._stats = NodeStats()
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
@@ -121,8 +119,8 @@ class PredictorNode(Node):
 
     # ----- start-up -----
     def start(self) -> None:
-        """Declare parameters, load the model, create the interfaces, start the worker.
-        Raises StartupError with one clear line."""
+        """Declare parameters, load the model, create the interfaces, start the worker (or
+        raise StartupError with one clear line)."""
         try:
             self._values = declare_parameters(self)
             self._active = load_active(self._values["model_path"], self._values["method"])
@@ -154,9 +152,7 @@ class PredictorNode(Node):
         demo = "" if self._values["model_path"] else " (the demo model shipped with the package)"
         self.get_logger().info(f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
                                f"{', '.join(a.classes)}")
-        with self._classes_lock:  # no prediction of the old classes is published after this
-            self._publish.classes(a.classes)
-            self._published_classes = tuple(a.classes)
+        self._latched.latch(a.classes, lambda: self._publish.classes(a.classes))
 
     # ----- input (executor thread) -----
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -177,11 +173,8 @@ class PredictorNode(Node):
         reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
         if reason is not None:
             self._stats.add("rejected")
-            followed = f" (following frame {seg.frame_id!r})" if reason == "frame_id" else ""
-            self.get_logger().warning(
-                f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}{followed}, "
-                f"position ({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}",
-                throttle_duration_sec=LOG_THROTTLE_S)
+            self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg),
+                                      throttle_duration_sec=LOG_THROTTLE_S)
             return
         if seg.counts["time_resets"] != time_resets:
             self._stats.add("time_resets")
@@ -205,11 +198,10 @@ class PredictorNode(Node):
                 self._worker_error("prediction", exc)
                 continue
             try:
-                with self._classes_lock:  # the latched classes cannot change meanwhile
-                    if tuple(snap.method.model_.classes) != self._published_classes:
-                        self._stats.add("stale_predictions")  # of a model swapped out since
-                        continue
-                    self._publish.prediction(snap, prediction)
+                publish = partial(self._publish.prediction, snap, prediction)
+                if not self._latched.publish_if_current(snap.method.model_.classes, publish):
+                    self._stats.add("stale_predictions")  # of a model swapped out since
+                    continue
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return
@@ -306,16 +298,21 @@ class PredictorNode(Node):
         if self._worker is not None:
             try:
                 self._worker.join(timeout=10.0)
-            except RuntimeError:
-                # SIGINT hit Thread.start(): if the thread runs at all, it finds the slot closed
-                # and returns at once (and it is a daemon)
-                pass
+            except RuntimeError:  # SIGINT hit Thread.start(): a thread that runs at all finds
+                pass  # the slot closed and returns at once (and it is a daemon)
             self._worker = None
 
 
 TIME_RESET = ("time reset: stamp {} ns is more than max_gap before the previous pose (a bag "
               "played again or looped, a clock set back); a new movement starts there; time "
               "resets so far: {}")
+
+
+def rejected_line(reason: str, stamp_ns: int, frame_id: str, p, seg: Segmenter) -> str:
+    """The log line of a rejected pose (position ``p``; ``seg``: the segmenter)."""
+    followed = f" (following frame {seg.frame_id!r})" if reason == "frame_id" else ""
+    return (f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}{followed}, "
+            f"position ({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}")
 
 
 def rejections(counts: dict[str, int]) -> str:

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import array
 import json
-from collections.abc import Sequence
+import threading
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -110,6 +111,29 @@ class Publishers:
 
     def diagnostics(self, array: DiagnosticArray) -> None:
         self._diagnostics.publish(array)
+
+
+class LatchedClasses:
+    """``~/classes`` as last latched, and the lock that orders it with the predictions: one of
+    other classes (a model swapped out while it was computed) is never published against it."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._classes: tuple[str, ...] = ()
+
+    def latch(self, classes: Sequence[str], publish: Callable[[], None]) -> None:
+        """``publish`` the new classes; from then on only predictions of them go out."""
+        with self._lock:
+            publish()
+            self._classes = tuple(classes)
+
+    def publish_if_current(self, classes: Sequence[str], publish: Callable[[], None]) -> bool:
+        """``publish`` a prediction of ``classes`` if they are the latched ones; whether it did."""
+        with self._lock:
+            if tuple(classes) != self._classes:
+                return False
+            publish()
+            return True
 
 
 # More time resets than this in one diagnostics window (about a second) is no bag played again

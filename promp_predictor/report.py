@@ -67,9 +67,7 @@ def online_report(
     - ``latency_ms``: p50, p99 and max of ``latencies_ms``; None values without latencies.
 
     Labels in ``segments`` or ``predictions`` that are not in ``classes`` are appended to it;
-    ``unknown_classes`` lists the movements' labels that are not in ``classes`` (what the model
-    cannot name: their movements count as wrong).
-    """
+    ``unknown_classes``: the movements' labels among them (the model cannot name them)."""
     labels = list(dict.fromkeys(classes))
     unknown = sorted({s[2] for s in segments} - set(labels))
     extra = {s[2] for s in segments} | {p[1] for p in predictions if p[1] is not None}

@@ -105,11 +105,9 @@ def segmenter_config(params: dict, rate_hz: float) -> SegmenterConfig:
 
 
 class Segmenter:
-    """Cuts a stream of wrist poses into movements on the model's uniform time grid (the
-    rules are in the module docstring). ``points()`` is a read-only view of a buffer that is
-    only appended to; a restart moves to a new buffer once a view has been handed out, so
-    earlier views never change.
-    """
+    """Cuts a stream of wrist poses into movements on the model's uniform time grid (the rules:
+    the module docstring). ``points()`` is a read-only view of a buffer that is only appended
+    to; a restart moves to a new buffer once a view has been handed out (they never change)."""
 
     def __init__(self, config: SegmenterConfig = SegmenterConfig()) -> None:
         self.counts: dict[str, int] = dict.fromkeys(COUNTERS, 0)
@@ -186,8 +184,7 @@ class Segmenter:
 
     @property
     def frame_id(self) -> str:
-        """The frame it takes poses in: ``frame_id`` as configured, else the first accepted
-        pose's ("" before one)."""
+        """The frame it takes poses in (configured, else the first accepted pose's, or "")."""
         return self._frame
 
     @property
