@@ -43,7 +43,6 @@ import gc
 import sys
 import threading
 import time
-from functools import partial
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -198,8 +197,8 @@ class PredictorNode(Node):
                 self._worker_error("prediction", exc)
                 continue
             try:
-                publish = partial(self._publish.prediction, snap, prediction)
-                if not self._latched.publish_if_current(snap.method.model_.classes, publish):
+                if not self._latched.publish_if_current(snap.method.model_.classes,
+                                                        self._publish.prediction, snap, prediction):
                     self._stats.add("stale_predictions")  # of a model swapped out since
                     continue
             except Exception as exc:  # e.g. the context shut down under us

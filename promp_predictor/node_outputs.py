@@ -127,12 +127,14 @@ class LatchedClasses:
             publish()
             self._classes = tuple(classes)
 
-    def publish_if_current(self, classes: Sequence[str], publish: Callable[[], None]) -> bool:
-        """``publish`` a prediction of ``classes`` if they are the latched ones; whether it did."""
+    def publish_if_current(self, classes: Sequence[str], publish: Callable[..., None],
+                           *args) -> bool:
+        """``publish(*args)`` a prediction of ``classes`` if they are the latched ones; whether
+        it did. (No reference to ``args`` outlives the call: a snapshot holds its model.)"""
         with self._lock:
             if tuple(classes) != self._classes:
                 return False
-            publish()
+            publish(*args)
             return True
 
 
