@@ -76,6 +76,15 @@ class BagData:
         """Positions of all poses, (n, 3)."""
         return np.array([p.xyz for p in self.poses], dtype=float).reshape(-1, 3)
 
+    def triples(self) -> list[tuple[int, str, np.ndarray]]:
+        """(stamp ns, frame, xyz) of each pose, as the segmenter and ``passes`` take them."""
+        return [(p.stamp_ns, p.frame_id, p.xyz) for p in self.poses]
+
+    def counted(self, frame: str = "") -> list[bool]:
+        """``passes.counted`` of the poses: which are in the timeline of a node following
+        ``frame`` (its ``frame_id``)."""
+        return counted(self.triples(), frame)
+
 
 def pose_bytes(stamp_ns: int, xyz: np.ndarray, frame_id: str = "world") -> bytes:
     """CDR bytes of a PoseStamped at ``xyz`` with identity orientation."""
@@ -372,8 +381,7 @@ def truth_movements(bag: BagData, max_gap_ns: int = round(DEFAULT_PARAMS["max_ga
     end, as ``label`` writes it). Poses the node would reject for what they are (a zero stamp,
     a position that is not finite, another frame than ``frame``, the node's ``frame_id``:
     ``passes.counted``) are left out."""
-    counts = np.array(counted(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), frame),
-                      dtype=bool)
+    counts = np.array(bag.counted(frame), dtype=bool)
     laid = np.array(unrolled(bag.stamps_ns.tolist(), max_gap_ns, counts.tolist()),
                     dtype=np.int64)[counts]
     order = np.argsort(laid, kind="stable")  # poses come in recorded order

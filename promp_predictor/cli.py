@@ -15,7 +15,7 @@ from .calibration import train_model
 from .cli_types import number_in, png_path, sample_rate, whole_number
 from .constants import MAX_RATE_HZ
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
-from .model import ModelError, MovementModel, sensor_rate
+from .model import ModelError, MovementModel, check_model_output, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
 
 
@@ -137,8 +137,7 @@ def cmd_synth(args) -> None:
 
 
 def cmd_train(args) -> None:
-    if Path(args.output).exists() and not args.force:  # before minutes of training
-        raise FileExistsError(f"{args.output}: exists; not overwriting a model without --force")
+    check_model_output(args.output, args.force)  # before minutes of training, not after
     movements = load_dataset(args.dataset)
     progress(f"learning from {len(movements)} movements of {args.dataset}")
     meta = {"dataset": str(args.dataset), "movements": len(movements)}
@@ -211,8 +210,9 @@ def cmd_evaluate(args) -> None:
         if not args.model:
             raise CommandError("evaluate: --model MODEL is required (or --lopo)")
         model = MovementModel.load(args.model)
-        unknown = sorted({m.label for m in movements} - set(model.classes))
-        if len(unknown) == len({m.label for m in movements}):
+        labels = {m.label for m in movements}
+        unknown = sorted(labels - set(model.classes))
+        if len(unknown) == len(labels):
             raise CommandError(f"{args.dataset}: none of its classes ({', '.join(unknown)}) "
                                f"is in the model {args.model} ({', '.join(model.classes)})")
         if unknown:
@@ -283,10 +283,9 @@ def cmd_stream(args) -> None:
     from .pipeline import stream_bag
     from .trace import OnlineTrace
 
-    alone = [o for o, on in (("--min-precision", args.min_precision is not None),
-                             ("--write-params", bool(args.write_params))) if on]
-    if alone and not args.sweep:
-        raise CommandError(f"stream: {', '.join(alone)} only go with --sweep")
+    if not args.sweep:
+        rec.only_with((("--min-precision", args.min_precision is not None),
+                       ("--write-params", bool(args.write_params))), "--sweep", "stream: ")
     params = _params(args)
     if args.sweep:
         rec.cmd_sweep(args, params)
@@ -325,9 +324,8 @@ def _bench_options(args) -> None:
              (args.e2e and bool(args.bag), ["--rate-hz", "--duration"], "--e2e without --bag"),
              (args.e2e and not args.bag, ["--model", "--topic"], "--e2e --bag"))
     for applies, options, kind in kinds:
-        wrong = [o for o in options if o in given]
-        if applies and wrong:
-            raise CommandError(f"bench: {', '.join(wrong)} only go with {kind}")
+        if applies:
+            rec.only_with(((o, o in given) for o in options), kind, "bench: ")
 
 
 def cmd_bench(args) -> None:

@@ -6,6 +6,7 @@ sweep and progress. ``cli`` registers these; errors are one-line ValueErrors.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterable
 from pathlib import Path
 
 from . import progress as bars
@@ -112,14 +113,18 @@ def add_synth_bag(s: argparse.ArgumentParser) -> None:
 # ----- commands -----
 def check_synth_sets(args) -> None:
     """The recording options mean nothing for the datasets: say so rather than ignore them."""
-    given = [name for name, on in (("--topic", args.topic is not None),
-                                   ("--no-truth", args.no_truth),
-                                   ("--targets-out", bool(args.targets_out)),
-                                   ("--storage", args.storage != "sqlite3"),
-                                   ("--movements-per-class", args.movements_per_class is not None),
-                                   ("--person", args.person is not None)) if on]
+    only_with((("--topic", args.topic is not None), ("--no-truth", args.no_truth),
+               ("--targets-out", bool(args.targets_out)), ("--storage", args.storage != "sqlite3"),
+               ("--movements-per-class", args.movements_per_class is not None),
+               ("--person", args.person is not None)), "--bag BAG")
+
+
+def only_with(options: Iterable[tuple[str, bool]], kind: str, command: str = "") -> None:
+    """ValueError naming the ``options`` given (``(option, given)`` pairs) that only go with
+    ``kind`` (a run of another kind would ignore them); ``command``: the message's prefix."""
+    given = [name for name, on in options if on]
     if given:
-        raise ValueError(f"{', '.join(given)} only go with --bag BAG")
+        raise ValueError(f"{command}{', '.join(given)} only go with {kind}")
 
 
 def synth_bag(args) -> None:

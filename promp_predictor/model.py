@@ -219,9 +219,7 @@ class MovementModel:
     def save(self, path: str | Path, force: bool = False) -> None:
         """Write the model atomically; an existing file is replaced only with ``force``."""
         path = Path(path)
-        if path.exists() and not force:
-            raise FileExistsError(f"{path}: exists; not overwriting a model without --force "
-                                  "(force=True)")
+        check_model_output(path, force)
         atomic_write_bytes(path, self.to_bytes())
 
     @classmethod
@@ -391,6 +389,13 @@ def sensor_rate(movements: Sequence[Movement]) -> float | None:
     sample times."""
     steps = [d[:-1] if len(d) >= 3 else d for d in (np.diff(m.t) for m in movements)]
     return median_rate([np.median(d[d > 0]) for d in steps if np.any(d > 0)])
+
+
+def check_model_output(path: str | Path, force: bool) -> None:
+    """FileExistsError unless a model may be written at ``path`` (nothing there, or ``force``)."""
+    if Path(path).exists() and not force:
+        raise FileExistsError(f"{path}: exists; not overwriting a model without --force "
+                              "(force=True)")
 
 
 def median_rate(steps: Sequence[float] | np.ndarray) -> float | None:

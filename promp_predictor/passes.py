@@ -69,11 +69,10 @@ def pass_span(stamps: Sequence[int]) -> int:
     return int(max(stamps)) - int(min(stamps)) + NS if len(stamps) else NS
 
 
-def timeline_span(poses: Sequence[tuple[int, str, Sequence[float]]], frame: str = "") -> int:
-    """``pass_span`` of the stamps of ``poses`` that count (``counted``, ``frame`` as there):
-    the one shift that ``label`` writes a recording's passes with and every reader takes."""
-    stamps = [int(p[0]) for p in poses]
-    return pass_span(counted_stamps(stamps, counted(poses, frame)))
+def timeline_span(stamps: Sequence[int], counts: Sequence[bool] | None) -> int:
+    """``pass_span`` of the stamps that ``counts`` (``counted``; all if None): the one shift
+    that ``label`` writes a recording's passes with and every reader takes."""
+    return pass_span(counted_stamps(stamps, counts))
 
 
 def counted_stamps(stamps: Sequence[int], counts: Sequence[bool] | None) -> list[int]:
@@ -85,7 +84,7 @@ def unrolled(stamps: Sequence[int], max_gap_ns: int,
              counts: Sequence[bool] | None = None) -> list[int]:
     """Each stamp shifted by its pass times ``pass_span`` (of the stamps that count): the
     passes laid end to end."""
-    span = pass_span(counted_stamps(stamps, counts))
+    span = timeline_span(stamps, counts)
     return [int(s) + k * span
             for s, k in zip(stamps, pass_indices(stamps, max_gap_ns, counts))]
 

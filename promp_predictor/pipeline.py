@@ -15,7 +15,7 @@ from .handoff import Predictor, Snapshot
 from .methods import Method, Prediction, make_method
 from .model_loading import load_model
 from .params import check_params
-from .passes import counted, unrolled
+from .passes import unrolled
 from .segmenter import Segmenter, SegmenterConfig, segmenter_config
 
 
@@ -107,9 +107,8 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
 
     predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
                                         checked["threshold"], latencies)
-    counts = counted(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), checked["frame_id"])
     laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
-                           round(checked["max_gap"] * NS), counts)
+                           round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
     report = online_report(model.classes, segments,
                            [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
     if trace is not None:

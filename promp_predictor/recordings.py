@@ -59,7 +59,7 @@ def label_recording(bag: BagData, config: SegmenterConfig, how: Labelling,
                     advance: Advance | None = None) -> tuple[list[tuple[Cut, str]], Counter]:
     """The labelled forward reaches of ``bag`` and the counts of the dropped, by reason. The
     recording's frame is the segmenter's ``frame_id`` if set, else the frame of most poses."""
-    poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
+    poses = bag.triples()
     frame = recording_frame(bag, config)
     if how.targets is not None and how.targets.frame_id and how.targets.frame_id != frame:
         raise ValueError(f"{how.targets.source}: frame_id {how.targets.frame_id!r} differs from "
@@ -91,7 +91,7 @@ def recording_frame(bag: BagData, config: SegmenterConfig) -> str:
     else the frame of most poses."""
     if not bag.poses:
         raise ValueError(f"{bag.path}: no poses on {bag.pose_topic}")
-    return config.frame_id or main_frame([(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses])
+    return config.frame_id or main_frame(bag.triples())
 
 
 def frame_rate(bag: BagData, frame: str) -> float | None:
@@ -133,7 +133,7 @@ def label_bag(bag: BagData, out_path: str | Path, config: SegmenterConfig, how: 
     out_path = Path(out_path)
     check_output(out_path, force)  # before the labelling, not after it
     kept, dropped = label_recording(bag, config, how, advance)
-    span = timeline_span([(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses], config.frame_id)
+    span = timeline_span([p.stamp_ns for p in bag.poses], bag.counted(config.frame_id))
     segments = [(c.onset_ns + c.pass_index * span, c.end_ns + c.pass_index * span, lab)
                 for c, lab in kept]
     write_labelled_bag(out_path, bag, segments, force=force, storage=storage)

@@ -30,7 +30,6 @@ import promp_predictor
 from .bagfile import BagData, labelled_segments, read_bag
 from .constants import NODE_NAME
 from .param_file import load_params
-from .passes import counted
 from .replay_scoring import ReplayCapture, format_replay_summary, record_trace, score
 from .ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
 
@@ -238,7 +237,7 @@ def replay_bag(
             returncode, _ = stop_process(proc)
         stderr_tail = _tail(err_file)
     stamps = [p.stamp_ns for p in bag.poses]
-    timeline = counted(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), params["frame_id"])
+    timeline = bag.counted(params["frame_id"])
     report, figures = score(capture, stamps, segments, params["max_gap"], timeline)
     counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
     if trace is not None:

@@ -50,7 +50,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .constants import NS
-from .model import DEFAULT_RATE_HZ
+from .model import DEFAULT_RATE_HZ, median_rate
 from .params import PARAMS, check_values
 from .passes import is_time_reset
 
@@ -195,7 +195,7 @@ class Segmenter:
         quarter of them, and again after ``reconfigure``."""
         if len(self._steps) < RATE_STEPS // 4:
             return None
-        return NS / float(np.median(self._steps))
+        return median_rate(np.asarray(self._steps) / NS)
 
     @property
     def ready(self) -> bool:
