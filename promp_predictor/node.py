@@ -323,8 +323,8 @@ def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
     code = 0
     node: PredictorNode | None = None
-    pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
     try:
+        pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
         rclpy.init(args=args)
         try:
             node = PredictorNode()
