@@ -12,8 +12,7 @@ from pathlib import Path
 
 from . import cli_recordings as rec
 from .calibration import train_model
-from .cli_types import number_in, png_path, sample_rate, whole_number
-from .constants import MAX_RATE_HZ
+from .cli_types import fraction_list, number_in, png_path, rate_list, sample_rate, whole_number
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, check_model_output, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
@@ -32,25 +31,6 @@ def _replay_error() -> type[Exception]:
 
 def progress(message: str) -> None:
     rec.bars.message(f"[{time.strftime('%H:%M:%S')}] {message}")
-
-
-def float_list(option: str, high: float):
-    """An argparse type: a comma list of numbers in (0, ``high``], named ``option`` in errors."""
-    def parse(text: str) -> list[float]:
-        try:
-            values = [float(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option}: {text!r} is not a comma list") from None
-        if not values or any(not 0.0 < v <= high for v in values):
-            raise argparse.ArgumentTypeError(
-                f"{option}: values must be in (0, {high:g}], got {text!r}")
-        return values
-
-    return parse
-
-
-parse_fractions = float_list("--fractions", 1.0)
-parse_rates = float_list("--rate-hz", MAX_RATE_HZ)
 
 
 def method_params(text: str) -> dict[str, dict]:
@@ -318,10 +298,11 @@ def _bench_options(args) -> None:
     given = {o: on for o, on in (
         ("--method", args.method), ("--bag", args.bag), ("--model", args.model),
         ("--topic", args.topic), ("--rate-hz", args.rate_hz is not None),
-        ("--duration", args.duration is not None), ("--domain-id", args.domain_id is not None))
-        if on}
-    kinds = ((not args.e2e, list(given), "--e2e"),
-             (args.e2e and bool(args.bag), ["--rate-hz", "--duration"], "--e2e without --bag"),
+        ("--duration", args.duration is not None), ("--domain-id", args.domain_id is not None),
+        ("--quick", args.quick)) if on}
+    kinds = ((not args.e2e, [o for o in given if o != "--quick"], "--e2e"),
+             (args.e2e and bool(args.bag), ["--rate-hz", "--duration", "--quick"],
+              "--e2e without --bag"),
              (args.e2e and not args.bag, ["--model", "--topic"], "--e2e --bag"))
     for applies, options, kind in kinds:
         if applies:
@@ -416,8 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", help="model file (not needed with --lopo)")
     s.add_argument("--methods", type=parse_methods,
                    default=parse_methods("default,paper,euclidean"))
-    s.add_argument("--fractions", type=parse_fractions,
-                   default=parse_fractions("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
+    s.add_argument("--fractions", type=fraction_list,
+                   default=fraction_list("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
     s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
     s.add_argument("--threshold", type=number_in(0.0, 1.0),
                    help="override every method's threshold")
@@ -470,7 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
     s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
     rec.add_topic(s)
-    s.add_argument("--rate-hz", type=parse_rates,
+    s.add_argument("--rate-hz", type=rate_list,
                    help="input rates for --e2e, comma-separated (default 100,1000)")
     s.add_argument("--duration", type=number_in(0.0, 86400.0, above_low=True),
                    help="seconds per --e2e run (default 60)")

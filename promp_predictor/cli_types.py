@@ -45,6 +45,24 @@ def number_in(low: float, high: float, above_low: bool = False):
 sample_rate = number_in(0.0, MAX_RATE_HZ, above_low=True)  # Hz
 
 
+def number_list(high: float):
+    """An argparse type: a comma list of one or more numbers in (0, ``high``]."""
+    def parse(text: str) -> list[float]:
+        try:
+            values = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a comma list") from None
+        if not values or any(not 0.0 < v <= high for v in values):
+            raise argparse.ArgumentTypeError(f"values must be in (0, {high:g}], got {text!r}")
+        return values
+
+    return parse
+
+
+fraction_list = number_list(1.0)  # of a movement observed
+rate_list = number_list(MAX_RATE_HZ)  # Hz
+
+
 def png_path(text: str) -> str:
     """An argparse type: a file name ending in ``.png`` (matplotlib would write a PNG under
     any name, ``acc`` without one)."""

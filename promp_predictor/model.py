@@ -277,8 +277,9 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
     rate_hz = f.rate("rate_hz")
-    # Files written before the sensor rate was kept: as if recorded at rate_hz.
-    sensor = f.positive("sensor_rate_hz") if "sensor_rate_hz" in data else None
+    # Files written before the sensor rate was kept: as if recorded at rate_hz. A sensor
+    # faster than the grid counts as the grid, so its rate has no upper bound.
+    sensor = f.rate("sensor_rate_hz", math.inf) if "sensor_rate_hz" in data else None
     paths = None
     if version >= 3:
         fields = {k: f.need(k) for k in ("path_positions", "path_log_speeds", "path_reach",
@@ -337,19 +338,13 @@ class _Fields:
                              f"got {value!r}")
         return out
 
-    def positive(self, key: str) -> float:
-        """A scalar float field, finite and > 0."""
+    def rate(self, key: str, high: float = MAX_RATE_HZ) -> float:
+        """A scalar float field, a rate in Hz: finite, > 0 and at most ``high``."""
         value = self.number(key, float, 0.0)
-        if value <= 0.0:
-            raise ModelError(f"{self.path}: field {key!r} must be > 0, got {value!r}")
-        return value
-
-    def rate(self, key: str) -> float:
-        """A scalar float field, a rate in Hz: finite, > 0 and at most ``MAX_RATE_HZ``."""
-        value = self.number(key, float, 0.0)
-        if not 0.0 < value <= MAX_RATE_HZ:
-            raise ModelError(f"{self.path}: field {key!r} must be a rate in (0, "
-                             f"{MAX_RATE_HZ:g}] Hz, got {value!r}")
+        if not 0.0 < value <= high:
+            bound = f"in (0, {high:g}] Hz" if math.isfinite(high) else "> 0 Hz"
+            raise ModelError(f"{self.path}: field {key!r} must be a rate {bound}, "
+                             f"got {value!r}")
         return value
 
     def classes(self) -> tuple[str, ...]:

@@ -26,13 +26,23 @@ def is_time_reset(stamp: int, latest: int, max_gap_ns: int) -> bool:
     return stamp < latest - max_gap_ns
 
 
+def unusable(stamp: int, xyz: Sequence[float]) -> str | None:
+    """Why the segmenter rejects a pose whatever came before it: "nonfinite" (a coordinate
+    that is not finite) or "stamp_zero" (a stamp not after 0); None if neither."""
+    if not all(math.isfinite(float(v)) for v in xyz):
+        return "nonfinite"
+    if int(stamp) <= 0:
+        return "stamp_zero"
+    return None
+
+
 def counted(poses: Iterable[tuple[int, str, Sequence[float]]], frame: str = "") -> list[bool]:
-    """Whether each (stamp ns, frame, xyz) pose is in the segmenter's timeline: a positive
-    stamp, a finite position and the frame it follows (``frame``, or where that is empty the
-    first such pose's, as the node's ``frame_id``)."""
+    """Whether each (stamp ns, frame, xyz) pose is in the segmenter's timeline: not
+    ``unusable`` and in the frame it follows (``frame``, or where that is empty the first
+    such pose's, as the node's ``frame_id``)."""
     out, locked = [], frame
     for stamp, frame_id, xyz in poses:
-        ok = int(stamp) > 0 and all(math.isfinite(float(v)) for v in xyz)
+        ok = unusable(stamp, xyz) is None
         if ok and not locked:
             locked = frame_id
         out.append(ok and frame_id == locked)

@@ -52,7 +52,7 @@ import numpy as np
 from .constants import NS
 from .model import DEFAULT_RATE_HZ, median_rate
 from .params import PARAMS, check_values
-from .passes import is_time_reset
+from .passes import is_time_reset, unusable
 
 REJECTIONS = ("nonfinite", "stamp_zero", "stamp_duplicate", "stamp_backwards", "frame_id", "jump")
 COUNTERS = (*REJECTIONS, "accepted", "resets", "gaps_filled", "gap_resets", "time_resets",
@@ -204,10 +204,9 @@ class Segmenter:
 
     # ----- internals -----
     def _check(self, stamp_ns: int, frame_id: str, p: np.ndarray) -> str | None:
-        if not np.all(np.isfinite(p)):
-            return "nonfinite"
-        if stamp_ns <= 0:
-            return "stamp_zero"
+        reason = unusable(stamp_ns, p)
+        if reason is not None:
+            return reason
         if self._last_x is not None:
             if stamp_ns == self.last_stamp_ns:
                 return "stamp_duplicate"

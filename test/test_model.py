@@ -327,7 +327,7 @@ def test_inconsistent_fields(tmp_path: Path, model_file: Path) -> None:
     ("rate_hz", np.array(0.0), "'rate_hz' must be a rate in (0, 10000] Hz"),
     ("rate_hz", np.array(1e12), "'rate_hz' must be a rate in (0, 10000] Hz, got 1000000000000.0"),
     ("rate_hz", np.array(np.nan), "'rate_hz' must be a number"),
-    ("sensor_rate_hz", np.array(0.0), "'sensor_rate_hz' must be > 0"),
+    ("sensor_rate_hz", np.array(0.0), "'sensor_rate_hz' must be a rate > 0 Hz"),
     ("sensor_rate_hz", np.array(np.inf), "'sensor_rate_hz' must be a number"),
     ("template_len", np.array(-1), "'template_len' must be an integer >= 1"),
     ("durations", "negative", "'durations' holds values that are not positive"),
