@@ -248,6 +248,10 @@ def fit_progress_temperature(log_proba: np.ndarray, progress: np.ndarray, truth:
     return float(math.exp(result.x[0])), float(math.exp(result.x[1])), float(result.fun)
 
 
+UNCALIBRATED = ("not calibrated: too few movements per class for held-out folds; the "
+                "probabilities are the uncalibrated posterior's")
+
+
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],
               groups: Sequence[str] | None = None, params: dict | None = None) -> MovementModel:
     """``model`` (learned from exactly these movements) with its calibration learned from them.

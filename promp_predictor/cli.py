@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import cli_recordings as rec
-from .calibration import train_model
+from .calibration import UNCALIBRATED, train_model
 from .cli_types import fraction_list, number_in, png_path, rate_list, sample_rate, whole_number
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, check_model_output, sensor_rate
@@ -143,6 +143,8 @@ def cmd_train(args) -> None:
         print(f"calibration ({cal['scheme']}, {cal['predictions']} held-out predictions): "
               f"temperature {temperature_text(cal)}, goal weight {cal['goal_weight']:g}, "
               f"near weight {cal.get('near_weight', 0.0):g} (power {cal.get('near_power', 0.0):g})")
+    else:
+        print(f"warning: {UNCALIBRATED}")
 
 
 def recording_rates(movements: Sequence[Movement]

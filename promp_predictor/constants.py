@@ -9,6 +9,11 @@ NS = 10**9
 MAX_RATE_HZ = 10000.0
 """The fastest sample rate a model, ``train`` or a recording command takes (Hz)."""
 
+MAX_REACH_M = 10.0
+"""The farthest a movement's sample may lie from its first (m): no hand reaches further, and
+positions further apart are in another unit than metres (millimetres) or not a hand. The library
+refuses such trajectories; the path record of a stream stops growing there."""
+
 NODE_NAME = "promp_predictor"
 
 # Topics relative to the node (``~/...``); ``node_topic`` gives the absolute name.

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from .constants import MAX_RATE_HZ, NONE_LABEL
-from .dataset import MIN_SAMPLES, Movement, atomic_write_bytes, resample
+from .dataset import MIN_SAMPLES, Movement, atomic_write_bytes, check_class_name, resample
 from .paths import PathIndex
 from .promp import MAX_BASIS, MIN_BASIS, N_DOF, ProMP, fit_weights
+from .samples import checked_trajectory
 
 FORMAT = "promp_predictor.model"
 VERSION = 3  # 2: the calibration learned at training time; 3: the path records (paths.py)
@@ -125,19 +126,7 @@ class MovementModel:
         ``n_basis`` None chooses the number of basis functions with ``choose_n_basis``;
         ``sensor_rate_hz`` is the rate they were recorded at (None: ``rate_hz``).
         """
-        if len(trajectories) != len(labels):
-            raise ModelError(f"{len(trajectories)} trajectories but {len(labels)} labels")
-        classes = tuple(sorted(set(labels)))
-        if len(classes) < 2:
-            raise ModelError(f"need at least 2 classes to classify, got {list(classes)}")
-        if NONE_LABEL in classes:
-            raise ModelError(f"{NONE_LABEL!r} cannot be a class: it is the label published "
-                             "when no class reaches the threshold")
-        trajs = [np.asarray(x, dtype=float) for x in trajectories]
-        for i, x in enumerate(trajs):
-            if x.ndim != 2 or x.shape[1] != N_DOF or len(x) < MIN_SAMPLES:
-                raise ModelError(f"trajectory {i}: shape {x.shape}, expected "
-                                 f"(n>={MIN_SAMPLES}, {N_DOF})")
+        trajs, classes = _checked_demonstrations(trajectories, labels)
         if n_basis is None:
             n_basis = choose_n_basis(trajs, labels)
         elif not (isinstance(n_basis, int) and MIN_BASIS <= n_basis <= MAX_BASIS):
@@ -277,8 +266,7 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
     except json.JSONDecodeError as exc:
         raise ModelError(f"{path}: field 'metadata' is not JSON: {exc}") from None
     rate_hz = f.rate("rate_hz")
-    # Files written before the sensor rate was kept: as if recorded at rate_hz. A sensor
-    # faster than the grid counts as the grid, so its rate has no upper bound.
+    # No sensor rate (older files): as if recorded at rate_hz; no upper bound (faster = grid)
     sensor = f.rate("sensor_rate_hz", math.inf) if "sensor_rate_hz" in data else None
     paths = None
     if version >= 3:
@@ -391,6 +379,25 @@ def check_model_output(path: str | Path, force: bool) -> None:
     if Path(path).exists() and not force:
         raise FileExistsError(f"{path}: exists; not overwriting a model without --force "
                               "(force=True)")
+
+
+def _checked_demonstrations(trajectories: Sequence[np.ndarray], labels: Sequence[str]
+                            ) -> tuple[list[np.ndarray], tuple[str, ...]]:
+    """The demonstrations as float arrays and their sorted classes; ModelError naming the
+    trajectory or label that cannot be learned from."""
+    if len(trajectories) != len(labels):
+        raise ModelError(f"{len(trajectories)} trajectories but {len(labels)} labels")
+    try:
+        for label in dict.fromkeys(labels):  # a class is a folder name; its file keeps text
+            check_class_name(label, "labels")
+        trajs = [checked_trajectory(x, f"trajectory {i}", MIN_SAMPLES)
+                 for i, x in enumerate(trajectories)]
+    except ValueError as exc:
+        raise ModelError(str(exc)) from None
+    classes = tuple(sorted(set(labels)))
+    if len(classes) < 2:
+        raise ModelError(f"need at least 2 classes to classify, got {list(classes)}")
+    return trajs, classes
 
 
 def median_rate(steps: Sequence[float] | np.ndarray) -> float | None:

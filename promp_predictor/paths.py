@@ -25,7 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .constants import MAX_REACH_M
+
 RADIUS_STEP_M = 0.002  # the records' radial grid
+MAX_ROWS = round(MAX_REACH_M / RADIUS_STEP_M)  # a record stops growing there (no hand reaches on)
 N_RADII = 10  # radii compared, evenly spaced up to the distance travelled
 SPEED_LAG_S = 0.06  # speed = distance over this lag (causal: the same online and in training)
 SPEED_FLOOR_M_S = 1e-3  # added to speeds before their log
@@ -69,7 +72,7 @@ class PathRecorder:
         rel = points - self.origin
         running = np.maximum.accumulate(
             np.maximum(np.sqrt((rel**2).sum(axis=1)), self.reach))
-        top = int(running[-1] / RADIUS_STEP_M + 1e-9)
+        top = min(int(running[-1] / RADIUS_STEP_M + 1e-9), MAX_ROWS)
         if top >= self.size:
             radii = np.arange(self.size, top + 1) * RADIUS_STEP_M
             idx = np.minimum(np.searchsorted(running, radii - 1e-12), len(running) - 1)
@@ -93,7 +96,7 @@ class PathRecorder:
         self.peak_speed = max(self.peak_speed, speed)
         rel = (x - ox, y - oy, z - oz)
         self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
-        top = int(self.reach / RADIUS_STEP_M + 1e-9)
+        top = min(int(self.reach / RADIUS_STEP_M + 1e-9), MAX_ROWS)
         if top >= self.size:
             n = top + 1 - self.size
             self._append(np.tile(rel, (n, 1)), np.full(n, math.log(speed + SPEED_FLOOR_M_S)))

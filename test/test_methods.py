@@ -267,7 +267,7 @@ def test_make_method(table_model: MovementModel) -> None:
 @pytest.mark.parametrize("name", NAMES)
 def test_predict_one_checks_its_input(fitted: dict[str, Method], name: str) -> None:
     for bad in (np.zeros((5, 2)), np.zeros(3), np.zeros((0, 3)), np.zeros((2, 3, 1))):
-        with pytest.raises(ValueError, match="trajectory is an"):
+        with pytest.raises(ValueError, match="trajectory: expected an \\(n >= 1, 3\\) array"):
             fitted[name].predict_one(bad)
 
 

@@ -374,9 +374,11 @@ def test_fit_errors() -> None:
         MovementModel.fit(x, ["a"] * 4)
     with pytest.raises(ModelError, match="class 'b': 1 demonstration"):
         MovementModel.fit(x, ["a", "a", "a", "b"])
-    with pytest.raises(ModelError, match=re.escape("trajectory 1: shape (6, 2)")):
+    with pytest.raises(ModelError, match=re.escape(
+            "trajectory 1: expected an (n >= 3, 3) array of positions, got shape (6, 2)")):
         MovementModel.fit([x[0], np.ones((6, 2)), *x[2:]], ["a", "a", "b", "b"])
-    with pytest.raises(ModelError, match=re.escape("trajectory 3: shape (2, 3)")):
+    with pytest.raises(ModelError, match=re.escape(
+            "trajectory 3: expected an (n >= 3, 3) array of positions, got shape (2, 3)")):
         MovementModel.fit([*x[:3], np.ones((2, 3))], ["a", "a", "b", "b"])
 
 

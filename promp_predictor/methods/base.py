@@ -4,6 +4,7 @@ the decision rule with a threshold, and a per-sample stream for online use."""
 from __future__ import annotations
 
 import copy
+import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -11,6 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import DEFAULT_N_BASIS, DEFAULT_RATE_HZ, MovementModel
+from ..samples import checked_points, checked_trajectory
+
+
+class NotFittedError(ValueError, AttributeError):
+    """A method asked to predict before ``fit`` or ``use_model`` (as scikit-learn's)."""
 
 
 @dataclass(frozen=True)
@@ -28,12 +34,48 @@ class Prediction:
 
 
 class Method:
-    """Base of the classification methods. Subclasses implement ``_predict_one``."""
+    """Base of the classification methods (scikit-learn's estimator conventions: the
+    constructor's parameters are attributes of the same names, ``get_params``/``set_params``,
+    ``fit`` returns the method, learned state ends in ``_``). Subclasses implement
+    ``_predict_one``."""
 
     name = "base"
 
     def __init__(self, threshold: float = 0.0) -> None:
         self.threshold = checked_threshold(threshold)
+
+    # ----- parameters -----
+    @classmethod
+    def _param_names(cls) -> tuple[str, ...]:
+        return tuple(p for p in inspect.signature(cls.__init__).parameters if p != "self")
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's parameters, as checked (``deep`` is scikit-learn's: no method
+        holds another estimator)."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params) -> Method:
+        """Change parameters, each checked as the constructor checks it. A fitted method
+        prepares again for its model (the calibration learned at ``fit`` is kept)."""
+        unknown = sorted(set(params) - set(self._param_names()))
+        if unknown:
+            raise ValueError(f"{type(self).__name__} has no parameter(s) {', '.join(unknown)}; "
+                             f"its parameters: {', '.join(self._param_names())}")
+        checked = type(self)(**{**self.get_params(), **params})
+        for name in params:
+            setattr(self, name, getattr(checked, name))
+        if hasattr(self, "model_"):
+            self._prepare()
+        return self
+
+    def __sklearn_tags__(self):
+        """A classifier to scikit-learn (``cross_val_score``, ``GridSearchCV``); called by
+        scikit-learn only, which this package does not need."""
+        from sklearn.utils import ClassifierTags, InputTags, Tags, TargetTags
+
+        return Tags(estimator_type="classifier", target_tags=TargetTags(required=True),
+                    classifier_tags=ClassifierTags(), no_validation=True,
+                    input_tags=InputTags(two_d_array=False, three_d_array=True))
 
     # ----- estimator API -----
     def fit(
@@ -42,8 +84,11 @@ class Method:
         y: Sequence[str],
         rate_hz: float = DEFAULT_RATE_HZ,
         n_basis: int | None = DEFAULT_N_BASIS,
+        groups: Sequence[str] | None = None,
     ) -> Method:
-        """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``."""
+        """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``
+        (``groups``, the person of each, is for the methods that calibrate: unused here)."""
+        check_groups(groups, y)
         return self.use_model(MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis))
 
     def use_model(self, model: MovementModel) -> Method:
@@ -54,22 +99,37 @@ class Method:
 
     @property
     def classes_(self) -> np.ndarray:
-        return np.array(self.model_.classes)
+        return np.array(self.fitted_model().classes)
+
+    def fitted_model(self) -> MovementModel:
+        """The model learned or given; NotFittedError before ``fit`` or ``use_model``."""
+        model = getattr(self, "model_", None)
+        if model is None:
+            raise NotFittedError(f"this {type(self).__name__} is not fitted: call fit(X, y) or "
+                                 "use_model(MovementModel.load(path)) first")
+        return model
 
     def predict_proba(self, X: Sequence[np.ndarray]) -> np.ndarray:
         """Class probabilities (n, n_classes) of partial trajectories of unknown total length."""
-        return np.stack([self.predict_one(x).proba for x in X])
+        n_classes = len(self.fitted_model().classes)
+        return np.array([self.predict_one(x).proba for x in X]).reshape(-1, n_classes)
 
     def predict(self, X: Sequence[np.ndarray]) -> list[str | None]:
         """The label of each partial trajectory, or None below the threshold."""
         return [self.predict_one(x).label for x in X]
 
+    def score(self, X: Sequence[np.ndarray], y: Sequence[str]) -> float:
+        """The share of ``X`` labelled ``y`` (a None counts as wrong), as scikit-learn's
+        classifiers score."""
+        labels = self.predict(X)
+        if len(labels) != len(y):
+            raise ValueError(f"{len(labels)} trajectories but {len(y)} labels")
+        return float(np.mean([a == b for a, b in zip(labels, y)])) if labels else 0.0
+
     def predict_one(self, x: np.ndarray) -> Prediction:
         """Prediction for one partial trajectory (n, 3), sampled at the model's rate."""
-        x = np.asarray(x, dtype=float)
-        if x.ndim != 2 or x.shape[1] != 3 or len(x) < 1:
-            raise ValueError(f"a trajectory is an (n >= 1, 3) array, got shape {x.shape}")
-        return self._predict_one(x)
+        self.fitted_model()
+        return self._predict_one(checked_trajectory(x))
 
     def predict_prefixes(self, x: np.ndarray, lengths: Sequence[int]) -> list[Prediction]:
         """Predictions for the first ``n`` samples of ``x``, for each ``n`` in ``lengths``."""
@@ -87,6 +147,7 @@ class Method:
 
     def new_stream(self) -> Stream:
         """A stream that takes one movement sample by sample (the online path)."""
+        self.fitted_model()
         return Stream(self)
 
     # ----- for subclasses -----
@@ -100,6 +161,13 @@ class Method:
         """The chosen class (argmax by default), or None when its probability is below threshold."""
         k = int(np.argmax(proba)) if choice is None else choice
         return self.model_.classes[k] if proba[k] >= self.threshold else None
+
+
+def check_groups(groups: Sequence[str] | None, y: Sequence[str]) -> None:
+    """ValueError unless ``groups`` is None or names one person per label."""
+    if groups is not None and len(groups) != len(y):
+        raise ValueError(f"groups: {len(groups)} given for {len(y)} labels (one person per "
+                         "movement)")
 
 
 def checked_threshold(threshold: float) -> float:
@@ -140,14 +208,25 @@ class Stream:
 
     def __init__(self, method: Method) -> None:
         self.method = method
+        self.model = method.fitted_model()
         self._points: list[np.ndarray] = []
 
     def __len__(self) -> int:
         return len(self._points)
 
     def extend(self, points: np.ndarray) -> None:
-        """Append samples (k, 3) at the model's rate."""
-        self._points.extend(np.asarray(points, dtype=float).reshape(-1, 3))
+        """Append samples (k, 3) (or one (3,)) at the model's rate; ValueError for a sample
+        that is not finite (nothing of it is taken)."""
+        self._points.extend(checked_points(points))
 
     def predict(self) -> Prediction:
+        check_same_model(self)
         return self.method.predict_one(np.array(self._points))
+
+
+def check_same_model(stream: Stream) -> None:
+    """ValueError if the stream's method was fitted again since the stream began (its state
+    belongs to the model it began with)."""
+    if stream.method.fitted_model() is not stream.model:
+        raise ValueError("the method was fitted again (or given another model) since this "
+                         "stream began: start a new stream")

@@ -28,12 +28,15 @@ does not change.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..paths import PathRecorder
 from ..promp import N_DOF, basis
-from .base import Method, Prediction, Stream, checked_number
+from ..samples import checked_points
+from .base import Method, Prediction, Stream, check_groups, check_same_model, checked_number
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
 from .posterior import (
@@ -88,7 +91,11 @@ class DefaultMethod(Method):
             raise ValueError(f"calibrated must be true or false, got {calibrated!r}")
         self.n_durations = checked_number("n_durations", n_durations, low=1, high=1000,
                                           integer=True)
-        self.duration_range = (float(duration_range[0]), float(duration_range[1]))
+        # Kept as given where it is already a pair of floats (scikit-learn's clone checks that
+        # the constructor stores what it was given).
+        self.duration_range = (duration_range if isinstance(duration_range, tuple) and all(
+            type(v) is float for v in duration_range) else
+            (float(duration_range[0]), float(duration_range[1])))
         self.duration_spread = checked_number("duration_spread", duration_spread, low=0.01,
                                               high=1e6)
         self.noise_floor = checked_number("noise_floor", noise_floor, low=0.0, high=1.0)
@@ -148,18 +155,17 @@ class DefaultMethod(Method):
             groups=None) -> DefaultMethod:
         """Learn the model and its calibration from ``X``, ``y``; ``groups`` names the person of
         each movement (leave-one-person-out calibration), else it is k-fold."""
-        from ..calibration import calibrate
+        from ..calibration import UNCALIBRATED, calibrate
 
+        check_groups(groups, y)
         model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
-        return self.use_model(calibrate(model, X, y, groups, self.get_params()))
-
-    def get_params(self) -> dict:
-        """The constructor's parameters (scikit-learn style)."""
-        names = ("threshold", "n_durations", "duration_range", "duration_spread", "noise_floor",
-                 "temperature", "path_points", "frames", "max_table_mb", "calibrated")
-        return {name: getattr(self, name) for name in names}
+        model = calibrate(model, X, y, groups, self.get_params())
+        if self.calibrated and not model.calibration:
+            warnings.warn(UNCALIBRATED, stacklevel=2)
+        return self.use_model(model)
 
     def new_stream(self) -> DefaultStream:
+        self.fitted_model()
         return DefaultStream(self)
 
     def _predict_one(self, x: np.ndarray) -> Prediction:
@@ -209,6 +215,7 @@ class DefaultStream(Stream):
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
+        self.model = method.fitted_model()
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
@@ -229,8 +236,9 @@ class DefaultStream(Stream):
         return self.path.origin
 
     def extend(self, points: np.ndarray) -> None:
-        """Fold in samples (k, 3): one compiled call for all of them (two for the first)."""
-        points = np.asarray(points, dtype=float).reshape(-1, N_DOF)
+        """Fold in samples (k, 3) (or one (3,)): one compiled call for all of them (two for the
+        first); ValueError for a sample that is not finite (nothing of it is taken)."""
+        points = checked_points(points)
         if len(points) == 0:
             return
         self.path.extend(points)
@@ -277,6 +285,7 @@ class DefaultStream(Stream):
         distances are zeros for a model without path records, or unless ``paths``; the rest
         point's distances are the newest sample's unless ``rest``."""
         m = self.method
+        check_same_model(self)
         if self.n == 0:
             raise ValueError("no samples in the stream")
         newest = self.path.newest

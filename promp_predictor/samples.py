@@ -1,0 +1,50 @@
+"""Checks of the positions the library takes from its user: an (n, 3) array of finite
+positions in metres. Every error says which sample and what is wrong, before any numbers are
+computed from it (a NaN made ``default``'s probabilities NaN for the rest of a stream, and
+fastdtw crash the interpreter in ``paper``). Pure core: numpy only."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .constants import MAX_REACH_M
+from .promp import N_DOF
+
+
+def checked_points(points: object, what: str = "samples") -> np.ndarray:
+    """``points`` as a float (k, 3) array (one position (3,) is k = 1): finite, k may be 0.
+    ValueError naming ``what`` and the first bad sample otherwise."""
+    array = np.asarray(points, dtype=float)
+    if array.shape == (N_DOF,):
+        array = array.reshape(1, N_DOF)
+    if array.ndim != 2 or array.shape[1] != N_DOF:
+        raise ValueError(f"{what}: expected positions (k, {N_DOF}) or one position "
+                         f"({N_DOF},), got shape {array.shape}")
+    if array.size == N_DOF and all(map(math.isfinite, array.flat)):
+        return array  # the online case, one pose a call: no numpy reductions
+    finite = np.isfinite(array).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        raise ValueError(f"{what}: sample {i} is not finite: {array[i].tolist()}")
+    return array
+
+
+def checked_trajectory(x: object, what: str = "trajectory", min_len: int = 1) -> np.ndarray:
+    """``x`` as a float (n, 3) array of ``min_len`` or more finite positions, none further than
+    ``MAX_REACH_M`` from the first. ValueError naming ``what`` otherwise."""
+    array = np.asarray(x, dtype=float)
+    if array.ndim != 2 or array.shape[1] != N_DOF or len(array) < min_len:
+        hint = (" (one trajectory where a sequence of them is expected?)"
+                if array.ndim == 1 else "")
+        raise ValueError(f"{what}: expected an (n >= {min_len}, {N_DOF}) array of positions, "
+                         f"got shape {array.shape}{hint}")
+    array = checked_points(array, what)
+    d = array - array[0]
+    reach = np.hypot(np.hypot(d[:, 0], d[:, 1]), d[:, 2])  # no overflow for 1e200
+    if len(array) and reach.max() > MAX_REACH_M:
+        i = int(np.argmax(reach))
+        raise ValueError(f"{what}: sample {i} lies {reach[i]:.4g} m from the first, more than "
+                         f"any reach ({MAX_REACH_M:g} m): positions must be in metres")
+    return array
