@@ -48,6 +48,11 @@ def test_params_survive_scikit_learns_clone(kind: type) -> None:
         method.set_params(thresold=0.5)
 
 
+def test_numpy_scalars_are_numbers() -> None:
+    assert DefaultMethod(threshold=np.float32(0.5)).threshold == 0.5
+    assert PaperMethod(threshold=np.int64(1)).threshold == 1.0
+
+
 def test_default_pair_parameters_keep_their_identity() -> None:
     given = (0.5, 2.0)
     assert DefaultMethod(duration_range=given).duration_range is given

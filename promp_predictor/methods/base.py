@@ -174,6 +174,8 @@ def checked_threshold(threshold: float) -> float:
     """``threshold`` if it is a probability (the rule of ``params.PARAMS``), else ValueError."""
     from ..params import check_value  # late: params looks the method names up in this package
 
+    if isinstance(threshold, (np.integer, np.floating)):  # a numpy scalar, as the others take
+        threshold = float(threshold)
     reason = check_value("threshold", threshold)
     if reason:
         raise ValueError(reason)
