@@ -32,6 +32,7 @@ one-person-train pairs of ``icub_heights`` (README).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Sequence
 
@@ -252,6 +253,38 @@ UNCALIBRATED = ("not calibrated: too few movements per class for held-out folds;
                 "probabilities are the uncalibrated posterior's")
 
 
+EVIDENCE_PARAMS = ("n_durations", "duration_range", "duration_spread", "noise_floor",
+                   "temperature", "frames")
+"""The ``default`` parameters that shape the evidence the calibration is fitted to (the
+others: the threshold, the predicted path's length, a table size, whether to calibrate)."""
+
+
+def evidence_params(params: dict | None) -> dict:
+    """The ``EVIDENCE_PARAMS`` of ``params`` (the defaults where absent), as JSON keeps them."""
+    from .methods.default import DefaultMethod  # late: the methods import this module
+
+    given = DefaultMethod(**{k: v for k, v in (params or {}).items()
+                             if k in EVIDENCE_PARAMS}).get_params()
+    return json.loads(json.dumps({k: given[k] for k in EVIDENCE_PARAMS}))
+
+
+class CalibrationMismatch(UserWarning):
+    """A model's calibration used with other evidence parameters than it was learned for."""
+
+
+def calibration_mismatch(calibration: dict, params: dict | None) -> str | None:
+    """What differs between the evidence parameters ``calibration`` was learned for and
+    ``params`` (``default``'s), said in a line; None if nothing does (or none is recorded)."""
+    learned = calibration.get("method_params") or {}
+    now = evidence_params(params)
+    differ = {k: (v, now[k]) for k, v in learned.items() if now.get(k, v) != v}
+    if not differ:
+        return None
+    said = ", ".join(f"{k} {a!r} (now {b!r})" for k, (a, b) in differ.items())
+    return (f"the model's calibration was learned for {said}: its probabilities are not "
+            "calibrated for these parameters; fit (train) with them")
+
+
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],
               groups: Sequence[str] | None = None, params: dict | None = None) -> MovementModel:
     """``model`` (learned from exactly these movements) with its calibration learned from them.
@@ -279,7 +312,8 @@ def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: 
     calibration = choose(readouts, np.array(truth), end_spread(trajs, labels),
                          one_person=one_person, movement=np.arange(len(truth)) // len(FRACTIONS))
     calibration |= evidence | {"scheme": scheme, "folds": len(folds), "predictions": len(truth),
-                               "fractions": list(FRACTIONS)}
+                               "fractions": list(FRACTIONS),
+                               "method_params": evidence_params(params)}
     return dataclasses.replace(model, calibration=calibration)
 
 

@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -485,10 +486,17 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library warning as the command's own warnings read: one line, no source location."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_line
+            args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
             ValueError, RuntimeError, OSError, _replay_error()) as exc:
         print(f"promp-predictor {args.command}: error: {exc}", file=sys.stderr)

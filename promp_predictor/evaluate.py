@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .calibration import train_model
+from .calibration import CalibrationMismatch, calibration_mismatch, train_model
 from .dataset import Movement, resample
 from .methods import Method, make_method
 from .model import MIN_CLASS_MOVEMENTS, ModelError, MovementModel
@@ -43,7 +44,9 @@ def _answers_for(method: Method, x: np.ndarray, fractions: Sequence[float],
 
 def _worker(args) -> list[list[Answer]]:
     model, name, params, trajs, fractions, classes = args
-    method = make_method(name, model, **params)
+    with warnings.catch_warnings():  # said once, by predict_fractions
+        warnings.simplefilter("ignore", CalibrationMismatch)
+        method = make_method(name, model, **params)
     return [_answers_for(method, x, fractions, classes) for x in trajs]
 
 
@@ -61,6 +64,10 @@ def predict_fractions(
     Probabilities are in the order of ``classes`` (the model's by default); ``advance(k)`` is
     told of each k movements done."""
     params = params or {}
+    mismatch = (calibration_mismatch(model.calibration, params)
+                if name == "default" and params.get("calibrated", True) else None)
+    if mismatch:
+        warnings.warn(mismatch, CalibrationMismatch, stacklevel=2)
     classes = list(model.classes if classes is None else classes)
     n_chunks = 1 if jobs <= 1 or len(trajs) < 2 * jobs else min(4 * jobs, len(trajs) // 2)
     args = [(model, name, params, list(trajs[i::n_chunks]), fractions, classes)

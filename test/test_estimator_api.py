@@ -150,3 +150,19 @@ def test_default_says_when_it_cannot_calibrate() -> None:
         method = DefaultMethod().fit([m.xyz for m in movements], [m.label for m in movements])
     assert not method.model_.calibration
     assert any("not calibrated" in str(w.message) for w in caught)
+
+
+def test_other_evidence_parameters_than_calibrated_for_are_said(data: tuple,
+                                                               tmp_path) -> None:
+    X, y, groups = data
+    trained = DefaultMethod(temperature=5.0, threshold=0.3).fit(X, y, groups=groups)
+    assert trained.model_.calibration["method_params"]["temperature"] == 5.0
+    trained.model_.save(tmp_path / "m.npz")
+    model = MovementModel.load(tmp_path / "m.npz")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        DefaultMethod(temperature=5.0, threshold=0.9, path_points=7).use_model(model)
+    with pytest.warns(UserWarning, match=r"learned for temperature 5\.0 \(now 10\.0\)"):
+        DefaultMethod().use_model(model)
+    with pytest.warns(UserWarning, match="learned for n_durations 24 \\(now 12\\)"):
+        trained.set_params(n_durations=12)

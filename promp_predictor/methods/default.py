@@ -131,6 +131,7 @@ class DefaultMethod(Method):
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         # What the calibration learned (calibration.py); none when uncalibrated.
         cal = model.calibration if self.calibrated else {}
+        self._warn_other_params(cal)
         self.calibration_temperature_ = float(cal.get("temperature", 1.0))
         self.calibration_temperature_end_ = float(cal.get("temperature_end",
                                                           self.calibration_temperature_))
@@ -150,6 +151,14 @@ class DefaultMethod(Method):
             warm = PathRecorder(model.rate_hz)
             warm.extend(np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]))
             model.paths.distances(warm)
+
+    def _warn_other_params(self, calibration: dict) -> None:
+        """Warn when the calibration was learned for other evidence parameters than these."""
+        from ..calibration import CalibrationMismatch, calibration_mismatch
+
+        text = calibration_mismatch(calibration, self.get_params())
+        if text:
+            warnings.warn(text, CalibrationMismatch, stacklevel=4)
 
     def fit(self, X, y, rate_hz: float = DEFAULT_RATE_HZ, n_basis: int | None = None,
             groups=None) -> DefaultMethod:
