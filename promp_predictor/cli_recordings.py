@@ -82,7 +82,8 @@ def add_online(s: argparse.ArgumentParser, sweep: bool) -> None:
 
     add_topic(s)
     s.add_argument("--plot", metavar="DIR",
-                   help="write confusion.png and timeline.png into DIR (--sweep: threshold.png)")
+                   help="write confusion.png and timeline.png into DIR"
+                   + (" (--sweep: threshold.png)" if sweep else ""))
     s.add_argument("--plot-movements", type=whole_number(1, 10000), default=DEFAULT_MOVEMENTS,
                    metavar="N",
                    help=f"movements shown in timeline.png (default {DEFAULT_MOVEMENTS})")

@@ -31,8 +31,9 @@ def _classifier():
         from aeon.classification.distance_based import KNeighborsTimeSeriesClassifier
     except ImportError as exc:
         raise ReferenceUnavailable(
-            f"method aeon_knn_dtw needs aeon, a benchmark-only dependency ({exc}); install it "
-            "with: pip install -r requirements-bench.txt") from None
+            f"method aeon_knn_dtw needs aeon, a benchmark-only dependency ({exc}) whose pins "
+            "conflict with this venv's: make a venv of its own, as requirements-bench.txt "
+            "says, and run .venv-bench/bin/promp-predictor") from None
     return KNeighborsTimeSeriesClassifier(n_neighbors=1, distance="dtw")
 
 

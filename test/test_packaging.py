@@ -45,9 +45,11 @@ PIP_ONLY = {"numba": "numba", "fastdtw": "fastdtw", "rosbags": "rosbags"}
 DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "yaml": "PyYAML",
                  "matplotlib": "matplotlib", "tqdm": "tqdm", "ruamel": "ruamel.yaml", **PIP_ONLY}
 ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-")}
-# Optional, benchmark-only imports (inside a function, with a one-line error when missing),
-# pinned in their own requirements file instead.
-OPTIONAL = {"aeon": "requirements-bench.txt"}
+# Optional imports (inside a function), pinned in their own requirements file instead, with
+# their distributions: aeon for the benchmark's reference methods (a one-line error when
+# missing), scikit-learn for the methods' __sklearn_tags__ (only scikit-learn calls it).
+OPTIONAL = {"aeon": ("requirements-bench.txt", "aeon"),
+            "sklearn": ("requirements-bench.txt", "scikit-learn")}
 
 
 def all_imports() -> dict[str, set[str]]:
@@ -123,8 +125,10 @@ def test_optional_imports_are_lazy_and_pinned() -> None:
         if name in OPTIONAL:
             for file in files:
                 assert name not in module_level_imports(REPO / file), f"{file} imports {name}"
-            pinned = (REPO / OPTIONAL[name]).read_text()
-            assert re.search(rf"^{name}==", pinned, re.M), f"{OPTIONAL[name]} lacks a {name} pin"
+            requirements, distribution = OPTIONAL[name]
+            pinned = (REPO / requirements).read_text()
+            assert re.search(rf"^{distribution}==", pinned, re.M), \
+                f"{requirements} lacks a {distribution} pin"
 
 
 def test_package_xml_declares_every_rosdep_key() -> None:
