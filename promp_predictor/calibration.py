@@ -282,7 +282,7 @@ def calibration_mismatch(calibration: dict, params: dict | None) -> str | None:
         return None
     said = ", ".join(f"{k} {a!r} (now {b!r})" for k, (a, b) in differ.items())
     return (f"the model's calibration was learned for {said}: its probabilities are not "
-            "calibrated for these parameters; fit (train) with them")
+            "calibrated for these parameters (fit the method with them to calibrate it for them)")
 
 
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],

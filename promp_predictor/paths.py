@@ -72,7 +72,7 @@ class PathRecorder:
         rel = points - self.origin
         running = np.maximum.accumulate(
             np.maximum(np.sqrt((rel**2).sum(axis=1)), self.reach))
-        top = min(int(running[-1] / RADIUS_STEP_M + 1e-9), MAX_ROWS)
+        top = int(min(running[-1], MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
         if top >= self.size:
             radii = np.arange(self.size, top + 1) * RADIUS_STEP_M
             idx = np.minimum(np.searchsorted(running, radii - 1e-12), len(running) - 1)
@@ -96,7 +96,7 @@ class PathRecorder:
         self.peak_speed = max(self.peak_speed, speed)
         rel = (x - ox, y - oy, z - oz)
         self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
-        top = min(int(self.reach / RADIUS_STEP_M + 1e-9), MAX_ROWS)
+        top = int(min(self.reach, MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
         if top >= self.size:
             n = top + 1 - self.size
             self._append(np.tile(rel, (n, 1)), np.full(n, math.log(speed + SPEED_FLOOR_M_S)))

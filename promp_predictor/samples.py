@@ -5,29 +5,32 @@ fastdtw crash the interpreter in ``paper``). Pure core: numpy only."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .constants import MAX_REACH_M
 from .promp import N_DOF
 
+MAX_COORDINATE_M = 1e6
+"""No coordinate of a position in metres is larger (and the squares of 1e200 overflow)."""
+
 
 def checked_points(points: object, what: str = "samples") -> np.ndarray:
-    """``points`` as a float (k, 3) array (one position (3,) is k = 1): finite, k may be 0.
-    ValueError naming ``what`` and the first bad sample otherwise."""
+    """``points`` as a float (k, 3) array (one position (3,) is k = 1): finite coordinates
+    of at most ``MAX_COORDINATE_M``, k may be 0. ValueError naming ``what`` and the first bad
+    sample otherwise."""
     array = np.asarray(points, dtype=float)
     if array.shape == (N_DOF,):
         array = array.reshape(1, N_DOF)
     if array.ndim != 2 or array.shape[1] != N_DOF:
         raise ValueError(f"{what}: expected positions (k, {N_DOF}) or one position "
                          f"({N_DOF},), got shape {array.shape}")
-    if array.size == N_DOF and all(map(math.isfinite, array.flat)):
-        return array  # the online case, one pose a call: no numpy reductions
-    finite = np.isfinite(array).all(axis=1)
-    if not finite.all():
-        i = int(np.argmin(finite))
-        raise ValueError(f"{what}: sample {i} is not finite: {array[i].tolist()}")
+    if array.size == N_DOF and all(abs(v) <= MAX_COORDINATE_M for v in array.flat):
+        return array  # the online case, one pose a call: no numpy reductions (NaN fails <=)
+    usable = (np.abs(array) <= MAX_COORDINATE_M).all(axis=1)
+    if not usable.all():
+        i = int(np.argmin(usable))
+        kind = "not finite" if not np.isfinite(array[i]).all() else "no position in metres"
+        raise ValueError(f"{what}: sample {i} is {kind}: {array[i].tolist()}")
     return array
 
 

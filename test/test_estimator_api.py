@@ -13,6 +13,7 @@ import pytest
 from promp_predictor.methods import DefaultMethod, EuclideanMethod, PaperMethod
 from promp_predictor.methods.base import NotFittedError
 from promp_predictor.model import ModelError, MovementModel
+from promp_predictor.model_loading import demo_model_path
 from promp_predictor.paths import MAX_ROWS
 from promp_predictor.synth import table_set
 
@@ -70,7 +71,7 @@ def test_not_fitted_is_said(kind: type) -> None:
 @pytest.mark.parametrize("kind", METHODS)
 @pytest.mark.parametrize(("bad", "words"), [
     (np.nan, "sample 10 is not finite"), (np.inf, "sample 10 is not finite"),
-    (1e200, "sample 10 lies 1e\\+200 m from the first"), (1e4, "positions must be in metres")])
+    (1e200, "sample 10 is no position in metres"), (1e4, "positions must be in metres")])
 def test_unusable_positions_are_refused(fitted: dict, holdout_trajs: list[np.ndarray],
                                         kind: type, bad: float, words: str) -> None:
     """(``paper``: a segmentation fault in fastdtw; ``default``: NaN probabilities or an
@@ -101,7 +102,7 @@ def test_a_far_outlier_in_a_stream_costs_bounded_memory(fitted: dict,
                                                         holdout_trajs: list[np.ndarray]) -> None:
     stream = fitted[DefaultMethod].new_stream()
     stream.extend(holdout_trajs[0][:30])
-    stream.extend(holdout_trajs[0][30] + np.array([1e6, 0.0, 0.0]))  # one sample
+    stream.extend(holdout_trajs[0][30] + np.array([1e5, 0.0, 0.0]))  # one sample
     assert stream.path.size <= MAX_ROWS + 1
     stream.extend(holdout_trajs[0][31:40])
     assert stream.path.size <= MAX_ROWS + 1
@@ -166,3 +167,54 @@ def test_other_evidence_parameters_than_calibrated_for_are_said(data: tuple,
         DefaultMethod().use_model(model)
     with pytest.warns(UserWarning, match="learned for n_durations 24 \\(now 12\\)"):
         trained.set_params(n_durations=12)
+
+
+@pytest.fixture(scope="module")
+def demo_model() -> MovementModel:
+    """A calibrated model (with the parameters its calibration was learned for)."""
+    return MovementModel.load(demo_model_path())
+
+
+def test_a_stream_begun_before_set_params_refuses(demo_model: MovementModel,
+                                                  holdout_trajs: list[np.ndarray]) -> None:
+    method = DefaultMethod().use_model(demo_model)
+    kept, stale = method.new_stream(), method.new_stream()
+    kept.extend(holdout_trajs[0][:40])
+    stale.extend(holdout_trajs[0][:40])
+    method.set_params(threshold=0.3)  # decided at predict: the streams stay good
+    assert kept.predict().label is not None
+    with pytest.warns(UserWarning, match="n_durations"):
+        method.set_params(n_durations=10)  # the filters differ: mixing them broadcast-failed
+    with pytest.raises(ValueError, match="start a new stream"):
+        stale.predict()
+
+
+def test_a_failed_set_params_changes_nothing(demo_model: MovementModel) -> None:
+    """(The warning raised as an error, as under -W error, left n_durations and the gain table
+    of different sizes: every prediction failed.)"""
+    method = DefaultMethod().use_model(demo_model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(UserWarning, match="n_durations"):
+            method.set_params(n_durations=10)
+        with pytest.raises(UserWarning, match="temperature"):
+            DefaultMethod(temperature=3.0).use_model(method.model_)
+    assert method.n_durations == 24 and len(method.durations_) == 24
+    assert method.gain_table_.n_durations == 24
+    assert np.isfinite(method.predict_proba([np.zeros((20, 3))])).all()
+
+
+@pytest.mark.parametrize("kind", METHODS)
+def test_online_streams_do_not_bound_the_reach(fitted: dict, kind: type) -> None:
+    """The segmenter decides what a movement is online: a rigid body that travels 12 m in
+    one (1 m/s for 12 s) still gets predictions, as before the library's reach check."""
+    stream = fitted[kind].new_stream()
+    for i in range(0, 1200, 50):
+        stream.extend(np.outer(np.arange(i, i + 50), [0.01, 0.0, 0.0]))
+    assert np.isfinite(stream.predict().proba).all()
+    with pytest.raises(ValueError, match="sample 0 is no position in metres"):
+        stream.extend(np.array([1e200, 0.0, 0.0]))  # its square overflowed in the path record
+
+
+def test_numpy_booleans_are_booleans() -> None:
+    assert DefaultMethod(calibrated=np.bool_(False)).calibrated is False

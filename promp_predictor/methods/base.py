@@ -56,16 +56,24 @@ class Method:
 
     def set_params(self, **params) -> Method:
         """Change parameters, each checked as the constructor checks it. A fitted method
-        prepares again for its model (the calibration learned at ``fit`` is kept)."""
+        prepares again for its model (the calibration learned at ``fit`` is kept; streams begun
+        before refuse to predict), unless only the threshold changes. If that fails, nothing
+        has changed."""
         unknown = sorted(set(params) - set(self._param_names()))
         if unknown:
             raise ValueError(f"{type(self).__name__} has no parameter(s) {', '.join(unknown)}; "
                              f"its parameters: {', '.join(self._param_names())}")
         checked = type(self)(**{**self.get_params(), **params})
+        before = self.get_params()
         for name in params:
             setattr(self, name, getattr(checked, name))
-        if hasattr(self, "model_"):
-            self._prepare()
+        if hasattr(self, "model_") and set(params) - {"threshold"}:
+            try:
+                self._prepare_for(self.model_)
+            except BaseException:
+                for name, value in before.items():
+                    setattr(self, name, value)
+                raise
         return self
 
     def __sklearn_tags__(self):
@@ -93,9 +101,17 @@ class Method:
 
     def use_model(self, model: MovementModel) -> Method:
         """Use an already learned model (as loaded from a file) instead of fitting."""
-        self.model_ = model
-        self._prepare()
+        self._prepare_for(model)
         return self
+
+    def _prepare_for(self, model: MovementModel) -> None:
+        """``model_`` and what ``_prepare`` computes from it and the parameters, all or nothing
+        (a copy is prepared, then taken); a new ``prepared_`` token, which streams keep."""
+        ready = copy.copy(self)
+        ready.model_ = model
+        ready._prepare()
+        ready.prepared_ = object()
+        self.__dict__.update(ready.__dict__)
 
     @property
     def classes_(self) -> np.ndarray:
@@ -210,7 +226,7 @@ class Stream:
 
     def __init__(self, method: Method) -> None:
         self.method = method
-        self.model = method.fitted_model()
+        self.model, self.prepared = method.fitted_model(), method.prepared_
         self._points: list[np.ndarray] = []
 
     def __len__(self) -> int:
@@ -222,13 +238,18 @@ class Stream:
         self._points.extend(checked_points(points))
 
     def predict(self) -> Prediction:
+        """The prediction for the samples so far. Their reach is not bounded here, as online
+        the segmenter decides what a movement is (a rigid body may travel on)."""
         check_same_model(self)
-        return self.method.predict_one(np.array(self._points))
+        if not self._points:
+            raise ValueError("no samples in the stream")
+        return self.method._predict_one(np.array(self._points))
 
 
 def check_same_model(stream: Stream) -> None:
-    """ValueError if the stream's method was fitted again since the stream began (its state
-    belongs to the model it began with)."""
-    if stream.method.fitted_model() is not stream.model:
-        raise ValueError("the method was fitted again (or given another model) since this "
-                         "stream began: start a new stream")
+    """ValueError if the stream's method was fitted or prepared again since the stream began
+    (its state belongs to what the method was then)."""
+    if stream.method.fitted_model() is not stream.model or \
+            stream.method.prepared_ is not stream.prepared:
+        raise ValueError("the method was fitted again, given another model or other "
+                         "parameters since this stream began: start a new stream")

@@ -35,7 +35,7 @@ import numpy as np
 from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..paths import PathRecorder
 from ..promp import N_DOF, basis
-from ..samples import checked_points
+from ..samples import checked_points, checked_trajectory
 from .base import Method, Prediction, Stream, check_groups, check_same_model, checked_number
 from .gain_table import GainTable, TabledBank
 from .kalman import FilterBank
@@ -87,8 +87,9 @@ class DefaultMethod(Method):
             raise ValueError(f"duration_range must be two numbers {lo:g} <= low <= high <= "
                              f"{hi:g} (multiples of the demonstrations' durations), got "
                              f"{duration_range!r}")
-        if not isinstance(calibrated, bool):
+        if not isinstance(calibrated, (bool, np.bool_)):
             raise ValueError(f"calibrated must be true or false, got {calibrated!r}")
+        calibrated = bool(calibrated)
         self.n_durations = checked_number("n_durations", n_durations, low=1, high=1000,
                                           integer=True)
         # Kept as given where it is already a pair of floats (scikit-learn's clone checks that
@@ -158,7 +159,7 @@ class DefaultMethod(Method):
 
         text = calibration_mismatch(calibration, self.get_params())
         if text:
-            warnings.warn(text, CalibrationMismatch, stacklevel=4)
+            warnings.warn(text, CalibrationMismatch, stacklevel=5)
 
     def fit(self, X, y, rate_hz: float = DEFAULT_RATE_HZ, n_basis: int | None = None,
             groups=None) -> DefaultMethod:
@@ -192,6 +193,7 @@ class DefaultMethod(Method):
         return self._prefixes(x, lengths, raw=True)
 
     def _prefixes(self, x: np.ndarray, lengths, raw: bool) -> list:
+        x = checked_trajectory(x)  # as predict_one checks it
         stream, out = self.new_stream(), []
         for n in sorted(lengths):
             stream.extend(x[len(stream):n])
@@ -224,7 +226,7 @@ class DefaultStream(Stream):
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
-        self.model = method.fitted_model()
+        self.model, self.prepared = method.fitted_model(), method.prepared_
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
