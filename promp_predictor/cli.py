@@ -486,16 +486,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
-    """A library warning as the command's own warnings read: one line, no source location."""
-    print(f"warning: {message}", file=sys.stderr)
+def _warning_lines(show):
+    """``warnings.showwarning`` that prints the library's warnings (UserWarning) as the
+    command's own read, one line without a source location, and leaves others to ``show``."""
+    def showwarning(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, UserWarning):
+            print(f"warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return showwarning
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         with warnings.catch_warnings():
-            warnings.showwarning = _warning_line
+            warnings.showwarning = _warning_lines(warnings.showwarning)
             args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
             ValueError, RuntimeError, OSError, _replay_error()) as exc:

@@ -450,3 +450,17 @@ def test_extract_of_nothing_and_stream_of_no_poses_are_errors(
                  "--quiet"]) == 1
     assert f"{still}: no movement to write" in capsys.readouterr().err
     assert not (tmp_path / "ds").exists()
+
+
+def test_a_calibration_used_with_other_parameters_is_said_once(
+        tmp_path: Path, table_test, capsys: pytest.CaptureFixture[str]) -> None:
+    """One line, as the command's own warnings, not one per worker process."""
+    write_dataset(tmp_path / "test", table_test)
+    argv = ["evaluate", str(tmp_path / "test"), "--model", str(demo_model_path()),
+            "--methods", "default", "--fractions", "0.5", "--jobs", "2", "--quiet"]
+    assert main([*argv, "--params", '{"default": {"temperature": 3}}']) == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(
+        "warning: the model's calibration was learned for temperature 10.0 (now 3.0)"), err
+    assert main(argv) == 0
+    assert "calibration" not in capsys.readouterr().err
