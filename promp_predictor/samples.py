@@ -5,6 +5,8 @@ fastdtw crash the interpreter in ``paper``). Pure core: numpy only."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .constants import MAX_REACH_M
@@ -26,6 +28,8 @@ def checked_points(points: object, what: str = "samples") -> np.ndarray:
                          f"({N_DOF},), got shape {array.shape}")
     if array.size == N_DOF and all(abs(v) <= MAX_COORDINATE_M for v in array.flat):
         return array  # the online case, one pose a call: no numpy reductions (NaN fails <=)
+    if not array.size or np.abs(array).max() <= MAX_COORDINATE_M:  # NaN fails <=
+        return array
     usable = (np.abs(array) <= MAX_COORDINATE_M).all(axis=1)
     if not usable.all():
         i = int(np.argmin(usable))
@@ -44,10 +48,12 @@ def checked_trajectory(x: object, what: str = "trajectory", min_len: int = 1) ->
         raise ValueError(f"{what}: expected an (n >= {min_len}, {N_DOF}) array of positions, "
                          f"got shape {array.shape}{hint}")
     array = checked_points(array, what)
-    d = array - array[0]
-    reach = np.hypot(np.hypot(d[:, 0], d[:, 1]), d[:, 2])  # no overflow for 1e200
-    if len(array) and reach.max() > MAX_REACH_M:
-        i = int(np.argmax(reach))
-        raise ValueError(f"{what}: sample {i} lies {reach[i]:.4g} m from the first, more than "
-                         f"any reach ({MAX_REACH_M:g} m): positions must be in metres")
+    if np.abs(array - array[0]).max() <= MAX_REACH_M / math.sqrt(N_DOF):
+        return array  # every coordinate this close: every sample within the reach
+    squared = ((array - array[0]) ** 2).sum(axis=1)  # no overflow: coordinates <= 1e6
+    if squared.max() > MAX_REACH_M**2:
+        i = int(np.argmax(squared))
+        raise ValueError(f"{what}: sample {i} lies {math.sqrt(squared[i]):.4g} m from the "
+                         f"first, more than any reach ({MAX_REACH_M:g} m): positions must be "
+                         "in metres")
     return array
