@@ -39,6 +39,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
+from .constants import LibraryWarning
 from .methods.posterior import Readout
 from .model import MIN_CLASS_MOVEMENTS, MovementModel
 
@@ -268,7 +269,7 @@ def evidence_params(params: dict | None) -> dict:
     return json.loads(json.dumps({k: given[k] for k in EVIDENCE_PARAMS}))
 
 
-class CalibrationMismatch(UserWarning):
+class CalibrationMismatch(LibraryWarning):
     """A model's calibration used with other evidence parameters than it was learned for."""
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from . import cli_recordings as rec
 from .calibration import UNCALIBRATED, train_model
 from .cli_types import fraction_list, number_in, png_path, rate_list, sample_rate, whole_number
+from .constants import LibraryWarning
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
 from .model import ModelError, MovementModel, check_model_output, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
@@ -487,10 +488,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _warning_lines(show):
-    """``warnings.showwarning`` that prints the library's warnings (UserWarning) as the
-    command's own read, one line without a source location, and leaves others to ``show``."""
+    """``warnings.showwarning`` that prints the package's own warnings (``LibraryWarning``)
+    as the command's own read, one line without a source location, and leaves others to
+    ``show``."""
     def showwarning(message, category, filename, lineno, file=None, line=None) -> None:
-        if issubclass(category, UserWarning):
+        if issubclass(category, LibraryWarning):
             print(f"warning: {message}", file=sys.stderr)
         else:
             show(message, category, filename, lineno, file, line)

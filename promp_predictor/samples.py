@@ -12,8 +12,9 @@ import numpy as np
 from .constants import MAX_REACH_M
 from .promp import N_DOF
 
-MAX_COORDINATE_M = 1e6
-"""No coordinate of a position in metres is larger (and the squares of 1e200 overflow)."""
+MAX_COORDINATE_M = 1e100
+"""No frame's coordinate is larger (ECEF's are 6.4e6 m), and the squares of differences of
+smaller ones stay finite (those of 1e200 overflowed in the path record)."""
 
 
 def checked_points(points: object, what: str = "samples") -> np.ndarray:

@@ -187,6 +187,8 @@ def test_a_stream_begun_before_set_params_refuses(demo_model: MovementModel,
         method.set_params(n_durations=10)  # the filters differ: mixing them broadcast-failed
     with pytest.raises(ValueError, match="start a new stream"):
         stale.predict()
+    with pytest.raises(ValueError, match="start a new stream"):
+        stale.extend(holdout_trajs[0][40:50])  # (the fallback filters read past an array)
 
 
 def test_a_failed_set_params_changes_nothing(demo_model: MovementModel) -> None:
@@ -214,6 +216,14 @@ def test_online_streams_do_not_bound_the_reach(fitted: dict, kind: type) -> None
     assert np.isfinite(stream.predict().proba).all()
     with pytest.raises(ValueError, match="sample 0 is no position in metres"):
         stream.extend(np.array([1e200, 0.0, 0.0]))  # its square overflowed in the path record
+
+
+@pytest.mark.parametrize("kind", METHODS)
+def test_a_world_frame_far_from_its_origin_is_a_frame(fitted: dict, kind: type) -> None:
+    """UTM or ECEF coordinates (millions of metres): every pose was refused as no position."""
+    stream = fitted[kind].new_stream()
+    stream.extend(np.array([4.5e6, 5.3e5, 1.2]) + np.cumsum(np.full((40, 3), 0.004), axis=0))
+    assert np.isfinite(stream.predict().proba).all()
 
 
 def test_numpy_booleans_are_booleans() -> None:

@@ -226,7 +226,7 @@ class Stream:
 
     def __init__(self, method: Method) -> None:
         self.method = method
-        self.model, self.prepared = method.fitted_model(), method.prepared_
+        self.model, self.prepared = method.fitted_model(), getattr(method, "prepared_", None)
         self._points: list[np.ndarray] = []
 
     def __len__(self) -> int:
@@ -235,6 +235,7 @@ class Stream:
     def extend(self, points: np.ndarray) -> None:
         """Append samples (k, 3) (or one (3,)) at the model's rate; ValueError for a sample
         that is not finite (nothing of it is taken)."""
+        check_same_model(self)
         self._points.extend(checked_points(points))
 
     def predict(self) -> Prediction:
@@ -250,6 +251,6 @@ def check_same_model(stream: Stream) -> None:
     """ValueError if the stream's method was fitted or prepared again since the stream began
     (its state belongs to what the method was then)."""
     if stream.method.fitted_model() is not stream.model or \
-            stream.method.prepared_ is not stream.prepared:
+            getattr(stream.method, "prepared_", None) is not stream.prepared:
         raise ValueError("the method was fitted again, given another model or other "
                          "parameters since this stream began: start a new stream")

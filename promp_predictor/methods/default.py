@@ -32,6 +32,7 @@ import warnings
 
 import numpy as np
 
+from ..constants import LibraryWarning
 from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..paths import PathRecorder
 from ..promp import N_DOF, basis
@@ -171,7 +172,7 @@ class DefaultMethod(Method):
         model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
         model = calibrate(model, X, y, groups, self.get_params())
         if self.calibrated and not model.calibration:
-            warnings.warn(UNCALIBRATED, stacklevel=2)
+            warnings.warn(UNCALIBRATED, LibraryWarning, stacklevel=2)
         return self.use_model(model)
 
     def new_stream(self) -> DefaultStream:
@@ -226,7 +227,7 @@ class DefaultStream(Stream):
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
-        self.model, self.prepared = method.fitted_model(), method.prepared_
+        self.model, self.prepared = method.fitted_model(), getattr(method, "prepared_", None)
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
@@ -248,7 +249,9 @@ class DefaultStream(Stream):
 
     def extend(self, points: np.ndarray) -> None:
         """Fold in samples (k, 3) (or one (3,)): one compiled call for all of them (two for the
-        first); ValueError for a sample that is not finite (nothing of it is taken)."""
+        first); ValueError for a sample that is not finite (nothing of it is taken), or when
+        the method was prepared again since the stream began."""
+        check_same_model(self)
         points = checked_points(points)
         if len(points) == 0:
             return

@@ -36,6 +36,7 @@ import warnings
 
 import numpy as np
 
+from ..constants import LibraryWarning
 from ..dtw import fastdtw_backend, fastdtw_path
 from ..promp import N_DOF, basis
 from .base import Method, Prediction, checked_number
@@ -51,12 +52,16 @@ PURE_FASTDTW_WARNING = (
 _warned_pure_fastdtw = False
 
 
+class PureFastdtwWarning(LibraryWarning, RuntimeWarning):
+    """fastdtw runs without its compiled extension (tens of times slower)."""
+
+
 def warn_if_pure_fastdtw() -> None:
     """Warn once per process when fastdtw is the pure-Python fallback."""
     global _warned_pure_fastdtw
     if not _warned_pure_fastdtw and fastdtw_backend() == "pure":
         _warned_pure_fastdtw = True
-        warnings.warn(PURE_FASTDTW_WARNING, RuntimeWarning, stacklevel=3)
+        warnings.warn(PURE_FASTDTW_WARNING, PureFastdtwWarning, stacklevel=3)
 
 
 class PaperMethod(Method):
