@@ -39,7 +39,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from .constants import LibraryWarning
+from .library_warnings import LibraryWarning
 from .methods.posterior import Readout
 from .model import MIN_CLASS_MOVEMENTS, MovementModel
 

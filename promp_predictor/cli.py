@@ -14,8 +14,8 @@ from pathlib import Path
 from . import cli_recordings as rec
 from .calibration import UNCALIBRATED, train_model
 from .cli_types import fraction_list, number_in, png_path, rate_list, sample_rate, whole_number
-from .constants import LibraryWarning
 from .dataset import DatasetError, Movement, atomic_write_json, load_dataset
+from .library_warnings import library_warnings_to
 from .model import ModelError, MovementModel, check_model_output, sensor_rate
 from .promp import MAX_BASIS, MIN_BASIS
 
@@ -487,24 +487,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _warning_lines(show):
-    """``warnings.showwarning`` that prints the package's own warnings (``LibraryWarning``)
-    as the command's own read, one line without a source location, and leaves others to
-    ``show``."""
-    def showwarning(message, category, filename, lineno, file=None, line=None) -> None:
-        if issubclass(category, LibraryWarning):
-            print(f"warning: {message}", file=sys.stderr)
-        else:
-            show(message, category, filename, lineno, file, line)
-
-    return showwarning
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         with warnings.catch_warnings():
-            warnings.showwarning = _warning_lines(warnings.showwarning)
+            warnings.showwarning = library_warnings_to(
+                lambda text: print(f"warning: {text}", file=sys.stderr), warnings.showwarning)
             args.func(args)
     except (CommandError, DatasetError, ModelError, FileExistsError, FileNotFoundError,
             ValueError, RuntimeError, OSError, _replay_error()) as exc:

@@ -16,10 +16,6 @@ refuses such trajectories; the path record of a stream stops growing there."""
 
 
 
-class LibraryWarning(UserWarning):
-    """The base of the package's own warnings (the command line prints them as one line)."""
-
-
 NODE_NAME = "promp_predictor"
 
 # Topics relative to the node (``~/...``); ``node_topic`` gives the absolute name.

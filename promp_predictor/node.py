@@ -43,6 +43,7 @@ import gc
 import sys
 import threading
 import time
+import warnings
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -56,6 +57,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
 from .constants import NODE_NAME, NS, POSE_TOPIC
 from .fault_log import FaultLog
 from .handoff import LatestSlot, Predictor, Snapshot
+from .library_warnings import library_warnings_to
 from .model import ModelError
 from .model_loading import ActiveModel, ModelChange, load_active
 from .model_swap import ModelSwap, pin_mmap_threshold
@@ -328,6 +330,9 @@ def main(args: list[str] | None = None) -> int:
         rclpy.init(args=args)
         try:
             node = PredictorNode()
+            # The package's warnings (a model calibrated for other parameters) go to the log.
+            warnings.showwarning = library_warnings_to(node.get_logger().warning,
+                                                       warnings.showwarning)
             node.start()
             # Everything allocated so far (modules, model, compiled code) lives as long as the
             # node: keep it out of the garbage collector's full passes, which otherwise stall

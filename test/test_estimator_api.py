@@ -228,3 +228,20 @@ def test_a_world_frame_far_from_its_origin_is_a_frame(fitted: dict, kind: type) 
 
 def test_numpy_booleans_are_booleans() -> None:
     assert DefaultMethod(calibrated=np.bool_(False)).calibrated is False
+
+
+def test_the_package_warnings_go_where_they_are_said() -> None:
+    """The CLI's one-line 'warning:' and the node's logger take the package's warnings only."""
+    from promp_predictor.library_warnings import LibraryWarning, library_warnings_to
+    from promp_predictor.methods.paper import PureFastdtwWarning
+
+    said, shown = [], []
+    route = library_warnings_to(said.append, lambda *a: shown.append(a[1]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = route
+        warnings.warn("the model's calibration ...", LibraryWarning)
+        warnings.warn("fastdtw runs in pure Python", PureFastdtwWarning)
+        warnings.warn("numpy's own", RuntimeWarning)
+    assert said == ["the model's calibration ...", "fastdtw runs in pure Python"]
+    assert shown == [RuntimeWarning]

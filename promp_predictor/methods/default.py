@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from ..constants import LibraryWarning
+from ..library_warnings import LibraryWarning
 from ..model import DEFAULT_RATE_HZ, MovementModel
 from ..paths import PathRecorder
 from ..promp import N_DOF, basis

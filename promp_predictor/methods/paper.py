@@ -36,8 +36,8 @@ import warnings
 
 import numpy as np
 
-from ..constants import LibraryWarning
 from ..dtw import fastdtw_backend, fastdtw_path
+from ..library_warnings import LibraryWarning
 from ..promp import N_DOF, basis
 from .base import Method, Prediction, checked_number
 from .paper_window import WindowTables, best_window, jump_indices
