@@ -240,8 +240,8 @@ def test_the_package_warnings_go_where_they_are_said() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.showwarning = route
-        warnings.warn("the model's calibration ...", LibraryWarning)
-        warnings.warn("fastdtw runs in pure Python", PureFastdtwWarning)
-        warnings.warn("numpy's own", RuntimeWarning)
+        warnings.warn("the model's calibration ...", LibraryWarning, stacklevel=1)
+        warnings.warn("fastdtw runs in pure Python", PureFastdtwWarning, stacklevel=1)
+        warnings.warn("numpy's own", RuntimeWarning, stacklevel=1)
     assert said == ["the model's calibration ...", "fastdtw runs in pure Python"]
     assert shown == [RuntimeWarning]
