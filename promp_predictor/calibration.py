@@ -275,8 +275,11 @@ class CalibrationMismatch(LibraryWarning):
 
 def calibration_mismatch(calibration: dict, params: dict | None) -> str | None:
     """What differs between the evidence parameters ``calibration`` was learned for and
-    ``params`` (``default``'s), said in a line; None if nothing does (or none is recorded)."""
+    ``params`` (``default``'s), said in a line; None if nothing does, none is recorded or the
+    method is not calibrated (``calibrated`` false)."""
     learned = calibration.get("method_params") or {}
+    if not learned or not (params or {}).get("calibrated", True):
+        return None
     now = evidence_params(params)
     differ = {k: (v, now[k]) for k, v in learned.items() if now.get(k, v) != v}
     if not differ:

@@ -64,8 +64,7 @@ def predict_fractions(
     Probabilities are in the order of ``classes`` (the model's by default); ``advance(k)`` is
     told of each k movements done."""
     params = params or {}
-    mismatch = (calibration_mismatch(model.calibration, params)
-                if name == "default" and params.get("calibrated", True) else None)
+    mismatch = calibration_mismatch(model.calibration, params) if name == "default" else None
     if mismatch:
         warnings.warn(mismatch, CalibrationMismatch, stacklevel=2)
     classes = list(model.classes if classes is None else classes)

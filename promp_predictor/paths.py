@@ -36,6 +36,11 @@ DIRECTION_FLOOR_M = 0.01  # R0: direction errors count less while the hand is th
 DIRECTION_WEIGHT = 0.3
 
 
+def _record_top(reach: float) -> int:
+    """The last row of a record that has come ``reach`` from its start: at most ``MAX_ROWS``."""
+    return int(min(reach, MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
+
+
 class PathRecorder:
     """The path record of one movement, built sample by sample (same result in any chunking)."""
 
@@ -72,7 +77,7 @@ class PathRecorder:
         rel = points - self.origin
         running = np.maximum.accumulate(
             np.maximum(np.sqrt((rel**2).sum(axis=1)), self.reach))
-        top = int(min(running[-1], MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
+        top = _record_top(running[-1])
         if top >= self.size:
             radii = np.arange(self.size, top + 1) * RADIUS_STEP_M
             idx = np.minimum(np.searchsorted(running, radii - 1e-12), len(running) - 1)
@@ -96,7 +101,7 @@ class PathRecorder:
         self.peak_speed = max(self.peak_speed, speed)
         rel = (x - ox, y - oy, z - oz)
         self.reach = max(self.reach, math.sqrt(rel[0] ** 2 + rel[1] ** 2 + rel[2] ** 2))
-        top = int(min(self.reach, MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
+        top = _record_top(self.reach)
         if top >= self.size:
             n = top + 1 - self.size
             self._append(np.tile(rel, (n, 1)), np.full(n, math.log(speed + SPEED_FLOOR_M_S)))

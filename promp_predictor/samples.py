@@ -51,7 +51,7 @@ def checked_trajectory(x: object, what: str = "trajectory", min_len: int = 1) ->
     array = checked_points(array, what)
     if np.abs(array - array[0]).max() <= MAX_REACH_M / math.sqrt(N_DOF):
         return array  # every coordinate this close: every sample within the reach
-    squared = ((array - array[0]) ** 2).sum(axis=1)  # no overflow: coordinates <= 1e6
+    squared = ((array - array[0]) ** 2).sum(axis=1)  # no overflow: coordinates <= 1e100
     if squared.max() > MAX_REACH_M**2:
         i = int(np.argmax(squared))
         raise ValueError(f"{what}: sample {i} lies {math.sqrt(squared[i]):.4g} m from the "

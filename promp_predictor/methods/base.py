@@ -40,6 +40,7 @@ class Method:
     ``_predict_one``."""
 
     name = "base"
+    prepared_: object | None = None  # a new token each time it is prepared (streams keep it)
 
     def __init__(self, threshold: float = 0.0) -> None:
         self.threshold = checked_threshold(threshold)
@@ -226,7 +227,7 @@ class Stream:
 
     def __init__(self, method: Method) -> None:
         self.method = method
-        self.model, self.prepared = method.fitted_model(), getattr(method, "prepared_", None)
+        self.model, self.prepared = method.fitted_model(), method.prepared_
         self._points: list[np.ndarray] = []
 
     def __len__(self) -> int:
@@ -251,6 +252,6 @@ def check_same_model(stream: Stream) -> None:
     """ValueError if the stream's method was fitted or prepared again since the stream began
     (its state belongs to what the method was then)."""
     if stream.method.fitted_model() is not stream.model or \
-            getattr(stream.method, "prepared_", None) is not stream.prepared:
+            stream.method.prepared_ is not stream.prepared:
         raise ValueError("the method was fitted again, given another model or other "
                          "parameters since this stream began: start a new stream")

@@ -133,7 +133,7 @@ class DefaultMethod(Method):
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         # What the calibration learned (calibration.py); none when uncalibrated.
         cal = model.calibration if self.calibrated else {}
-        self._warn_other_params(cal)
+        self._warn_other_params(model.calibration)
         self.calibration_temperature_ = float(cal.get("temperature", 1.0))
         self.calibration_temperature_end_ = float(cal.get("temperature_end",
                                                           self.calibration_temperature_))
@@ -227,7 +227,7 @@ class DefaultStream(Stream):
 
     def __init__(self, method: DefaultMethod) -> None:
         self.method = method
-        self.model, self.prepared = method.fitted_model(), getattr(method, "prepared_", None)
+        self.model, self.prepared = method.fitted_model(), method.prepared_
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
