@@ -21,9 +21,9 @@ package_name = "promp_predictor"
 # Node.js, so a wheel carries only ``promp-predictor``.
 WHEEL_COMMANDS = {"bdist_wheel", "editable_wheel", "dist_info", "egg_info_for_wheel"}
 building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
-console_scripts = ["promp-predictor = promp_predictor.cli:main"]
+console_scripts = ["promp-predictor = promp_predictor.cli.main:main"]
 if not building_wheel:
-    console_scripts.append("node = promp_predictor.node_entry:main")
+    console_scripts.append("node = promp_predictor.ros.node_entry:main")
 
 
 def develop_options() -> dict:

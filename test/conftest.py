@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from ros_helpers import leased_domain
 
-from promp_predictor import synth
-from promp_predictor.dataset import Movement, resample
-from promp_predictor.model import MovementModel
-from promp_predictor.ros_env import ros_env
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import Movement, resample
+from promp_predictor.core.model import MovementModel
+from promp_predictor.ros.ros_env import ros_env
 
 TRAIN_SEED, TEST_SEED = 1, 2
 TRAIN_PER_CLASS, TEST_PER_CLASS = 40, 6

@@ -1,4 +1,5 @@
-"""Exact DTW, the reference that the fastdtw wrapper (promp_predictor.dtw) is tested against."""
+"""Exact DTW, the reference that the fastdtw wrapper (promp_predictor.core.dtw) is tested
+against."""
 
 from __future__ import annotations
 

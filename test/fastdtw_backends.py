@@ -8,7 +8,7 @@ from contextlib import contextmanager
 
 import pytest
 
-from promp_predictor import dtw
+from promp_predictor.core import dtw
 
 BACKENDS: dict[str, Callable] = dtw.fastdtw_backends()  # "pure", and "compiled" if built
 
@@ -18,7 +18,7 @@ COMPILED = pytest.mark.skipif("compiled" not in BACKENDS,
 
 @contextmanager
 def use_fastdtw(name: str) -> Iterator[None]:
-    """promp_predictor.dtw (and so the paper method) on backend ``name`` inside the block."""
+    """promp_predictor.core.dtw (and so the paper method) on backend ``name`` inside the block."""
     saved = dtw.fastdtw
     dtw.fastdtw = BACKENDS[name]
     try:

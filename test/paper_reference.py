@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from promp_predictor.dtw import fastdtw_align, jump_rescale
-from promp_predictor.methods import PaperMethod, Prediction
-from promp_predictor.promp import N_DOF, basis
+from promp_predictor.core.dtw import fastdtw_align, jump_rescale
+from promp_predictor.core.methods import PaperMethod, Prediction
+from promp_predictor.core.promp import N_DOF, basis
 
 
 def factors(method: PaperMethod) -> list[list[tuple[np.ndarray, float]]]:

@@ -1,6 +1,6 @@
 """The ROS test environment: the DDS domains of the tests (``leased_domain``, which conftest's
 ``domain_id`` fixture gives every test that starts DDS), the environment of a node subprocess
-(``promp_predictor.ros_env``, as the replay uses) and stopping it."""
+(``promp_predictor.ros.ros_env``, as the replay uses) and stopping it."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from promp_predictor.ros_env import ros_env, stop_process, with_pythonpath
+from promp_predictor.ros.ros_env import ros_env, stop_process, with_pythonpath
 
 REPO = Path(__file__).resolve().parents[1]
 # 40-99 and 200-232: away from the CI's 31, manual runs' and the replay's default 100-199 and

@@ -1,4 +1,4 @@
-"""Tests of rosbag2 writing, reading and extraction (promp_predictor.bagfile)."""
+"""Tests of rosbag2 writing, reading and extraction (promp_predictor.recordings.bagfile)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer
 
-from promp_predictor import bagfile, synth
-from promp_predictor.bagfile import NS, STAMP0_NS, BagData, PoseRecord
-from promp_predictor.dataset import load_dataset
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import load_dataset
+from promp_predictor.recordings import bagfile
+from promp_predictor.recordings.bagfile import NS, STAMP0_NS, BagData, PoseRecord
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from promp_predictor import bench
-from promp_predictor.bench_e2e import format_e2e, stream_for
-from promp_predictor.dtw import fastdtw_backend, fastdtw_backends
+from promp_predictor.core.dtw import fastdtw_backend, fastdtw_backends
+from promp_predictor.ros import bench
+from promp_predictor.ros.bench_e2e import format_e2e, stream_for
 
 
 def test_many_class_model_and_timing_tables() -> None:

@@ -1,4 +1,4 @@
-"""What ``default`` learns at training time (promp_predictor.calibration), and that the person
+"""What ``default`` learns at training time (promp_predictor.core.calibration), and that the person
 tested never reaches it."""
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from test_model import at_rate
 
-from promp_predictor import calibration, evaluate, reference, synth
-from promp_predictor.dataset import Movement, resample
-from promp_predictor.methods import DefaultMethod
-from promp_predictor.methods.posterior import GoalTerm, NearTerm, PathTerm, Readout, combine
-from promp_predictor.model import MovementModel
-from promp_predictor.plots import plot_reliability
+from promp_predictor.core import calibration, evaluate, reference, synth, training
+from promp_predictor.core.dataset import Movement, resample
+from promp_predictor.core.methods import DefaultMethod
+from promp_predictor.core.methods.posterior import GoalTerm, NearTerm, PathTerm, Readout, combine
+from promp_predictor.core.model import MovementModel
+from promp_predictor.core.plots import plot_reliability
 
 COUNTS = dict.fromkeys(synth.TABLE_LABELS, 12)  # 3 movements per person and class
 
@@ -77,12 +77,12 @@ def test_one_person_counts_a_slow_sensors_frames_once_in_the_folds_as_in_the_mod
         return original_use(self, model)
 
     monkeypatch.setattr(DefaultMethod, "use_model", spy_use)
-    one = calibration.train_model([m for m in slow if m.person == "anna"])
+    one = training.train_model([m for m in slow if m.person == "anna"])
     assert one.calibration["scheme"] == "3-fold"
     assert one.calibration["samples_per_frame"] == pytest.approx(5.0)
     assert len(seen) == 3 and seen == pytest.approx([5.0] * 3)  # the 3 folds
     seen.clear()
-    several = calibration.train_model(slow)
+    several = training.train_model(slow)
     assert several.samples_per_frame == pytest.approx(5.0)  # the recordings' rate is kept
     assert several.calibration["samples_per_frame"] == 1.0 and seen == [1.0] * 4
 
@@ -107,7 +107,7 @@ def test_a_class_too_thin_in_a_fold_is_left_out_of_that_fold(
 
 def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movement],
                                                          tmp_path) -> None:
-    model = calibration.train_model(movements)
+    model = training.train_model(movements)
     cal = model.calibration
     assert cal["scheme"] == "leave-one-person-out" and cal["folds"] == 4
     assert cal["predictions"] == len(movements) * len(calibration.FRACTIONS)
@@ -122,7 +122,7 @@ def test_calibration_is_learned_at_train_time_and_stored(movements: list[Movemen
     assert MovementModel.load(path).calibration == cal
     # One person only: k-fold over that person's movements.
     anna = [m for m in movements if m.person == "anna"]
-    one = calibration.train_model(anna).calibration
+    one = training.train_model(anna).calibration
     assert one["scheme"] == f"{calibration.ONE_PERSON_FOLDS}-fold"
     assert one["folds"] == calibration.ONE_PERSON_FOLDS
     assert one["temperature"] >= 1.0 and one["temperature_end"] >= 1.0  # never sharper
@@ -140,14 +140,14 @@ def test_predictions_read_what_the_calibration_read(movements: list[Movement]) -
     its probabilities must equal those the calibration computes from full readouts: for a
     one-person model (progress-gated goal term), for a goal term forced off and for a near term
     forced on."""
-    from promp_predictor.methods.posterior import (
+    from promp_predictor.core.methods.posterior import (
         calibrated_proba,
         class_log_posterior,
         temperature_at,
     )
 
     anna = [m for m in movements if m.person == "anna"]
-    model = calibration.train_model(anna)
+    model = training.train_model(anna)
     assert model.calibration["goal_gate"] == "rest" and model.calibration["goal_weight"] > 0
     off = dataclasses.replace(model, calibration=model.calibration | {"goal_weight": 0.0})
     near = dataclasses.replace(model, calibration=model.calibration
@@ -274,7 +274,7 @@ def test_one_person_folds_choose_the_near_term_where_the_nearest_object_tells() 
     """The near term is chosen on the folds where the nearest end point half-way is mostly the
     true one, at the temperatures it is then given; left off where it is mostly one on the way;
     never offered to the folds of several persons."""
-    from promp_predictor.methods.posterior import spatial_progress
+    from promp_predictor.core.methods.posterior import spatial_progress
 
     tells, truth = fabricated_readouts(0.8)
     chosen = calibration.choose(tells, truth, 0.01, one_person=True)
@@ -299,7 +299,7 @@ def test_the_near_terms_gain_is_against_off_at_offs_own_temperatures(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """The gain ``choose`` tests is the held-out NLL without the term (at the temperatures it
     would then get) minus that with it."""
-    from promp_predictor.methods.posterior import spatial_progress
+    from promp_predictor.core.methods.posterior import spatial_progress
 
     tells, truth = fabricated_readouts(0.8)
     seen = []
@@ -325,7 +325,7 @@ def test_calibrate_hands_choose_each_movements_readouts_together(
     real = calibration.choose
     monkeypatch.setattr(calibration, "choose",
                         lambda *a, **k: calls.append((a, k)) or real(*a, **k))
-    calibration.train_model([m for m in movements if m.person == "anna"])
+    training.train_model([m for m in movements if m.person == "anna"])
     (_, truth, _), kwargs = calls[0]
     movement = kwargs["movement"]
     k = len(calibration.FRACTIONS)
@@ -446,7 +446,7 @@ def test_a_model_without_an_end_temperature_has_one_temperature(movements) -> No
 def test_ece_brier_and_the_reliability_diagram(movements: list[Movement], tmp_path) -> None:
     train = [m for m in movements if m.person != "dmitri"]
     test = [m for m in movements if m.person == "dmitri"]
-    results = evaluate.evaluate(calibration.train_model(train), test, ["default", "euclidean"],
+    results = evaluate.evaluate(training.train_model(train), test, ["default", "euclidean"],
                                 fractions=(0.9, 0.5, 0.3))
     for per_fraction in results.values():
         for res in per_fraction.values():
@@ -537,8 +537,8 @@ def test_the_peer_told_nothing_matches_every_cut(monkeypatch: pytest.MonkeyPatch
 def test_pooling_takes_whichever_fractions_lie_from_30_to_90_percent() -> None:
     """--fractions 0.25,0.5,0.75 pools 50% and 75%; 0.95,0.99 pools nothing, and says so
     (it printed a perfect ECE and Brier of 0 over no prediction)."""
-    from promp_predictor.evaluate import pooled_calibration
-    from promp_predictor.tables import calibration_table
+    from promp_predictor.core.evaluate import pooled_calibration
+    from promp_predictor.core.tables import calibration_table
 
     def at(n: int) -> dict:
         return {"top_proba": np.full(n, 0.8), "top_correct": np.ones(n, bool),

@@ -1,4 +1,4 @@
-"""The ``promp-predictor`` command, called in-process (promp_predictor.cli.main)."""
+"""The ``promp-predictor`` command, called in-process (promp_predictor.cli.main.main)."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from test_model import assert_same_model, at_rate
 
-from promp_predictor import synth
-from promp_predictor.cli import build_parser, main
-from promp_predictor.dataset import load_dataset, write_dataset
-from promp_predictor.model import MovementModel
-from promp_predictor.model_loading import demo_model_path
+from promp_predictor.cli.main import build_parser, main
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import load_dataset, write_dataset
+from promp_predictor.core.model import MovementModel
+from promp_predictor.core.model_loading import demo_model_path
 
 SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 1000,
              "five_test": 200}
@@ -389,7 +389,7 @@ def test_evaluate_says_which_classes_the_model_does_not_know(
 
 def test_stream_warns_of_labels_the_model_does_not_know(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from promp_predictor import bagfile
+    from promp_predictor.recordings import bagfile
 
     bag = bagfile.read_bag(Path(__file__).resolve().parents[1] / "bags" / "demo")
     segments = bagfile.labelled_segments(bag)
@@ -434,7 +434,7 @@ def test_options_that_would_be_ignored_are_refused(
 
 def test_extract_of_nothing_and_stream_of_no_poses_are_errors(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from promp_predictor import bagfile
+    from promp_predictor.recordings import bagfile
 
     bag = bagfile.read_bag(Path(__file__).resolve().parents[1] / "bags" / "demo")
     empty = tmp_path / "empty"

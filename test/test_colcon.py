@@ -25,8 +25,8 @@ from rclpy.signals import SignalHandlerOptions
 from ros_helpers import node_env, stop
 from std_msgs.msg import String
 
-from promp_predictor import synth
-from promp_predictor.model import MovementModel
+from promp_predictor.core import synth
+from promp_predictor.core.model import MovementModel
 
 PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
 
@@ -107,6 +107,6 @@ def test_wheel_has_no_node_script(tmp_path: Path) -> None:
         parser.read_string(zf.read(entry).decode())
     scripts = dict(parser["console_scripts"])
     assert "node" not in scripts, scripts
-    assert scripts.get("promp-predictor") == "promp_predictor.cli:main"
+    assert scripts.get("promp-predictor") == "promp_predictor.cli.main:main"
     assert not [n for n in names if "/scripts/" in n and n.endswith("/node")]
     assert "promp_predictor/node.py" in names  # the module is there, only the script is not

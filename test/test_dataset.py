@@ -1,4 +1,5 @@
-"""The dataset layout and its loader (promp_predictor.dataset): every error names file and line."""
+"""The dataset layout and its loader (promp_predictor.core.dataset): every error names file
+and line."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor import synth
-from promp_predictor.dataset import (
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import (
     DatasetError,
     Movement,
     load_dataset,

@@ -1,4 +1,4 @@
-"""Dynamic Time Warping (promp_predictor.dtw) against a brute-force enumeration of warp paths,
+"""Dynamic Time Warping (promp_predictor.core.dtw) against a brute-force enumeration of warp paths,
 and the paper's rescaling of a movement played at half speed."""
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from promp_predictor.dataset import interpolate
-from promp_predictor.dtw import fastdtw_align, fastdtw_backend, jump_rescale
-from promp_predictor.model import MovementModel
+from promp_predictor.core.dataset import interpolate
+from promp_predictor.core.dtw import fastdtw_align, fastdtw_backend, jump_rescale
+from promp_predictor.core.model import MovementModel
 
 STEPS = ((1, 0), (0, 1), (1, 1))
 FINITE = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)

@@ -10,12 +10,12 @@ import warnings
 import numpy as np
 import pytest
 
-from promp_predictor.methods import DefaultMethod, EuclideanMethod, PaperMethod
-from promp_predictor.methods.base import NotFittedError
-from promp_predictor.model import ModelError, MovementModel
-from promp_predictor.model_loading import demo_model_path
-from promp_predictor.paths import MAX_ROWS
-from promp_predictor.synth import table_set
+from promp_predictor.core.methods import DefaultMethod, EuclideanMethod, PaperMethod
+from promp_predictor.core.methods.base import NotFittedError
+from promp_predictor.core.model import ModelError, MovementModel
+from promp_predictor.core.model_loading import demo_model_path
+from promp_predictor.core.paths import MAX_ROWS
+from promp_predictor.core.synth import table_set
 
 METHODS = (DefaultMethod, PaperMethod, EuclideanMethod)
 
@@ -232,8 +232,8 @@ def test_numpy_booleans_are_booleans() -> None:
 
 def test_the_package_warnings_go_where_they_are_said() -> None:
     """The CLI's one-line 'warning:' and the node's logger take the package's warnings only."""
-    from promp_predictor.library_warnings import LibraryWarning, library_warnings_to
-    from promp_predictor.methods.paper import PureFastdtwWarning
+    from promp_predictor.core.library_warnings import LibraryWarning, library_warnings_to
+    from promp_predictor.core.methods.paper import PureFastdtwWarning
 
     said, shown = [], []
     route = library_warnings_to(said.append, lambda *a: shown.append(a[1]))

@@ -8,8 +8,8 @@ import copy
 import numpy as np
 import pytest
 
-from promp_predictor.methods.kalman import LOG_2PI, MIN_VARIANCE, PARALLEL_FILTERS, FilterBank
-from promp_predictor.promp import N_DOF, basis
+from promp_predictor.core.methods.kalman import LOG_2PI, MIN_VARIANCE, PARALLEL_FILTERS, FilterBank
+from promp_predictor.core.promp import N_DOF, basis
 
 
 def update(bank: FilterBank, phi: np.ndarray, y: np.ndarray) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from promp_predictor.bench_e2e import run_e2e
+from promp_predictor.ros.bench_e2e import run_e2e
 
 
 @pytest.mark.parametrize("rate_hz", [100.0, 360.0])

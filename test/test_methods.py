@@ -1,4 +1,4 @@
-"""The classification methods (promp_predictor.methods): accuracy on a seeded synthetic set and
+"""The classification methods (promp_predictor.core.methods): accuracy on a seeded synthetic set and
 the scikit-learn style API."""
 
 from __future__ import annotations
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.special import softmax
 
-from promp_predictor import evaluate
-from promp_predictor.dataset import Movement, resample
-from promp_predictor.dtw import fastdtw_align, jump_rescale
-from promp_predictor.evaluate import cut_length
-from promp_predictor.methods import (
+from promp_predictor.core import evaluate
+from promp_predictor.core.dataset import Movement, resample
+from promp_predictor.core.dtw import fastdtw_align, jump_rescale
+from promp_predictor.core.fractions import cut_length
+from promp_predictor.core.methods import (
     METHODS,
     DefaultMethod,
     EuclideanMethod,
@@ -20,8 +20,8 @@ from promp_predictor.methods import (
     Prediction,
     make_method,
 )
-from promp_predictor.model import MovementModel
-from promp_predictor.promp import basis
+from promp_predictor.core.model import MovementModel
+from promp_predictor.core.promp import basis
 
 NAMES = ("default", "euclidean", "paper")
 

@@ -1,4 +1,4 @@
-"""The movement model and its file (promp_predictor.model)."""
+"""The movement model and its file (promp_predictor.core.model)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor import synth
-from promp_predictor.dataset import Movement, interpolate, resample
-from promp_predictor.methods import make_method
-from promp_predictor.model import (
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import Movement, interpolate, resample
+from promp_predictor.core.methods import make_method
+from promp_predictor.core.model import (
     FORMAT,
     READABLE_VERSIONS,
     VERSION,
@@ -24,7 +24,7 @@ from promp_predictor.model import (
     median_rate,
     sensor_rate,
 )
-from promp_predictor.promp import ProMP
+from promp_predictor.core.promp import ProMP
 
 FIELDS = (
     "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",

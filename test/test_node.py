@@ -1,6 +1,6 @@
-"""Tests of the ROS 2 node (``promp_predictor.node``) and the replay tool over DDS.
+"""Tests of the ROS 2 node (``promp_predictor.ros.node``) and the replay tool over DDS.
 
-Each test runs the node as a subprocess (``python -m promp_predictor.node``, as its console
+Each test runs the node as a subprocess (``python -m promp_predictor.ros.node``, as its console
 script would) and talks to it from an rclpy context of its own. DDS stays on this machine: every
 process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own
 (conftest's ``domain_id``: held for one test alone, so parallel runs do not collide). Timeouts are
@@ -32,12 +32,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import REPO, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
-from promp_predictor import bagfile, synth
 from promp_predictor.constants import NS
-from promp_predictor.model import MovementModel
-from promp_predictor.replay import ReplayError, format_replay_summary, replay_bag
-from promp_predictor.replay_client import OwnContext
-from promp_predictor.segmenter import REJECTIONS
+from promp_predictor.core import synth
+from promp_predictor.core.model import MovementModel
+from promp_predictor.online.segmenter import REJECTIONS
+from promp_predictor.recordings import bagfile
+from promp_predictor.ros.replay import ReplayError, format_replay_summary, replay_bag
+from promp_predictor.ros.replay_client import OwnContext
 
 STAMP0_NS = 1_700_000_000 * NS
 STEP_NS = 10_000_000  # 100 Hz
@@ -64,7 +65,7 @@ class NodeProcess:
     def __init__(self, domain: int, *ros_args: str, cmd: list[str] | None = None,
                  env: dict | None = None) -> None:
         self.err = tempfile.TemporaryFile()
-        base = cmd or [sys.executable, "-m", "promp_predictor.node"]
+        base = cmd or [sys.executable, "-m", "promp_predictor.ros.node"]
         self.cmd = [*base, "--ros-args", *ros_args] if ros_args else base
         self.proc = subprocess.Popen(self.cmd, env=env or node_env(domain),
                                      cwd=tempfile.gettempdir(), stdin=subprocess.DEVNULL,
@@ -274,7 +275,7 @@ def test_bag_replay_through_the_node(tmp_path: Path, models: dict[str, Path],
 def test_replay_command_reports_the_node_counters(tmp_path: Path, models: dict[str, Path],
                                                 domain_id: int,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    from promp_predictor.cli import main
+    from promp_predictor.cli.main import main
 
     bag = tmp_path / "bag"
     bagfile.synth_bag(bag, seed=4, movements_per_class=1)
@@ -476,7 +477,7 @@ def test_ctrl_c_while_the_node_starts_is_quiet(after_s: float, start_node) -> No
     ``ros2 run`` runs): during the imports it exits 130 (or, where the signal comes inside
     one of the compiled libraries' start-up, by the signal itself), after them 0; never with
     a traceback."""
-    node = start_node(cmd=[sys.executable, "-m", "promp_predictor.node_entry"])
+    node = start_node(cmd=[sys.executable, "-m", "promp_predictor.ros.node_entry"])
     time.sleep(after_s)
     code = node.stop(signal.SIGINT)
     log = node.stderr()
@@ -495,8 +496,8 @@ def test_default_is_the_demo_model(client: Client, start_node) -> None:
 
 def test_defaults_agree_everywhere() -> None:
     """The node's parameter defaults, config/params.yaml and the stream path's defaults."""
-    from promp_predictor.param_file import load_params
-    from promp_predictor.params import DEFAULT_PARAMS
+    from promp_predictor.core.params import DEFAULT_PARAMS
+    from promp_predictor.online.param_file import load_params
 
     assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
 
@@ -510,8 +511,8 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
     a time reset or two a window, where a storm of them does."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from promp_predictor.node_outputs import health, model_rates
-    from promp_predictor.node_stats import StatsWindow
+    from promp_predictor.ros.outputs import health, model_rates
+    from promp_predictor.ros.stats import StatsWindow
 
     def level(pose_hz, rates, received: int = 3):
         return health(StatsWindow({}, {"received": received}, []), 1.0, pose_hz, rates)
@@ -543,8 +544,8 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
 
 def test_output_messages_are_refilled_not_rebuilt() -> None:
     """The worker's reused messages carry each prediction whole, whatever the path length."""
-    from promp_predictor.methods import Prediction
-    from promp_predictor.node_outputs import Outputs
+    from promp_predictor.core.methods import Prediction
+    from promp_predictor.ros.outputs import Outputs
 
     out = Outputs()
     rng = np.random.default_rng(0)
@@ -597,8 +598,8 @@ def test_a_replay_played_again_is_a_time_reset(client: Client, start_node,
 
 
 def test_descriptors_come_from_the_schema() -> None:
-    from promp_predictor.node_params import descriptor
-    from promp_predictor.params import PARAMS
+    from promp_predictor.core.params import PARAMS
+    from promp_predictor.ros.parameters import descriptor
 
     for name, spec in PARAMS.items():
         d = descriptor(spec)

@@ -21,11 +21,11 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from test_node import FIVE, NODE, NS, STEP_NS, TABLE, Client, NodeProcess, movement
 
-from promp_predictor import synth
-from promp_predictor.dataset import atomic_write_bytes
-from promp_predictor.model import MovementModel
-from promp_predictor.segmenter import REJECTIONS
-from promp_predictor.soak import Driver, vm_rss_mb
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import atomic_write_bytes
+from promp_predictor.core.model import MovementModel
+from promp_predictor.online.segmenter import REJECTIONS
+from promp_predictor.ros.soak import Driver, vm_rss_mb
 
 start_node = test_node.start_node
 REPO = Path(__file__).resolve().parents[1]
@@ -357,7 +357,7 @@ def test_model_file_replaced_while_the_node_reloads_it(client: Client, start_nod
 # ----- memory after reloads -----
 @pytest.fixture(scope="module")
 def model_64(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from promp_predictor.bench import many_class_model
+    from promp_predictor.ros.bench import many_class_model
 
     path = tmp_path_factory.mktemp("model64") / "model64.npz"
     many_class_model(64).save(path)

@@ -1,4 +1,4 @@
-"""The one parameter schema (promp_predictor.params) and what is checked against it."""
+"""The one parameter schema (promp_predictor.core.params) and what is checked against it."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 import yaml
 
 from promp_predictor.constants import NODE_NAME
-from promp_predictor.methods import METHODS
-from promp_predictor.param_file import load_params
-from promp_predictor.params import DEFAULT_PARAMS, PARAMS, check_params, check_value
-from promp_predictor.segmenter import SEGMENTER_PARAMS, SegmenterConfig
+from promp_predictor.core.methods import METHODS
+from promp_predictor.core.params import DEFAULT_PARAMS, PARAMS, check_params, check_value
+from promp_predictor.online.param_file import load_params
+from promp_predictor.online.segmenter import SEGMENTER_PARAMS, SegmenterConfig
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from promp_predictor.paths import RADIUS_STEP_M, PathIndex, PathRecorder, log_speed, record
+from promp_predictor.core.paths import RADIUS_STEP_M, PathIndex, PathRecorder, log_speed, record
 
 
 def reach_along(direction, length_m: float = 0.1, n: int = 101) -> np.ndarray:

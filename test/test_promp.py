@@ -1,4 +1,4 @@
-"""ProMP learning (promp_predictor.promp): a known ProMP is recovered from its own samples."""
+"""ProMP learning (promp_predictor.core.promp): a known ProMP is recovered from its own samples."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from promp_predictor.promp import N_DOF, ProMP, basis, fit_weights
+from promp_predictor.core.promp import N_DOF, ProMP, basis, fit_weights
 
 B = 8  # basis functions per DOF
 D = N_DOF * B

@@ -16,18 +16,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor import bagfile, synth
-from promp_predictor.bagfile import NS, STAMP0_NS
-from promp_predictor.cli import main
-from promp_predictor.dataset import load_dataset
-from promp_predictor.labelling import Cut, cut_poses, label_cuts
-from promp_predictor.model import MovementModel
-from promp_predictor.pipeline import stream_bag
-from promp_predictor.recordings import Labelling, extract_bags, frame_rate
-from promp_predictor.segmenter import SegmenterConfig
-from promp_predictor.sweep import parse_sweep, sweep
-from promp_predictor.targets import Targets, load_targets
-from promp_predictor.trace import OnlineTrace
+from promp_predictor.cli.main import main
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import load_dataset
+from promp_predictor.core.model import MovementModel
+from promp_predictor.online.pipeline import stream_bag
+from promp_predictor.online.segmenter import SegmenterConfig
+from promp_predictor.online.sweep import parse_sweep, sweep
+from promp_predictor.online.trace import OnlineTrace
+from promp_predictor.recordings import bagfile
+from promp_predictor.recordings.bagfile import NS, STAMP0_NS
+from promp_predictor.recordings.extraction import Labelling, extract_bags, frame_rate
+from promp_predictor.recordings.labelling import Cut, cut_poses, label_cuts
+from promp_predictor.recordings.targets import Targets, load_targets
 
 TOPIC = "/vrpn_mocap/wrist/pose"
 TRAIN = {"anna": 1, "ben": 2, "carla": 3}  # person: seed
@@ -364,7 +365,7 @@ def test_replay_of_a_user_topic_with_pictures(tmp_path: Path, domain_id: int,
 
 
 def test_replay_trace_holds_the_published_probabilities(tmp_path: Path, domain_id: int) -> None:
-    from promp_predictor.replay import replay_bag
+    from promp_predictor.ros.replay import replay_bag
 
     bag = tmp_path / "bag"
     bagfile.synth_bag(bag, seed=5, movements_per_class=1, pose_topic=TOPIC, storage="mcap")
@@ -381,8 +382,8 @@ def test_replay_trace_holds_the_published_probabilities(tmp_path: Path, domain_i
 
 
 def test_movements_in_another_frame_are_dropped() -> None:
-    from promp_predictor.bagfile import BagData, PoseRecord
-    from promp_predictor.recordings import Labelling, label_recording
+    from promp_predictor.recordings.bagfile import BagData, PoseRecord
+    from promp_predictor.recordings.extraction import Labelling, label_recording
 
     world = synth.continuous_stream(6, 3, person="anna")
     other = synth.continuous_stream(7, 1, person="anna")

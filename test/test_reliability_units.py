@@ -12,10 +12,10 @@ import weakref
 import numpy as np
 import pytest
 
-from promp_predictor.fault_log import FaultLog
-from promp_predictor.handoff import LatestSlot, Predictor, Snapshot
-from promp_predictor.methods import make_method
-from promp_predictor.model_swap import BackgroundBuilder, pin_mmap_threshold
+from promp_predictor.core.methods import make_method
+from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.ros.fault_log import FaultLog
+from promp_predictor.ros.model_swap import BackgroundBuilder, pin_mmap_threshold
 
 
 def snap(i: int) -> Snapshot:

@@ -1,4 +1,4 @@
-"""The replay's pairing and scoring (promp_predictor.replay_scoring), without DDS: one pass,
+"""The replay's pairing and scoring (promp_predictor.online.replay_scoring), without DDS: one pass,
 and a bag's stream sent twice in a row (``ros2 bag play`` twice or ``--loop``: the same stamps
 again), scored per pass and pooled."""
 
@@ -9,13 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from promp_predictor import bagfile
 from promp_predictor.constants import NONE_LABEL
-from promp_predictor.methods import make_method
-from promp_predictor.model_loading import load_model
-from promp_predictor.passes import pass_span
-from promp_predictor.pipeline import run_stream
-from promp_predictor.replay_scoring import (
+from promp_predictor.core.methods import make_method
+from promp_predictor.core.model_loading import load_model
+from promp_predictor.online.passes import pass_span
+from promp_predictor.online.pipeline import run_stream
+from promp_predictor.online.replay_scoring import (
     ReplayCapture,
     format_replay_summary,
     pair,
@@ -25,9 +24,10 @@ from promp_predictor.replay_scoring import (
     traced,
     unrolled_segments,
 )
-from promp_predictor.report import online_report
-from promp_predictor.segmenter import SegmenterConfig
-from promp_predictor.trace import OnlineTrace
+from promp_predictor.online.report import online_report
+from promp_predictor.online.segmenter import SegmenterConfig
+from promp_predictor.online.trace import OnlineTrace
+from promp_predictor.recordings import bagfile
 
 MS = 1_000_000  # ns
 

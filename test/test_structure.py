@@ -47,7 +47,7 @@ def test_the_pure_core_never_imports_rclpy() -> None:
 
 
 def test_the_shell_is_what_imports_rclpy() -> None:
-    assert len(CORE) > 20 and "promp_predictor.segmenter" in CORE
+    assert len(CORE) > 20 and "promp_predictor.online.segmenter" in CORE
     assert all(f"promp_predictor.{m}" in modules() for m in ROS_SHELL)
 
 

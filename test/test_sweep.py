@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from promp_predictor import sweep
-from promp_predictor.cli import main
-from promp_predictor.demo import REPO, demo_bag_path, demo_model_path
-from promp_predictor.param_file import load_params
-from promp_predictor.pipeline import stream_bag
-from promp_predictor.trace import OnlineTrace
+from promp_predictor.cli.demo import REPO, demo_bag_path, demo_model_path
+from promp_predictor.cli.main import main
+from promp_predictor.online import sweep
+from promp_predictor.online.param_file import load_params
+from promp_predictor.online.pipeline import stream_bag
+from promp_predictor.online.trace import OnlineTrace
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 THRESHOLDS = (0.5, 0.7, 0.85, 0.95)
@@ -100,7 +100,7 @@ def test_stream_sweep_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 
 def test_sweep_needs_ground_truth(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from promp_predictor import bagfile
+    from promp_predictor.recordings import bagfile
 
     bagfile.synth_bag(tmp_path / "plain", 3, 1, truth=False)
     rc = main(["stream", str(tmp_path / "plain"), "--sweep", "0.5:0.9:0.1", "--plot",

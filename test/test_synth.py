@@ -1,4 +1,4 @@
-"""Tests of the seeded synthetic generator (promp_predictor.synth)."""
+"""Tests of the seeded synthetic generator (promp_predictor.core.synth)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor import synth
-from promp_predictor.dataset import Movement, load_dataset, write_dataset
+from promp_predictor.core import synth
+from promp_predictor.core.dataset import Movement, load_dataset, write_dataset
 
 PHASE = np.linspace(0.0, 1.0, 101)
 

@@ -13,13 +13,14 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rosbags.rosbag2 import Writer
 
-from promp_predictor import bagfile, synth
-from promp_predictor.cli import main
+from promp_predictor.cli.main import main
 from promp_predictor.constants import NS
-from promp_predictor.methods import make_method
-from promp_predictor.model_loading import load_model
-from promp_predictor.pipeline import run_stream
-from promp_predictor.segmenter import REJECTIONS, Segmenter, SegmenterConfig
+from promp_predictor.core import synth
+from promp_predictor.core.methods import make_method
+from promp_predictor.core.model_loading import load_model
+from promp_predictor.online.pipeline import run_stream
+from promp_predictor.online.segmenter import REJECTIONS, Segmenter, SegmenterConfig
+from promp_predictor.recordings import bagfile
 
 REPO = Path(__file__).resolve().parents[1]
 DEMO_BAG = REPO / "bags" / "demo"
@@ -220,7 +221,7 @@ def test_the_segmenter_and_the_passes_split_a_recording_alike(steps_ms: list[int
     """Stamps that step forward (also past ``max_gap``) and back by any amount (a still hand,
     so that only time decides): the segmenter's time resets are where ``passes.pass_starts``
     starts a pass."""
-    from promp_predictor.passes import pass_starts
+    from promp_predictor.online.passes import pass_starts
 
     stamps = list(S0 + np.cumsum(steps_ms) * 1_000_000)
     segmenter = Segmenter(SegmenterConfig())
@@ -247,7 +248,7 @@ def test_poses_the_segmenter_rejects_never_start_a_pass(steps: list) -> None:
     or another frame, with a stamp anywhere): its time resets are still where ``pass_starts``
     starts a pass of the poses ``passes.counted`` keeps. (A zero stamp, or a pose of another
     sensor's clock, used to start a second pass that the node never saw.)"""
-    from promp_predictor.passes import counted, pass_starts
+    from promp_predictor.online.passes import counted, pass_starts
 
     poses, t = [], S0
     for step_ms, bad, offset_ms in steps:
@@ -305,7 +306,7 @@ def test_a_zero_stamp_or_another_frame_in_a_bag_changes_nothing(tmp_path: Path) 
 
 
 def test_a_time_reset_is_a_step_back_of_more_than_max_gap() -> None:
-    from promp_predictor.passes import is_time_reset
+    from promp_predictor.online.passes import is_time_reset
 
     gap = round(SegmenterConfig().max_gap * NS)
     assert not is_time_reset(S0 - gap, S0, gap)  # exactly max_gap back: backwards, rejected

@@ -1,0 +1,20 @@
+"""Training from a dataset: a movement model and ``default``'s calibration, both learned from
+the same movements (what ``train``, ``evaluate --lopo`` and the demo do)."""
+
+from __future__ import annotations
+
+from promp_predictor.core.calibration import calibrate
+from promp_predictor.core.dataset import resample
+from promp_predictor.core.methods.default import DefaultMethod
+from promp_predictor.core.model import DEFAULT_RATE_HZ, MovementModel
+
+
+def train_model(movements, rate_hz: float | None = None, n_basis: int | None = None,
+                metadata: dict | None = None, params: dict | None = None) -> MovementModel:
+    """Learn a model from dataset movements and its calibration from the same movements."""
+    rate = DEFAULT_RATE_HZ if rate_hz is None else rate_hz
+    model = MovementModel.from_movements(movements, rate_hz=rate, n_basis=n_basis,
+                                         metadata=metadata)
+    trajs = [resample(m.t, m.xyz, rate) for m in movements]
+    return calibrate(model, trajs, [m.label for m in movements],
+                     [m.person for m in movements], params, DefaultMethod)

@@ -1,0 +1,157 @@
+"""The hand-off from the pose callback to the prediction worker: the snapshot of a movement, the
+latest-wins slot that carries it across threads, and the worker's incremental predictor.
+Pure core: no rclpy.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from promp_predictor.core.methods import Method, Prediction, Stream
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One movement so far and everything its prediction and outputs need: how to classify it
+    (``method``, ``threshold``) and what to stamp the outputs with (``stamp_ns``, ``frame_id``,
+    ``received_s``). Immutable: the worker writes nothing back."""
+
+    movement_id: int
+    points: np.ndarray
+    stamp_ns: int  # header stamp of the newest pose in points
+    method: Method
+    threshold: float
+    frame_id: str = ""  # frame of the newest pose
+    received_s: float | None = None  # time.monotonic() when the newest pose arrived
+
+
+@dataclass
+class _Entry:
+    movement_id: int
+    stream: Stream
+    first: np.ndarray
+
+
+class Predictor:
+    """Worker side: one method stream per (movement, method), fed only the samples it has not
+    seen, so the default method costs O(new samples) per prediction. Streams of older movements
+    are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one worker.
+
+    The snapshot's threshold decides through a copy of its method that only this predictor's
+    stream holds (``Method.with_threshold``): the shared method object is never written."""
+
+    def __init__(self, max_methods: int = 4) -> None:
+        self._entries: OrderedDict[Method, _Entry] = OrderedDict()
+        self._max_methods = max_methods
+
+    def retain(self, method: Method) -> None:
+        """Drop the streams of every method but ``method`` (e.g. after a model swap), so that
+        nothing keeps a swapped-out model alive."""
+        for other in [m for m in self._entries if m is not method]:
+            del self._entries[other]
+
+    def predict(self, snap: Snapshot) -> Prediction:
+        """The prediction for ``snap.points`` with ``snap.method`` at ``snap.threshold``. A
+        snapshot whose points do not extend what its movement's stream has seen (shorter, or
+        another first point) gets a fresh stream."""
+        points = snap.points
+        if len(points) == 0:
+            raise ValueError("a snapshot needs at least one point")
+        entry = self._entry(snap)
+        if len(points) > len(entry.stream):
+            entry.stream.extend(points[len(entry.stream):])
+        if entry.stream.method.threshold != snap.threshold:
+            entry.stream.method = snap.method.with_threshold(snap.threshold)
+        return entry.stream.predict()
+
+    def _entry(self, snap: Snapshot) -> _Entry:
+        method, points = snap.method, snap.points
+        entry = self._entries.get(method)
+        if (entry is None or entry.movement_id != snap.movement_id
+                or len(points) < len(entry.stream) or not np.array_equal(points[0], entry.first)):
+            stream = method.with_threshold(snap.threshold).new_stream()
+            entry = _Entry(snap.movement_id, stream, np.array(points[0]))
+            self._entries[method] = entry
+        self._entries.move_to_end(method)
+        while len(self._entries) > self._max_methods:
+            self._entries.popitem(last=False)
+        return entry
+
+
+class LatestSlot:
+    """Latest-wins, thread-safe hand-off of snapshots from the pose callback to the worker.
+
+    It holds the newest ``depth`` untaken snapshots and drops the oldest beyond them, so the
+    worker is never more than ``depth`` snapshots behind and nothing queues without bound. With
+    ``depth`` 2 a burst of two poses (a late packet, then its successor) still gets a prediction
+    each; with 1 the worker always takes the very newest.
+
+    With ``max_wait_s``, a burst is kept whole (up to ``capacity`` snapshots younger than
+    ``max_wait_s``) unless the worker is saturated: a stall of the process on a busy machine
+    queues poses in DDS and they arrive at once, and each still gets its prediction. Saturated
+    means that the worker has not caught up (found the slot empty) for ``window_s``: an input
+    rate or a method it cannot keep up with for good (1000 Hz, the ``paper`` method). Then it is
+    latest-wins again, ``depth`` deep, until it catches up, and staleness stays bounded.
+    """
+
+    def __init__(self, depth: int = 1, max_wait_s: float | None = None,
+                 capacity: int = 256, window_s: float = 1.0) -> None:
+        if depth < 1:
+            raise ValueError(f"depth must be >= 1, got {depth}")
+        if max_wait_s is not None and not max_wait_s > 0:
+            raise ValueError(f"max_wait_s must be > 0, got {max_wait_s}")
+        self._cond = threading.Condition()
+        self._pending: deque[tuple[float, Snapshot]] = deque()
+        self._depth = depth
+        self._max_wait = max_wait_s
+        self._capacity = depth if max_wait_s is None else max(depth, capacity)
+        self._window = window_s
+        self._caught_up = time.monotonic()  # the worker last found the slot empty
+        self._closed = False
+        self.overwritten = 0
+
+    def put(self, snap: Snapshot) -> None:
+        """Offer ``snap``; beyond ``depth`` untaken ones (``capacity`` with ``max_wait_s``) the
+        oldest is dropped (counted in ``overwritten``)."""
+        with self._cond:
+            self._pending.append((time.monotonic(), snap))
+            if len(self._pending) > self._capacity:
+                self._pending.popleft()
+                self.overwritten += 1
+            self._cond.notify()
+
+    @property
+    def saturated(self) -> bool:
+        """The worker has been behind for longer than ``window_s`` (with ``max_wait_s``)."""
+        return time.monotonic() - self._caught_up > self._window
+
+    def take(self, timeout: float | None = None) -> Snapshot | None:
+        """The oldest untaken snapshot still worth taking, waiting up to ``timeout`` s; None on
+        timeout or once closed."""
+        with self._cond:
+            if not self._pending:
+                self._caught_up = time.monotonic()
+            self._cond.wait_for(lambda: self._pending or self._closed, timeout)
+            if self._closed or not self._pending:
+                return None
+            if self._max_wait is not None:
+                now = time.monotonic()
+                latest_wins = now - self._caught_up > self._window
+                stale = now - self._max_wait
+                while len(self._pending) > self._depth and (
+                        latest_wins or self._pending[0][0] < stale):
+                    self._pending.popleft()
+                    self.overwritten += 1
+            return self._pending.popleft()[1]
+
+    def close(self) -> None:
+        """Wake every waiting ``take``; from now on it returns None."""
+        with self._cond:
+            self._closed = True
+            self._pending.clear()
+            self._cond.notify_all()

@@ -1,0 +1,371 @@
+"""The ROS 2 node ``promp_predictor``: goal and path of a reaching movement from wrist poses.
+
+Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that reliable publishers
+and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
+``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
+validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
+the buffer to a worker thread through a latest-wins slot that keeps the newest two (and a burst
+after a stall, for up to 0.5 s, unless the worker is saturated): it never waits for a
+classification, and nothing queues without bound. The worker runs
+``handoff.Predictor`` and publishes, from the same snapshot and in this order:
+
+- ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
+- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
+- ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
+  ``layout.dim[0].label`` is the comma-joined class list;
+- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``.
+
+Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
+goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
+(transient local) and republished when the model changes. ``/diagnostics`` reports rates,
+latency and every counter once a second, as the status ``<namespace/>promp_predictor:
+prediction``; trouble (the input gone, snapshots left unclassified, movements cut at
+``max_points``) is also logged, one throttled line per kind (``fault_log``).
+
+Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` takes effect at the
+next prediction; a new ``model_path`` or ``method`` is read and checked in the parameter call,
+built off the executor thread while the old model keeps predicting (``model_swap``), and swapped
+in whole, for the next pose (setting ``model_path`` to its current value reloads the file; a
+model that fails to load is refused with the reason and the old one keeps running); a change of
+a segmentation parameter reconfigures the segmenter in place at once: the movement under way is
+dropped and the next onset starts a movement under the new settings, with a new movement id (the
+counters carry on). The parameters, their types, defaults and ranges are those of
+``params.PARAMS``.
+
+Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
+install) or ``python -m promp_predictor.ros.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
+(exit code 0); a missing or bad model at start-up is one error line and exit code 1.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+import threading
+import time
+import warnings
+
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
+
+from promp_predictor.constants import NODE_NAME, NS, POSE_TOPIC
+from promp_predictor.core.library_warnings import library_warnings_to
+from promp_predictor.core.model import ModelError
+from promp_predictor.core.model_loading import ActiveModel, ModelChange, load_active
+from promp_predictor.core.params import PARAMS
+from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.online.segmenter import (
+    REJECTIONS,
+    SEGMENTER_PARAMS,
+    Segmenter,
+    SegmenterConfig,
+    segmenter_config,
+)
+from promp_predictor.ros.fault_log import FaultLog
+from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold
+from promp_predictor.ros.outputs import (
+    LatchedClasses,
+    Publishers,
+    diagnostic_array,
+    diagnostic_values,
+    health,
+    model_rates,
+)
+from promp_predictor.ros.parameters import declare_parameters, prepare_change, proposed
+from promp_predictor.ros.stats import NodeStats
+
+LOG_THROTTLE_S = 2.0
+# Sensor-data QoS (best effort, volatile: reliable publishers and bag players connect too) but
+# with a queue of 1 s at 100 Hz instead of 5 samples: the segmenter wants every pose, and a short
+# stall of the executor thread (the GIL held by the worker) must not drop them.
+POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=qos_profile_sensor_data.reliability,
+                      durability=qos_profile_sensor_data.durability)
+# Snapshots the worker may be behind: two, so that a burst of two poses (one delayed on the way,
+# then the next) still gets a prediction each, while the worker is never more than one
+# prediction late when the input outruns it.
+PENDING_SNAPSHOTS = 2
+# Beyond those, unless the worker is saturated (1000 Hz, a slow method), a burst of up to
+# SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S waits for the worker: poses queued
+# in DDS while the process was stalled on a busy machine still get a prediction each.
+SNAPSHOT_MAX_WAIT_S = 0.5
+SNAPSHOT_CAPACITY = 256
+
+
+class StartupError(Exception):
+    """A problem at start-up, reported as one line and a non-zero exit."""
+
+
+class PredictorNode(Node):
+    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._stop = threading.Event()
+        self._worker: threading.Thread | None = None
+        self._latched = LatchedClasses()  # ~/classes, and no prediction of others after it
+        self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
+        self._stats = NodeStats()
+        self._predictor = Predictor(max_methods=1)  # only the active model's stream
+        self._prepared: ModelChange | None = None
+        self._reverting = False  # True while the node sets its parameters back itself
+        self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
+        self._diag_time = time.monotonic()
+
+    # ----- start-up -----
+    def start(self) -> None:
+        """Declare parameters, load the model, create the interfaces, start the worker (or
+        raise StartupError with one clear line)."""
+        try:
+            self._values = declare_parameters(self)
+            self._active = load_active(self._values["model_path"], self._values["method"])
+            self._segmenter = Segmenter(self._segmenter_config())
+        except (ModelError, OSError) as exc:
+            raise StartupError(f"cannot load the model: {exc}") from None
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
+        self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
+        self._publish = Publishers(self)
+        self._log_model("using")
+        self._swap_guard = self.create_guard_condition(self._swap_in)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
+        self._fault_log = FaultLog(self._sub.topic_name)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
+                                        daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"listening on {self._sub.topic_name}; threshold {self._values['threshold']}")
+
+    def _segmenter_config(self) -> SegmenterConfig:
+        return segmenter_config(self._values, self._active.model.rate_hz)
+
+    def _log_model(self, verb: str) -> None:
+        a = self._active
+        demo = "" if self._values["model_path"] else " (the demo model shipped with the package)"
+        self.get_logger().info(f"{verb} model {a.path}{demo}: method {a.method_name}, classes "
+                               f"{', '.join(a.classes)}")
+        self._latched.latch(a.classes, lambda: self._publish.classes(a.classes))
+
+    # ----- input (executor thread) -----
+    def _on_pose(self, msg: PoseStamped) -> None:
+        received = time.monotonic()
+        self._stats.add("received")
+        try:
+            self._take_pose(msg, received)
+        except Exception as exc:  # bad input must never stop the node
+            self._stats.add("callback_errors")
+            self.get_logger().error(
+                f"pose callback failed ({self._stats.total('callback_errors')} so far): "
+                f"{type(exc).__name__}: {exc}", throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _take_pose(self, msg: PoseStamped, received: float) -> None:
+        stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
+        frame_id, p, seg = msg.header.frame_id, msg.pose.position, self._segmenter
+        time_resets = seg.counts["time_resets"]
+        reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
+        if reason is not None:
+            self._stats.add("rejected")
+            self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg),
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if seg.counts["time_resets"] != time_resets:
+            self._stats.add("time_resets")
+            self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+        if seg.ready:
+            self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
+                                    self._active.method, self._values["threshold"], frame_id,
+                                    received))
+
+    # ----- worker thread -----
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            snap = self._slot.take(timeout=0.5)
+            if snap is None:  # idle: let a swapped-out model go
+                self._predictor.retain(self._active.method)
+                continue
+            try:
+                prediction = self._predictor.predict(snap)
+            except Exception as exc:
+                self._worker_error("prediction", exc)
+                continue
+            try:
+                if not self._latched.publish_if_current(snap.method.model_.classes,
+                                                        self._publish.prediction, snap, prediction):
+                    self._stats.add("stale_predictions")  # of a model swapped out since
+                    continue
+            except Exception as exc:  # e.g. the context shut down under us
+                if self._stop.is_set() or not self.context.ok():
+                    return
+                self._worker_error("publish", exc)
+                continue
+            self._stats.add("predictions")
+            if snap.received_s is not None:
+                self._stats.latency((time.monotonic() - snap.received_s) * 1e3)
+
+    def _worker_error(self, what: str, exc: Exception) -> None:
+        self._stats.add(f"{what}_errors")
+        self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}",
+                                throttle_duration_sec=LOG_THROTTLE_S)
+
+    # ----- parameters (executor thread) -----
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate; load a new model here so that a bad one is refused. Nothing is applied."""
+        self._prepared = None
+        names = {p.name for p in params if p.name in PARAMS}  # e.g. use_sim_time: not ours
+        if not names or self._reverting:
+            return SetParametersResult(successful=True)
+        try:  # a method change applies to the newest model asked for, swapped in yet or not
+            self._prepared = prepare_change(self._values, proposed(self._values, params),
+                                            names, self._target)
+        except (ModelError, OSError) as exc:
+            reason = f"model not changed: {exc}"
+        except (ValueError, TypeError) as exc:
+            reason = str(exc)
+        else:
+            return SetParametersResult(successful=True)
+        self.get_logger().warning(f"parameter change refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
+        old, self._values = self._values, proposed(self._values, params)
+        if self._prepared is not None:
+            self._target = self._prepared
+        self._swap.request(self._prepared)  # None: no change; else swapped in by _swap_in
+        if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
+            self._reconfigure()
+        if self._values["threshold"] != old["threshold"]:
+            self.get_logger().info(f"threshold {self._values['threshold']}")
+
+    def _reconfigure(self) -> None:
+        self._segmenter.reconfigure(self._segmenter_config())
+        settings = ", ".join(f"{n}={self._values[n]!r}" for n in SEGMENTER_PARAMS)
+        self.get_logger().info(f"segmentation changed, movement restarted: {settings}")
+
+    def _swap_in(self) -> None:  # executor thread, once a model change is built
+        change, built = self._swap.take() or (None, None)
+        if isinstance(built, Exception):  # counted as model_errors; the old model stays
+            self._worker_error("model", built)
+            if change is self._target:  # not when a newer change is on its way
+                self._revert_model_parameters()
+        elif built is not None:  # the next snapshot uses it; the old model is let go
+            rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
+            self._stats.add("model_swaps")
+            self._log_model("switched to")
+            if rate_changed:
+                self._reconfigure()
+
+    def _revert_model_parameters(self) -> None:
+        """After a model change that failed to build: the parameters name the running model."""
+        a, self._target, self._reverting = self._active, self._active, True
+        try:  # model_path as it was set for that model ("" for the demo model)
+            self.set_parameters([Parameter("model_path", value=a.model_path),
+                                 Parameter("method", value=a.method_name)])
+        finally:
+            self._reverting = False
+        self.get_logger().warning(f"parameters set back to model_path {a.model_path!r}, "
+                                  f"method {a.method_name}")
+
+    # ----- diagnostics (executor thread) -----
+    def _publish_diagnostics(self) -> None:
+        stats, now = self._stats.take_window(), time.monotonic()
+        elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
+        values = diagnostic_values(stats, elapsed, self._segmenter, self._slot.overwritten,
+                                   self._active, self._values["threshold"])
+        for line in self._fault_log.update(now, values):
+            self.get_logger().warning(line)
+        self._publish.diagnostics(diagnostic_array(
+            self.get_fully_qualified_name().lstrip("/"),
+            health(stats, elapsed, self._segmenter.frame_rate_hz,
+                   model_rates(self._active.model)), values,
+            self.get_clock().now().to_msg()))
+
+    # ----- shutdown -----
+    def stop(self) -> None:
+        """Close the slot and join the worker (idempotent)."""
+        self._stop.set()
+        self._swap.close()
+        self._slot.close()
+        if self._worker is not None:
+            try:
+                self._worker.join(timeout=10.0)
+            except RuntimeError:  # SIGINT hit Thread.start(): a thread that runs at all finds
+                pass  # the slot closed and returns at once (and it is a daemon)
+            self._worker = None
+
+
+TIME_RESET = ("time reset: stamp {} ns is more than max_gap before the previous pose (a bag "
+              "played again or looped, a clock set back); a new movement starts there; time "
+              "resets so far: {}")
+
+
+def rejected_line(reason: str, stamp_ns: int, frame_id: str, p, seg: Segmenter) -> str:
+    """The log line of a rejected pose (position ``p``; ``seg``: the segmenter)."""
+    followed = f" (following frame {seg.frame_id!r})" if reason == "frame_id" else ""
+    return (f"rejected pose ({reason}): stamp {stamp_ns} ns, frame {frame_id!r}{followed}, "
+            f"position ({p.x}, {p.y}, {p.z}); rejections so far: {rejections(seg.counts)}")
+
+
+def rejections(counts: dict[str, int]) -> str:
+    """The segmenter's rejections so far, e.g. ``jump=3, nonfinite=1`` (or ``none``)."""
+    return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
+    code = 0
+    node: PredictorNode | None = None
+    try:
+        pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
+        rclpy.init(args=args)
+        try:
+            node = PredictorNode()
+            # The package's warnings (a model calibrated for other parameters) go to the log.
+            warnings.showwarning = library_warnings_to(node.get_logger().warning,
+                                                       warnings.showwarning)
+            node.start()
+            # Everything allocated so far (modules, model, compiled code) lives as long as the
+            # node: keep it out of the garbage collector's full passes, which otherwise stall
+            # both threads for tens of milliseconds now and then.
+            gc.freeze()
+            rclpy.spin(node)
+        except StartupError as exc:
+            (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
+            code = 1
+        except Exception:
+            if rclpy.ok():
+                raise
+            # SIGINT/SIGTERM during start-up: rclpy shut the context down under us
+        finally:
+            _finish(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        _finish(node)
+    return code
+
+
+def _finish(node: PredictorNode | None) -> None:
+    """Close the slot, join the worker, destroy the node, shut down. rclpy turns SIGINT into a
+    context shutdown and Python into a KeyboardInterrupt, in either order: one that arrives late
+    must not cut this short (each step is idempotent, so it is simply repeated)."""
+    steps = [node.stop, node.destroy_node] if node is not None else []
+    for step in [*steps, rclpy.try_shutdown]:
+        for _ in range(3):
+            try:
+                step()
+                break
+            except KeyboardInterrupt:
+                continue
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""The node's output topics and their messages: goal, predicted path, probabilities and label of
+each prediction (reliable), the latched class list, and /diagnostics."""
+
+from __future__ import annotations
+
+import array
+import json
+import threading
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Header as HeaderMsg
+
+from promp_predictor.constants import (
+    CLASSES_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    GOAL_TOPIC,
+    LABEL_TOPIC,
+    NONE_LABEL,
+    NS,
+    PATH_TOPIC,
+    PROBABILITIES_TOPIC,
+)
+from promp_predictor.core.methods import Prediction
+from promp_predictor.online.handoff import Snapshot
+from promp_predictor.ros.stats import StatsWindow
+
+if TYPE_CHECKING:
+    from promp_predictor.core.model import MovementModel
+
+RATE_BAND = (0.5, 2.0)  # pose rate / the model's recordings' rate that counts as the same sensor
+
+ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors")
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Outputs:
+    """The worker's output messages, built once and refilled for every prediction: no message
+    objects are made in the hot path (rclpy copies a message when it is published)."""
+
+    def __init__(self) -> None:
+        self.header = HeaderMsg()  # shared by every output of one prediction
+        self.goal = PointStamped(header=self.header)
+        self.proba = Float64MultiArray()
+        self.label = String()
+        self.path = PathMsg(header=self.header)
+        self._poses: list[PoseStamped] = []
+        self._classes: tuple[str, ...] = ()
+
+    def fill(self, stamp_ns: int, frame_id: str, classes: Sequence[str],
+             prediction: Prediction) -> None:
+        """Set every message from one prediction, stamped with ``stamp_ns``."""
+        self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
+        self.header.frame_id = frame_id
+        self.goal.point.x, self.goal.point.y, self.goal.point.z = (
+            float(v) for v in prediction.goal)
+        if tuple(classes) != self._classes:
+            self._classes = tuple(classes)
+            self.proba.layout.dim = [MultiArrayDimension(label=",".join(classes),
+                                                         size=len(classes),
+                                                         stride=len(classes))]
+        self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
+        label = prediction.label
+        self.label.data = NONE_LABEL if label is None else str(label)
+        path = np.asarray(prediction.path, dtype=float).tolist()
+        while len(self._poses) < len(path):
+            pose = PoseStamped(header=self.header)
+            pose.pose.orientation.w = 1.0
+            self._poses.append(pose)
+        for pose, (x, y, z) in zip(self._poses, path):
+            position = pose.pose.position
+            position.x, position.y, position.z = x, y, z
+        self.path.poses = self._poses[: len(path)]
+
+
+class Publishers:
+    """The node's publishers. ``prediction`` is called by the worker only, the others by the
+    executor thread."""
+
+    def __init__(self, node: Node) -> None:
+        self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
+        self._path = node.create_publisher(PathMsg, PATH_TOPIC, RELIABLE)
+        self._proba = node.create_publisher(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
+        self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
+        self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
+        self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._messages = Outputs()
+
+    def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
+        """Goal, probabilities, label, then the path, all stamped with the snapshot's pose."""
+        out = self._messages
+        out.fill(snap.stamp_ns, snap.frame_id, snap.method.model_.classes, prediction)
+        self._goal.publish(out.goal)
+        self._proba.publish(out.proba)
+        self._label.publish(out.label)
+        # The path last: it is the largest message, and the label should not wait for it.
+        self._path.publish(out.path)
+
+    def classes(self, classes: Sequence[str]) -> None:
+        self._classes.publish(String(data=json.dumps(list(classes))))
+
+    def diagnostics(self, array: DiagnosticArray) -> None:
+        self._diagnostics.publish(array)
+
+
+class LatchedClasses:
+    """``~/classes`` as last latched, and the lock that orders it with the predictions: one of
+    other classes (a model swapped out while it was computed) is never published against it."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._classes: tuple[str, ...] = ()
+
+    def latch(self, classes: Sequence[str], publish: Callable[[], None]) -> None:
+        """``publish`` the new classes; from then on only predictions of them go out."""
+        with self._lock:
+            publish()
+            self._classes = tuple(classes)
+
+    def publish_if_current(self, classes: Sequence[str], publish: Callable[..., None],
+                           *args) -> bool:
+        """``publish(*args)`` a prediction of ``classes`` if they are the latched ones; whether
+        it did. (No reference to ``args`` outlives the call: a snapshot holds its model.)"""
+        with self._lock:
+            if tuple(classes) != self._classes:
+                return False
+            publish(*args)
+            return True
+
+
+# More time resets than this in one diagnostics window (about a second) is no bag played again
+# (one reset per pass) but stamps going back and forth.
+MAX_TIME_RESETS = 2
+
+
+def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None,
+           rates: tuple[float, float] | None = None) -> tuple[bytes, str]:
+    """The diagnostics level and message of a window of ``elapsed`` s: a warning for errors or
+    rejected poses in it, for more than ``MAX_TIME_RESETS`` time resets, or for poses (at
+    ``pose_rate_hz`` by their stamps) at another rate than the model's recordings (``rates``:
+    ``model_rates``), else OK."""
+    errors = sum(stats.window.get(k, 0) for k in ERRORS)
+    rejected = stats.window.get("rejected", 0)
+    if errors:
+        return DiagnosticStatus.WARN, f"{errors} error(s) in the last {elapsed:.1f} s"
+    if rejected:
+        return DiagnosticStatus.WARN, f"{rejected} pose(s) rejected in the last {elapsed:.1f} s"
+    if not stats.window.get("received", 0):
+        return DiagnosticStatus.OK, "waiting for poses"
+    resets = stats.window.get("time_resets", 0)
+    if resets > MAX_TIME_RESETS:
+        return DiagnosticStatus.WARN, (
+            f"{resets} time resets in the last {elapsed:.1f} s: the stamps go back and forth "
+            "(two bag players or two clocks on one topic?); no movement lasts to be predicted")
+    if pose_rate_hz is not None and rates is not None:
+        recorded_hz, grid_hz = rates
+        ratio = min(pose_rate_hz, grid_hz) / recorded_hz  # the grid takes at most grid_hz
+        if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
+            return DiagnosticStatus.WARN, (
+                f"poses at {pose_rate_hz:.0f} Hz; the model was learned from recordings at "
+                f"{recorded_hz:.0f} Hz and its probabilities are calibrated for that rate: "
+                "train it on this sensor's recordings")
+    return DiagnosticStatus.OK, "receiving poses"
+
+
+def model_rates(model: MovementModel) -> tuple[float, float] | None:
+    """(the rate of a model's recordings where slower than its own, else its own; its own
+    rate), Hz: the rate its probabilities are calibrated for. None for a model file that
+    does not say (written before the sensor rate was kept)."""
+    if model.sensor_rate_hz is None:
+        return None
+    return model.rate_hz / model.samples_per_frame, model.rate_hz
+
+
+def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwrites: int,
+                      active, threshold: float) -> dict:
+    """The values of one diagnostics status: rates and latencies of the window of ``elapsed``
+    s, the totals and the segmenter's counts, the active model (``model_loading.ActiveModel``)
+    and the threshold."""
+    lat = stats.latencies_ms
+    return {
+        "input_rate_hz": stats.window.get("received", 0) / elapsed,
+        "pose_rate_hz": segmenter.frame_rate_hz or 0.0,  # by the stamps; 0: not yet known
+        "model_frame_rate_hz": (model_rates(active.model) or (0.0,))[0],  # 0: not known
+        "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
+        "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
+        "latency_max_ms": max(lat) if lat else 0.0,
+        "received": stats.totals.get("received", 0),
+        **segmenter.counts,
+        "slot_overwrites": slot_overwrites,
+        **{k: stats.totals.get(k, 0)
+           for k in ("predictions", "stale_predictions", "model_swaps", *ERRORS)},
+        "movement_id": segmenter.movement_id,
+        "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)
+        "model_path": active.path, "method": active.method_name,
+        "classes": ",".join(active.classes), "threshold": threshold,
+    }
+
+
+def diagnostic_array(name: str, level_message: tuple[bytes, str], values: dict,
+                     stamp) -> DiagnosticArray:
+    """One status ``<name>: prediction`` (``name``: the node's namespace and name, so that two
+    nodes in a domain report apart), its level and message, and ``values`` as text."""
+    status = DiagnosticStatus(name=f"{name}: prediction", hardware_id=name)
+    status.level, status.message = level_message
+    status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
+                     for k, v in values.items()]
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array

@@ -1,0 +1,260 @@
+"""Replay a bag through the ROS node over DDS, on loopback, and score what comes back
+(``promp-predictor replay``).
+
+``replay_bag`` starts the node as a subprocess in a DDS domain of its own, with discovery limited
+to this machine (``ros_env``), waits for its latched ``~/classes``, publishes the bag's poses as
+their recorded CDR bytes on ``/promp_predictor/pose`` at the recorded timing (scaled by ``rate``,
+on a monotonic-clock schedule; ``replay_client``), collects every label, stops the node with
+SIGINT and returns ``report.online_report`` with the end-to-end latency (pose published -> label
+received), paired and scored by ``replay_scoring``. ``passes`` N plays the bag N times in a row,
+as ``ros2 bag play`` run again or ``--loop`` does: the same stamps again (a time reset for the
+node), each pass scored on its own and all pooled.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import gc
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+import promp_predictor
+from promp_predictor.constants import NODE_NAME
+from promp_predictor.online.param_file import load_params
+from promp_predictor.online.replay_scoring import (
+    ReplayCapture,
+    format_replay_summary,
+    record_trace,
+    score,
+)
+from promp_predictor.recordings.bagfile import BagData, labelled_segments, read_bag
+from promp_predictor.ros.ros_env import default_domain_id, ros_env, stop_process, with_pythonpath
+
+__all__ = ["ReplayError", "format_replay_summary", "node_command", "replay_bag"]
+
+
+class ReplayError(RuntimeError):
+    """The node did not start, or the replay could not run; the message says why."""
+
+
+def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str | None = None,
+                 model_path: str | None = None, method: str | None = None) -> list[str]:
+    """The node's command line: ``node_cmd`` (default: this Python running the module) plus
+    the ROS arguments for the parameter file, the model and the method."""
+    if node_cmd is None:
+        cmd = [sys.executable, "-m", "promp_predictor.ros.node"]
+    elif isinstance(node_cmd, str | os.PathLike):
+        cmd = [os.fspath(node_cmd)]
+    else:
+        cmd = [os.fspath(c) for c in node_cmd]
+    ros = []
+    if params_path is not None:
+        ros += ["--params-file", str(Path(params_path).resolve())]
+    if model_path is not None:
+        ros += ["-p", f"model_path:={Path(model_path).resolve()}"]
+    if method is not None:
+        ros += ["-p", f"method:={method}"]
+    return [*cmd, "--ros-args", *ros] if ros else cmd
+
+
+def _tail(path_or_file, limit: int = 4000) -> str:
+    try:
+        path_or_file.flush()
+        path_or_file.seek(0)
+        text = path_or_file.read().decode(errors="replace")
+    except (OSError, ValueError):
+        return ""
+    return text[-limit:].strip()
+
+
+def process_usage(pid: int) -> tuple[float, float]:
+    """CPU time (s, user + system) and resident memory (MB) of a process, from /proc."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        rss = int(fields[21]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, IndexError, ValueError):
+        return math.nan, math.nan
+    return cpu, rss
+
+
+def played_again(bag: BagData, passes: int) -> BagData:
+    """``bag``'s poses ``passes`` times in a row, as ``ros2 bag play`` run again sends them:
+    the same header stamps, each pass's bag times one pose interval after the last pass's."""
+    if passes == 1:
+        return bag
+    first, last = bag.poses[0].bag_ns, bag.poses[-1].bag_ns
+    span = last - first + (last - first) // max(len(bag.poses) - 1, 1)
+    return dataclasses.replace(bag, poses=[dataclasses.replace(p, bag_ns=p.bag_ns + k * span)
+                                           for k in range(passes) for p in bag.poses])
+
+
+def _check_args(bag_path, model_path, params_path, rate: float, domain: int,
+                pose_topic: str | None = None, passes: int = 1) -> tuple[BagData, dict]:
+    """The bag to replay (``passes`` times in a row) and the parameters, once every argument is
+    known to be usable."""
+    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate must be a positive number, got {rate!r}")
+    if not (isinstance(passes, int) and passes >= 1):
+        raise ValueError(f"passes must be a whole number from 1, got {passes!r}")
+    if model_path is not None and not Path(model_path).is_file():
+        raise FileNotFoundError(f"{model_path}: no such model file")
+    params = load_params(params_path, NODE_NAME, extra_keys=("model_path",))  # fail early
+    if not 0 <= domain <= 232:
+        raise ValueError(f"domain_id must be in [0, 232], got {domain}")
+    bag = read_bag(bag_path, pose_topic)
+    if not bag.poses:
+        raise ValueError(f"{bag_path}: no poses to replay")
+    return played_again(bag, passes), params
+
+
+def _node_env(domain: int, node_cmd) -> dict:
+    """The node's environment: loopback DDS in ``domain``; without ``node_cmd``, this very
+    package first on PYTHONPATH (wherever it is imported from)."""
+    env = ros_env(domain)
+    if node_cmd is None:
+        env = with_pythonpath(env, str(Path(promp_predictor.__file__).resolve().parent.parent))
+    return env
+
+
+@contextlib.contextmanager
+def _environ(env: dict, keys: Sequence[str]) -> Iterator[None]:
+    """``keys`` of ``env`` set in this process (rclpy reads them), restored afterwards."""
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: env[k] for k in keys})
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+@contextlib.contextmanager
+def _collection_paused() -> Iterator[None]:
+    """No collection pauses in the measurement: what is allocated so far is frozen (see
+    node.main), and the collector stays off while the poses go out, or its passes over the
+    growing lists of answers would stall the publisher and send poses in bursts."""
+    was_enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: float,
+           startup_timeout: float, settle_s: float, probabilities: bool = False,
+           advance: Callable[[int], None] | None = None) -> tuple[ReplayCapture, dict]:
+    """Wait for the node, publish the bag, collect the answers; the capture and the node's
+    CPU and memory use while the poses went out. ``advance(k)``: k more poses published."""
+    from promp_predictor.ros.replay_client import ReplayClient  # rclpy: only for a replay
+
+    done = [0]
+
+    def published() -> None:
+        if advance is not None and len(client.capture.published) > done[0]:
+            advance(len(client.capture.published) - done[0])
+            done[0] = len(client.capture.published)
+
+    def node_alive() -> None:
+        if proc.poll() is not None:
+            raise ReplayError(f"the node exited with code {proc.returncode}\n{_tail(err_file)}")
+        published()
+
+    client = ReplayClient(domain, probabilities)
+    try:
+        deadline = time.monotonic() + startup_timeout
+        client.spin_while(lambda: not client.connected(), node_alive, until=deadline)
+        if not client.connected():
+            raise ReplayError(f"the node did not come up within {startup_timeout:g} s (no "
+                              f"{NODE_NAME}/classes or no matched topics)\n{_tail(err_file)}")
+        with _collection_paused():
+            usage_start, wall_start = process_usage(proc.pid), time.monotonic()
+            client.publish([(p.bag_ns, p.stamp_ns, p.raw) for p in bag.poses], rate, node_alive)
+            published()
+            usage_end, wall_end = process_usage(proc.pid), time.monotonic()
+        last_pose = time.monotonic()
+        client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers
+        diagnostics = client.capture.diagnostics
+        client.spin_while(lambda: not (diagnostics and diagnostics[-1][0] > last_pose),
+                          until=time.monotonic() + 3.0)
+    finally:
+        client.close()
+    cpu = 100.0 * (usage_end[0] - usage_start[0]) / max(wall_end - wall_start, 1e-9)
+    return client.capture, {"node_cpu_percent": cpu, "node_rss_mb_start": usage_start[1],
+                            "node_rss_mb_end": usage_end[1],
+                            "duration_s": wall_end - wall_start}
+
+
+def replay_bag(
+    bag_path: str | Path,
+    model_path: str | Path | None = None,
+    params_path: str | Path | None = None,
+    rate: float = 1.0,
+    method: str | None = None,
+    domain_id: int | None = None,
+    node_cmd: Sequence[str] | str | None = None,
+    startup_timeout: float = 60.0,
+    settle_s: float = 1.0,
+    pose_topic: str | None = None,
+    trace=None,
+    advance: Callable[[int], None] | None = None,
+    passes: int = 1,
+) -> dict:
+    """Replay ``bag_path`` through the node and score it (see the module docstring).
+
+    ``model_path`` None lets the node use its default (the demo model); ``params_path`` is a
+    ``ros__parameters`` YAML passed with ``--params-file``; ``method`` overrides its method.
+    The result is ``report.online_report`` plus ``bag``, ``method``, ``threshold``, ``counts``
+    (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
+    answered, pairing, node exit code and command). ``pose_topic`` None: the bag's only one;
+    ``trace`` (an ``OnlineTrace``) records every prediction with the probabilities the node
+    published; ``advance(k)``: k more poses published; ``passes``: plays in a row."""
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    bag, params = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic, passes)
+    segments = labelled_segments(bag)
+    cmd, env = node_command(node_cmd, params_path, model_path, method), _node_env(domain, node_cmd)
+    with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
+          _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
+                                stderr=err_file)
+        try:
+            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s,
+                                    trace is not None, advance)
+        except ReplayError as exc:
+            raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
+        except RuntimeError as exc:  # the publisher thread failed
+            raise ReplayError(str(exc)) from None
+        finally:
+            returncode, _ = stop_process(proc)
+        stderr_tail = _tail(err_file)
+    stamps = [p.stamp_ns for p in bag.poses]
+    timeline = bag.counted(params["frame_id"])
+    report, figures = score(capture, stamps, segments, params["max_gap"], timeline)
+    counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
+    if trace is not None:
+        record_trace(trace, capture, stamps, segments, params["max_gap"],
+                     float(counts.get("threshold", math.nan)), timeline)
+    return {
+        **report,
+        "bag": str(bag_path),
+        "model": counts.get("model_path", None if model_path is None else str(model_path)),
+        "method": counts.get("method", method),
+        "threshold": float(counts["threshold"]) if "threshold" in counts else None,
+        "counts": counts,
+        "replay": {"rate": float(rate), "domain_id": domain, **figures, "node_cmd": cmd,
+                   "node_returncode": returncode, **usage,
+                   "node_stderr_tail": stderr_tail[-2000:]},
+    }

@@ -1,0 +1,142 @@
+"""The replay's DDS side: an rclpy context of its own that publishes poses to the node and
+records its goals, labels, class list and diagnostics into a ``ReplayCapture``."""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Float64MultiArray, String
+
+from promp_predictor.constants import (
+    CLASSES_TOPIC,
+    DIAGNOSTICS_TOPIC,
+    GOAL_TOPIC,
+    LABEL_TOPIC,
+    NODE_NAME,
+    NS,
+    POSE_TOPIC,
+    PROBABILITIES_TOPIC,
+    node_topic,
+)
+from promp_predictor.online.replay_scoring import ReplayCapture
+
+TEXT_KEYS = ("model_path", "method", "classes", "followed_frame")  # values kept as text
+
+
+def diagnostic_value(text: str) -> int | float | str:
+    """A diagnostics value as the number it holds, else the text."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+class OwnContext:
+    """A node in an rclpy context of its own (in ``domain_id``, without signal handlers, so it
+    lives beside any other) and its executor: the replay's and the tests' side of DDS."""
+
+    def __init__(self, domain_id: int, node_name: str) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(node_name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class ReplayClient(OwnContext):
+    """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back
+    (``~/probabilities`` too if asked: a subscription more for the client to serve)."""
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
+        self.capture = ReplayCapture()
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        c, n = self.capture, self.node
+        # goal before label: when both are ready at once the executor takes the goal first
+        self._goal_sub = n.create_subscription(PointStamped, node_topic(GOAL_TOPIC),
+                                               self._on_goal, reliable)
+        self._label_sub = n.create_subscription(
+            String, node_topic(LABEL_TOPIC), lambda m: c.labels.append((m.data, time.monotonic())),
+            reliable)
+        n.create_subscription(String, node_topic(CLASSES_TOPIC),
+                              lambda m: c.classes.append(json.loads(m.data)), latched)
+        n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, reliable)
+        if probabilities:
+            n.create_subscription(
+                Float64MultiArray, node_topic(PROBABILITIES_TOPIC),
+                lambda m: c.probabilities.append((tuple(m.data), time.monotonic())), reliable)
+        self._pose_pub = n.create_publisher(PoseStamped, node_topic(POSE_TOPIC),
+                                            QoSProfile(depth=100,
+                                                       reliability=ReliabilityPolicy.RELIABLE))
+
+    def _on_goal(self, msg: PointStamped) -> None:
+        stamp = msg.header.stamp
+        self.capture.goals.append((stamp.sec * NS + stamp.nanosec, time.monotonic()))
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name.startswith(f"{NODE_NAME}:"):
+                self.capture.diagnostics.append((time.monotonic(), {
+                    kv.key: kv.value if kv.key in TEXT_KEYS else diagnostic_value(kv.value)
+                    for kv in status.values}))
+
+    def connected(self) -> bool:
+        """The node's class list arrived and every topic is matched."""
+        return bool(self.capture.classes and self._pose_pub.get_subscription_count() > 0
+                    and self._goal_sub.get_publisher_count() > 0
+                    and self._label_sub.get_publisher_count() > 0)
+
+    def spin_while(self, cond: Callable[[], bool], check: Callable[[], None] = lambda: None,
+                   until: float | None = None) -> None:
+        """Spin while ``cond()`` holds (and until the monotonic time ``until``), calling
+        ``check`` (which may raise) between spins."""
+        while cond() and (until is None or time.monotonic() < until):
+            check()
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def publish(self, poses: Sequence[tuple[int, int, bytes]], rate: float,
+                check: Callable[[], None]) -> None:
+        """Publish (bag time ns, header stamp ns, CDR bytes) at their recorded timing (bag time,
+        as ``ros2 bag play`` does) scaled by ``rate``, on a monotonic schedule, from a thread,
+        while this one spins; ``check`` as in spin_while."""
+        failure: list[BaseException] = []
+        t0, published = poses[0][0], self.capture.published
+
+        def run() -> None:
+            try:
+                start = time.monotonic() + 0.1
+                for bag_ns, stamp, raw in poses:
+                    delay = start + (bag_ns - t0) / NS / rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    published.append((stamp, time.monotonic()))
+                    self._pose_pub.publish(raw)
+            except BaseException as exc:  # reported by the main thread
+                failure.append(exc)
+
+        thread = threading.Thread(target=run, name="replay_publisher", daemon=True)
+        thread.start()
+        self.spin_while(thread.is_alive, check)
+        if failure:
+            raise RuntimeError(f"publishing failed: {failure[0]!r}")
