@@ -310,8 +310,9 @@ def test_shipped_demo_model_is_reproducible(tmp_path: Path,
     assert main(["build-demo-model", "--output", str(path)]) == 0
     assert f"wrote {path}" in capsys.readouterr().out
     shipped = MovementModel.load(demo_model_path())
-    # The whole model, its calibration and the sensor rate included.
-    assert_same_model(MovementModel.load(path), shipped)
+    # The whole model, its calibration and the sensor rate included, to 1e-9 (another machine's
+    # BLAS kernels differ in the last digits: the calibration's NLL by 4e-15 relative).
+    assert_same_model(MovementModel.load(path), shipped, rtol=1e-9)
     assert shipped.metadata == {"dataset": "synth.paper_sets(0)['train200']", "movements": 200}
     # A second build without --force is refused.
     assert main(["build-demo-model", "--output", str(path)]) == 1

@@ -36,21 +36,43 @@ FIELDS = (
 )
 
 
-def assert_same_model(a: MovementModel, b: MovementModel) -> None:
+def same_values(a: object, b: object, rtol: float) -> bool:
+    """``a == b``, floats (also inside dicts and lists) within ``rtol`` of each other."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_values(a[k], b[k], rtol) for k in a)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(same_values(x, y, rtol) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= rtol * max(abs(a), abs(b))
+    return a == b
+
+
+def assert_same_model(a: MovementModel, b: MovementModel, rtol: float = 0.0) -> None:
+    """The same model; with ``rtol`` > 0 its floats within ``rtol`` of each other, an array's
+    within ``rtol`` of its largest entry (a model built on another machine: BLAS kernels differ
+    in the last digits), else to the bit."""
+    def same(x: np.ndarray, y: np.ndarray) -> None:  # within rtol of the array's scale
+        scale = float(np.max(np.abs(y), initial=0.0))
+        np.testing.assert_allclose(x, y, rtol=0.0, atol=rtol * scale)
+
     assert a.classes == b.classes
     assert a.rate_hz == b.rate_hz and a.template_len == b.template_len
     assert a.sensor_rate_hz == b.sensor_rate_hz
-    assert a.metadata == b.metadata and a.calibration == b.calibration
-    np.testing.assert_array_equal(a.end_points, b.end_points)
+    assert a.metadata == b.metadata
+    assert same_values(a.calibration, b.calibration, rtol), (a.calibration, b.calibration)
+    same(a.end_points, b.end_points)
     assert len(a.durations) == len(b.durations)
     for x, y in zip(a.durations, b.durations):
-        np.testing.assert_array_equal(x, y)
+        same(x, y)
     for pa, pb in zip(a.absolute + a.relative, b.absolute + b.relative, strict=True):
-        np.testing.assert_array_equal(pa.mu_w, pb.mu_w)
-        np.testing.assert_array_equal(pa.cov_w, pb.cov_w)
-        np.testing.assert_array_equal(pa.noise_var, pb.noise_var)
+        same(pa.mu_w, pb.mu_w)
+        same(pa.cov_w, pb.cov_w)
+        same(pa.noise_var, pb.noise_var)
     for name in ("positions", "log_speeds", "reach", "labels"):
-        np.testing.assert_array_equal(getattr(a.paths, name), getattr(b.paths, name))
+        if name == "labels":
+            np.testing.assert_array_equal(a.paths.labels, b.paths.labels)
+        else:
+            same(getattr(a.paths, name), getattr(b.paths, name))
 
 
 def arrays_of(path: Path) -> dict[str, np.ndarray]:
