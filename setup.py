@@ -21,7 +21,7 @@ package_name = "promp_predictor"
 # Node.js, so a wheel carries only ``promp-predictor``.
 WHEEL_COMMANDS = {"bdist_wheel", "editable_wheel", "dist_info", "egg_info_for_wheel"}
 building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
-console_scripts = ["promp-predictor = promp_predictor.cli.main:main"]
+console_scripts = ["promp-predictor = promp_predictor.cli:main"]
 if not building_wheel:
     console_scripts.append("node = promp_predictor.ros.node_entry:main")
 

@@ -6,6 +6,9 @@ from __future__ import annotations
 NS = 10**9
 """Nanoseconds per second: header stamps are integer ns."""
 
+STAMP0_NS = 1_700_000_000 * NS
+"""The header stamp of the first pose of a synthetic recording (a realistic epoch, 2023)."""
+
 MAX_RATE_HZ = 10000.0
 """The fastest sample rate a model, ``train`` or a recording command takes (Hz)."""
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from rosbags.rosbag2 import Writer
 
+from promp_predictor.constants import NS, STAMP0_NS
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import load_dataset
 from promp_predictor.recordings import bagfile
-from promp_predictor.recordings.bagfile import NS, STAMP0_NS, BagData, PoseRecord
+from promp_predictor.recordings.bagfile import BagData, PoseRecord
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The ``promp-predictor`` command, called in-process (promp_predictor.cli.main.main)."""
+"""The ``promp-predictor`` command, called in-process (promp_predictor.cli.main)."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from test_model import assert_same_model, at_rate
 
-from promp_predictor.cli.main import build_parser, main
+from promp_predictor.cli import build_parser, main
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import load_dataset, write_dataset
 from promp_predictor.core.model import MovementModel

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Writer
 
-from promp_predictor.cli.main import main
+from promp_predictor.cli import main
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import write_dataset
 from promp_predictor.core.model import MovementModel
@@ -185,7 +185,7 @@ def warm_env(dataset: Path, model: Path, tmp_path_factory: pytest.TempPathFactor
     root = tmp_path_factory.mktemp("warm")
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(root / "numba"))
     for argv in _outputs(dataset, model, root).values():
-        done = subprocess.run([sys.executable, "-m", "promp_predictor.cli.main", *argv], cwd=REPO,
+        done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
                               env=env, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
     return env
@@ -206,7 +206,7 @@ def test_output_over_a_file_size_limit(output: str, dataset: Path, model: Path,
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (512, 512))
 
-    done = subprocess.run([sys.executable, "-m", "promp_predictor.cli.main", *argv], cwd=REPO,
+    done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
                           env=warm_env, capture_output=True, text=True, preexec_fn=limit,
                           timeout=300)
     assert done.returncode == 1, done.stderr

@@ -275,7 +275,7 @@ def test_bag_replay_through_the_node(tmp_path: Path, models: dict[str, Path],
 def test_replay_command_reports_the_node_counters(tmp_path: Path, models: dict[str, Path],
                                                 domain_id: int,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    from promp_predictor.cli.main import main
+    from promp_predictor.cli import main
 
     bag = tmp_path / "bag"
     bagfile.synth_bag(bag, seed=4, movements_per_class=1)

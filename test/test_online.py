@@ -16,7 +16,7 @@ from promp_predictor.core.model import MovementModel
 from promp_predictor.core.params import DEFAULT_PARAMS
 from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
 from promp_predictor.online.param_file import load_params
-from promp_predictor.online.pipeline import run_stream, stream_bag
+from promp_predictor.online.pipeline import run_stream
 from promp_predictor.online.report import online_report
 from promp_predictor.online.segmenter import (
     REJECTIONS,
@@ -25,6 +25,7 @@ from promp_predictor.online.segmenter import (
     segmenter_config,
 )
 from promp_predictor.recordings import bagfile
+from promp_predictor.recordings.bag_stream import stream_bag
 
 S0 = bagfile.STAMP0_NS
 DT = 10_000_000  # 100 Hz in ns

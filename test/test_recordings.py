@@ -16,16 +16,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor.cli.main import main
+from promp_predictor.cli import main
+from promp_predictor.constants import NS, STAMP0_NS
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import load_dataset
 from promp_predictor.core.model import MovementModel
-from promp_predictor.online.pipeline import stream_bag
 from promp_predictor.online.segmenter import SegmenterConfig
 from promp_predictor.online.sweep import parse_sweep, sweep
 from promp_predictor.online.trace import OnlineTrace
 from promp_predictor.recordings import bagfile
-from promp_predictor.recordings.bagfile import NS, STAMP0_NS
+from promp_predictor.recordings.bag_stream import stream_bag
 from promp_predictor.recordings.extraction import Labelling, extract_bags, frame_rate
 from promp_predictor.recordings.labelling import Cut, cut_poses, label_cuts
 from promp_predictor.recordings.targets import Targets, load_targets

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from promp_predictor.cli.main import main
+from promp_predictor.cli import main
 
 TIMING = {"p99_within_25pct"}
 

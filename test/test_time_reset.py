@@ -13,7 +13,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from rosbags.rosbag2 import Writer
 
-from promp_predictor.cli.main import main
+from promp_predictor.cli import main
 from promp_predictor.constants import NS
 from promp_predictor.core import synth
 from promp_predictor.core.methods import make_method

@@ -107,10 +107,10 @@ def run_demo(out: Path, icub: str | None = None, jobs: int = 2,
 def run_online(out: Path, progress: Callable[[str], None], domain_id: int | None = None) -> None:
     """The shipped bag through the deterministic stream and through the node over DDS; the
     confusion matrix and the timeline of each in ``out/plots/online_{stream,replay}``."""
-    from promp_predictor.online.pipeline import stream_bag
     from promp_predictor.online.plots import plot_online
     from promp_predictor.online.report import format_online_report
     from promp_predictor.online.trace import OnlineTrace
+    from promp_predictor.recordings.bag_stream import stream_bag
     from promp_predictor.ros.replay import replay_bag
 
     bag = demo_bag_path()

@@ -223,7 +223,6 @@ def online_pictures(args, report: dict, trace) -> None:
 def cmd_sweep(args, params: dict) -> None:
     """stream --sweep: one pass at threshold 0, every threshold applied afterwards."""
     from promp_predictor.core.dataset import atomic_write_json
-    from promp_predictor.online.pipeline import stream_bag
     from promp_predictor.online.plots import plot_threshold
     from promp_predictor.online.sweep import (
         DEFAULT_MIN_PRECISION,
@@ -234,6 +233,7 @@ def cmd_sweep(args, params: dict) -> None:
         write_threshold,
     )
     from promp_predictor.online.trace import OnlineTrace
+    from promp_predictor.recordings.bag_stream import stream_bag
 
     if args.min_precision is None:
         args.min_precision = DEFAULT_MIN_PRECISION

@@ -1,22 +1,16 @@
-"""The online path without ROS: segment poses, predict after every accepted pose, and score a
-bag run that way (``promp-predictor stream``). Deterministic, and the same code the node runs.
-Pure core: no rclpy.
+"""The online path without ROS: segment poses and predict after every accepted pose,
+deterministic, the same code the node runs (``recordings.bag_stream`` runs a bag through it).
 """
-
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
-from promp_predictor.constants import NS
-from promp_predictor.core.methods import Method, Prediction, make_method
-from promp_predictor.core.model_loading import load_model
-from promp_predictor.core.params import check_params
+from promp_predictor.core.methods import Method, Prediction
 from promp_predictor.online.handoff import Predictor, Snapshot
 from promp_predictor.online.passes import unrolled
-from promp_predictor.online.segmenter import Segmenter, SegmenterConfig, segmenter_config
+from promp_predictor.online.segmenter import Segmenter, SegmenterConfig
 
 
 @dataclass(frozen=True)
@@ -72,51 +66,3 @@ def laid_out_stamps(stamps: Sequence[int], predictions: Sequence[OnlinePredictio
             raise ValueError(f"prediction at {o.stamp_ns} ns made from no pose, in order")
         out.append(laid[i])
     return out
-
-
-def stream_bag(bag_path: str | Path, model_path: str | Path | None,
-               params: dict | None = None, pose_topic: str | None = None,
-               trace=None, advance: Callable[[int], None] | None = None) -> dict:
-    """Replay a bag through the online path and score it: ``report.online_report`` plus
-    ``bag``, ``model``, ``method``, ``threshold`` and the segmenter ``counts``.
-
-    ``model_path`` None or "" falls back to ``params["model_path"]``, then to the demo model
-    shipped in the package. Latencies are the compute time per prediction on this machine.
-    ``pose_topic`` None reads the bag's only pose topic; a ``trace.OnlineTrace`` given as
-    ``trace`` records every prediction; ``advance(k)`` is told of each k poses done. A bag
-    whose stamps go back in time (played more than once) is scored pass by pass, each
-    prediction against the ground truth of its own pass (``passes``).
-    """
-    from promp_predictor.online.report import online_report
-    from promp_predictor.recordings.bagfile import (  # rosbags: only for bags
-        labelled_segments,
-        read_bag,
-    )
-
-    checked = check_params(dict(params or {}), "stream_bag parameters")
-    path, model = load_model(model_path or checked["model_path"])
-    bag = read_bag(bag_path, pose_topic)
-    if not bag.poses:
-        raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
-    segments = labelled_segments(bag)
-    method = make_method(checked["method"], model)
-    latencies: list[float] = []
-
-    def poses() -> Iterable[tuple[int, str, Sequence[float]]]:
-        for i, p in enumerate(bag.poses, start=1):
-            yield p.stamp_ns, p.frame_id, p.xyz
-            if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
-                advance(i % 500 or 500)
-
-    predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
-                                        checked["threshold"], latencies)
-    laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
-                           round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
-    report = online_report(model.classes, segments,
-                           [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
-    if trace is not None:
-        trace.record(model.classes, segments, [(s, o.prediction.proba, o.prediction.label)
-                                               for s, o in zip(laid, predictions)],
-                     checked["threshold"])
-    return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
-            "threshold": checked["threshold"], "counts": dict(segmenter.counts)}

@@ -15,10 +15,10 @@ import numpy as np
 from matplotlib.patches import Patch
 
 from promp_predictor.constants import NONE_LABEL as NONE
+from promp_predictor.constants import NS
 from promp_predictor.core.dataset import atomic_write_bytes
 from promp_predictor.online.trace import DEFAULT_MOVEMENTS, OnlineTrace
 
-NS = 10**9
 NONE_COLOUR = "#c8c8c8"
 GAP_S = 0.1  # predictions further apart than this are not joined by a line
 UNLABELLED_S_PER_MOVEMENT = 5  # timeline window per movement of a bag without ground truth

@@ -24,6 +24,7 @@ from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from promp_predictor.constants import NS, STAMP0_NS
 from promp_predictor.core.dataset import MIN_SAMPLES, check_class_name, write_movement
 from promp_predictor.core.params import DEFAULT_PARAMS
 from promp_predictor.core.synth import Recording, continuous_stream
@@ -33,8 +34,6 @@ POSE_TOPIC = "/wrist/pose"
 TRUTH_TOPIC = "/wrist/ground_truth"
 POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 STRING_TYPE = "std_msgs/msg/String"
-STAMP0_NS = 1_700_000_000 * 10**9  # a realistic epoch for the first header stamp
-NS = 10**9
 
 
 @cache

@@ -26,13 +26,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from promp_predictor.constants import NS
 from promp_predictor.core.dataset import MIN_SAMPLES, interpolate
 from promp_predictor.core.model import slower
 from promp_predictor.online.passes import counted, pass_indices
 from promp_predictor.online.segmenter import ONSET_REFINE, Segmenter, SegmenterConfig
 from promp_predictor.recordings.targets import Targets
 
-NS = 10**9
 REASONS = ("return", "no_target", "too_short", "other_frame")
 AT_REST = "at_rest"
 MIN_DURATION_S = 0.2  # a movement shorter than this is too short to learn from

@@ -30,11 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
+from promp_predictor.constants import NODE_NAME, NS, STAMP0_NS
 from promp_predictor.ros.replay_client import OwnContext
 
-NS = 10**9
-STAMP0_NS = 1_700_000_000 * NS
-NODE_NAME = "promp_predictor"
 SWAP_WINDOW_S = 1.0  # poses published this long before a reload request or after its answer
 THRESHOLDS = (0.7, 0.9, 0.8, 0.6)
 ERROR_KEYS = ("callback_errors", "prediction_errors", "publish_errors")

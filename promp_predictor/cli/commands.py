@@ -268,8 +268,8 @@ def _params(args) -> dict:
 
 
 def cmd_stream(args) -> None:
-    from promp_predictor.online.pipeline import stream_bag
     from promp_predictor.online.trace import OnlineTrace
+    from promp_predictor.recordings.bag_stream import stream_bag
 
     if not args.sweep:
         rec.only_with((("--min-precision", args.min_precision is not None),
@@ -507,6 +507,3 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

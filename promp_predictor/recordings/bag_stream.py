@@ -1,0 +1,59 @@
+"""A recorded bag through the online path, deterministic and without DDS (``stream``): every
+pose as the node would take it, and the online report of what it predicted."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from promp_predictor.constants import NS
+from promp_predictor.core.methods import make_method
+from promp_predictor.core.model_loading import load_model
+from promp_predictor.core.params import check_params
+from promp_predictor.online.pipeline import laid_out_stamps, run_stream
+from promp_predictor.online.report import online_report
+from promp_predictor.online.segmenter import segmenter_config
+from promp_predictor.recordings.bagfile import labelled_segments, read_bag
+
+
+def stream_bag(bag_path: str | Path, model_path: str | Path | None,
+               params: dict | None = None, pose_topic: str | None = None,
+               trace=None, advance: Callable[[int], None] | None = None) -> dict:
+    """Replay a bag through the online path and score it: ``report.online_report`` plus
+    ``bag``, ``model``, ``method``, ``threshold`` and the segmenter ``counts``.
+
+    ``model_path`` None or "" falls back to ``params["model_path"]``, then to the demo model
+    shipped in the package. Latencies are the compute time per prediction on this machine.
+    ``pose_topic`` None reads the bag's only pose topic; a ``trace.OnlineTrace`` given as
+    ``trace`` records every prediction; ``advance(k)`` is told of each k poses done. A bag
+    whose stamps go back in time (played more than once) is scored pass by pass, each
+    prediction against the ground truth of its own pass (``passes``).
+    """
+
+    checked = check_params(dict(params or {}), "stream_bag parameters")
+    path, model = load_model(model_path or checked["model_path"])
+    bag = read_bag(bag_path, pose_topic)
+    if not bag.poses:
+        raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
+    segments = labelled_segments(bag)
+    method = make_method(checked["method"], model)
+    latencies: list[float] = []
+
+    def poses() -> Iterable[tuple[int, str, Sequence[float]]]:
+        for i, p in enumerate(bag.poses, start=1):
+            yield p.stamp_ns, p.frame_id, p.xyz
+            if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
+                advance(i % 500 or 500)
+
+    predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
+                                        checked["threshold"], latencies)
+    laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
+                           round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
+    report = online_report(model.classes, segments,
+                           [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
+    if trace is not None:
+        trace.record(model.classes, segments, [(s, o.prediction.proba, o.prediction.label)
+                                               for s, o in zip(laid, predictions)],
+                     checked["threshold"])
+    return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
+            "threshold": checked["threshold"], "counts": dict(segmenter.counts)}
