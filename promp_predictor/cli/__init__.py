@@ -3,11 +3,9 @@ layers below."""
 
 from __future__ import annotations
 
-from promp_predictor.lazy_exports import lazy_exports
+from promp_predictor.cli.commands import build_parser, main
 
-_EXPORTS = {
-    "main": "commands",
-    "build_parser": "commands",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = [
+    "build_parser",
+    "main",
+]

@@ -4,37 +4,60 @@ the offline evaluation. Imports neither rclpy nor the online path nor the comman
 
 from __future__ import annotations
 
-from promp_predictor.lazy_exports import lazy_exports
+from promp_predictor.core.dataset import (
+    DatasetError,
+    Movement,
+    interpolate,
+    load_dataset,
+    resample,
+    write_dataset,
+)
+from promp_predictor.core.evaluate import leave_one_person_out
+from promp_predictor.core.fractions import CALIBRATION_FRACTIONS, PAPER_FRACTIONS, cut_length
+from promp_predictor.core.library_warnings import LibraryWarning
+from promp_predictor.core.methods import (
+    METHODS,
+    DefaultMethod,
+    EuclideanMethod,
+    Method,
+    PaperMethod,
+    Prediction,
+    Stream,
+    make_method,
+)
+from promp_predictor.core.model import ModelError, MovementModel
+from promp_predictor.core.model_loading import demo_model_path, load_model
+from promp_predictor.core.promp import ProMP
+from promp_predictor.core.synth import five_sets, paper_sets, table_set
+from promp_predictor.core.training import train_model
 
-_EXPORTS = {
-    "MovementModel": "model",
-    "ModelError": "model",
-    "Movement": "dataset",
-    "DatasetError": "dataset",
-    "load_dataset": "dataset",
-    "write_dataset": "dataset",
-    "resample": "dataset",
-    "interpolate": "dataset",
-    "METHODS": "methods",
-    "Method": "methods",
-    "Prediction": "methods",
-    "Stream": "methods",
-    "DefaultMethod": "methods",
-    "PaperMethod": "methods",
-    "EuclideanMethod": "methods",
-    "make_method": "methods",
-    "train_model": "training",
-    "leave_one_person_out": "evaluate",
-    "PAPER_FRACTIONS": "fractions",
-    "CALIBRATION_FRACTIONS": "fractions",
-    "cut_length": "fractions",
-    "load_model": "model_loading",
-    "demo_model_path": "model_loading",
-    "ProMP": "promp",
-    "LibraryWarning": "library_warnings",
-    "table_set": "synth",
-    "paper_sets": "synth",
-    "five_sets": "synth",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = [
+    "CALIBRATION_FRACTIONS",
+    "METHODS",
+    "PAPER_FRACTIONS",
+    "DatasetError",
+    "DefaultMethod",
+    "EuclideanMethod",
+    "LibraryWarning",
+    "Method",
+    "ModelError",
+    "Movement",
+    "MovementModel",
+    "PaperMethod",
+    "Prediction",
+    "ProMP",
+    "Stream",
+    "cut_length",
+    "demo_model_path",
+    "five_sets",
+    "interpolate",
+    "leave_one_person_out",
+    "load_dataset",
+    "load_model",
+    "make_method",
+    "paper_sets",
+    "resample",
+    "table_set",
+    "train_model",
+    "write_dataset",
+]

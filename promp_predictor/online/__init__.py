@@ -4,23 +4,27 @@ online run (the paper's Tables 5-6), the threshold sweep, the parameter files. N
 
 from __future__ import annotations
 
-from promp_predictor.lazy_exports import lazy_exports
+from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.online.param_file import load_params
+from promp_predictor.online.pipeline import OnlinePrediction, run_stream
+from promp_predictor.online.report import format_online_report, online_report
+from promp_predictor.online.segmenter import Segmenter, SegmenterConfig, segmenter_config
+from promp_predictor.online.sweep import format_sweep, parse_sweep
+from promp_predictor.online.trace import OnlineTrace
 
-_EXPORTS = {
-    "Segmenter": "segmenter",
-    "SegmenterConfig": "segmenter",
-    "segmenter_config": "segmenter",
-    "Predictor": "handoff",
-    "Snapshot": "handoff",
-    "LatestSlot": "handoff",
-    "OnlinePrediction": "pipeline",
-    "run_stream": "pipeline",
-    "online_report": "report",
-    "format_online_report": "report",
-    "OnlineTrace": "trace",
-    "parse_sweep": "sweep",
-    "format_sweep": "sweep",
-    "load_params": "param_file",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = [
+    "LatestSlot",
+    "OnlinePrediction",
+    "OnlineTrace",
+    "Predictor",
+    "Segmenter",
+    "SegmenterConfig",
+    "Snapshot",
+    "format_online_report",
+    "format_sweep",
+    "load_params",
+    "online_report",
+    "parse_sweep",
+    "run_stream",
+    "segmenter_config",
+]

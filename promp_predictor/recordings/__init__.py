@@ -3,22 +3,35 @@ extracted from a recording into the dataset layout. No rclpy (the bags go throug
 
 from __future__ import annotations
 
-from promp_predictor.lazy_exports import lazy_exports
+from promp_predictor.recordings.bag_stream import stream_bag
+from promp_predictor.recordings.bagfile import (
+    BagData,
+    BagReadError,
+    PoseRecord,
+    labelled_segments,
+    read_bag,
+    write_bag,
+)
+from promp_predictor.recordings.extraction import (
+    Labelling,
+    extract_bags,
+    label_bag,
+    label_recording,
+)
+from promp_predictor.recordings.targets import Targets, load_targets
 
-_EXPORTS = {
-    "BagData": "bagfile",
-    "PoseRecord": "bagfile",
-    "BagReadError": "bagfile",
-    "read_bag": "bagfile",
-    "write_bag": "bagfile",
-    "labelled_segments": "bagfile",
-    "Targets": "targets",
-    "load_targets": "targets",
-    "Labelling": "extraction",
-    "extract_bags": "extraction",
-    "label_bag": "extraction",
-    "label_recording": "extraction",
-    "stream_bag": "bag_stream",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = [
+    "BagData",
+    "BagReadError",
+    "Labelling",
+    "PoseRecord",
+    "Targets",
+    "extract_bags",
+    "label_bag",
+    "label_recording",
+    "labelled_segments",
+    "load_targets",
+    "read_bag",
+    "stream_bag",
+    "write_bag",
+]
