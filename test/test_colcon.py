@@ -109,4 +109,4 @@ def test_wheel_has_no_node_script(tmp_path: Path) -> None:
     assert "node" not in scripts, scripts
     assert scripts.get("promp-predictor") == "promp_predictor.cli:main"
     assert not [n for n in names if "/scripts/" in n and n.endswith("/node")]
-    assert "promp_predictor/node.py" in names  # the module is there, only the script is not
+    assert "promp_predictor/ros/node.py" in names  # the module is there, only the script is not
