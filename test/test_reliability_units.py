@@ -22,7 +22,27 @@ def snap(i: int) -> Snapshot:
     return Snapshot(i, np.zeros((3, 3)), i, None, 0.5)  # type: ignore[arg-type]
 
 
-def test_slot_with_max_wait_keeps_a_fresh_burst_and_drops_stale_snapshots() -> None:
+class Clock:
+    """``time.monotonic`` for the hand-off: it moves only when the test says, so a busy
+    machine cannot age a snapshot between two lines."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+@pytest.fixture
+def clock(monkeypatch: pytest.MonkeyPatch) -> Clock:
+    from promp_predictor.online import handoff
+
+    fake = Clock()
+    monkeypatch.setattr(handoff.time, "monotonic", fake)
+    return fake
+
+
+def test_slot_with_max_wait_keeps_a_fresh_burst_and_drops_stale_snapshots(clock: Clock) -> None:
     slot = LatestSlot(depth=2, max_wait_s=0.05)
     for i in range(10):  # a burst: all fresh, all classified
         slot.put(snap(i))
@@ -30,7 +50,7 @@ def test_slot_with_max_wait_keeps_a_fresh_burst_and_drops_stale_snapshots() -> N
     assert slot.overwritten == 0
     for i in range(5):
         slot.put(snap(i))
-    time.sleep(0.1)  # the worker was away: beyond the newest two, stale ones go
+    clock.now += 0.1  # the worker was away: beyond the newest two, stale ones go
     assert [slot.take(timeout=0).movement_id for _ in range(2)] == [3, 4]
     assert slot.overwritten == 3 and slot.take(timeout=0.01) is None
     small = LatestSlot(depth=1, max_wait_s=10.0, capacity=4)  # never more than capacity
@@ -41,13 +61,13 @@ def test_slot_with_max_wait_keeps_a_fresh_burst_and_drops_stale_snapshots() -> N
         LatestSlot(depth=1, max_wait_s=0.0)
 
 
-def test_slot_turns_latest_wins_when_the_worker_is_saturated() -> None:
+def test_slot_turns_latest_wins_when_the_worker_is_saturated(clock: Clock) -> None:
     slot = LatestSlot(depth=2, max_wait_s=10.0, capacity=1000, window_s=0.05)
     assert slot.take(timeout=0) is None  # caught up
     for i in range(100):
         slot.put(snap(i))
     assert slot.take(timeout=0).movement_id == 0 and not slot.saturated
-    time.sleep(0.06)  # behind for longer than window_s: saturated
+    clock.now += 0.06  # behind for longer than window_s: saturated
     assert slot.saturated
     assert slot.take(timeout=0).movement_id == 98  # the newest two only
     assert slot.overwritten == 97
@@ -57,10 +77,11 @@ def test_slot_turns_latest_wins_when_the_worker_is_saturated() -> None:
 
 def test_builder_builds_the_newest_request_and_reports_errors() -> None:
     done: list[tuple[object, object, object]] = []
-    gate = threading.Event()
+    gate, started = threading.Event(), threading.Event()
 
     def build(job: int) -> int:
-        gate.wait(5.0)
+        started.set()
+        gate.wait(30.0)
         if job < 0:
             raise ValueError("bad job")
         return job * 10
@@ -68,11 +89,11 @@ def test_builder_builds_the_newest_request_and_reports_errors() -> None:
     builder = BackgroundBuilder(build, lambda j, r, e: done.append((j, r, e)))
     try:
         builder.request(1)
-        time.sleep(0.05)  # 1 is being built; 2 and 3 wait, 3 replaces 2
+        assert started.wait(30.0)  # 1 is being built; 2 and 3 wait, 3 replaces 2
         builder.request(2)
         builder.request(3)
         gate.set()
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 30.0
         while (len(done) < 2 or not builder.idle) and time.monotonic() < deadline:
             time.sleep(0.01)
         assert [(j, r) for j, r, _ in done] == [(1, 10), (3, 30)]
