@@ -11,10 +11,11 @@
   "Using it" block (synth, train, evaluate with --model, plot, synth --bag, extract, label,
   stream, the sweep) and "Your own recordings" (the synth --bag loop, extract, train, label,
   stream, the sweep), and the library example.
+- The README's ``evaluate ../shared/data/icub_heights --lopo`` runs too, from the checkout as
+  the README has it (it writes nothing); it skips, saying why, where that dataset is absent
+  (it is not part of the project).
 - Only parsed, never run here (they take minutes, start a node over DDS, or write into the
-  package): replay, bench (--quick and --e2e), soak, demo, build-demo-model, and evaluate
-  --lopo; ``../shared/data/icub_heights`` is the data of those lines only (the test of that
-  dataset is test_real_data.py, which skips with the reason where it is absent).
+  package): replay, bench (--quick and --e2e), soak, demo and build-demo-model.
 """
 
 from __future__ import annotations
@@ -212,6 +213,22 @@ def test_the_readme_walk_through_runs(section: str, tmp_path: Path,
         assert "threshold:" in (tmp_path / "my_params.yaml").read_text()
     else:
         assert (tmp_path / "acc_reliability.png").is_file()
+
+
+def test_the_readme_real_data_line_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    commands = [(u, a) for u, a in COMMANDS if u.path.name == "README.md"
+                and u.section == "## Using it" and a[0] == "evaluate" and "--lopo" in a]
+    assert commands, "README's Using it has no leave-one-person-out line"
+    for unit, argv in commands:
+        data = REPO / argv[1]
+        if not data.is_dir():
+            pytest.skip(f"real dataset absent: {data.resolve()} ({unit.where})")
+        monkeypatch.chdir(REPO)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()) as out:
+            code = main(argv)
+        assert code == 0, f"{unit.where}: exit {code}: {err.getvalue().strip()[-2000:]}"
+        assert "leave-one-person-out" in out.getvalue()
 
 
 def test_the_readme_library_example_runs(tmp_path: Path,
