@@ -179,6 +179,15 @@ def test_the_docs_have_commands() -> None:
     assert RUN | {"replay", "bench", "soak", "demo", "build-demo-model"} <= names
 
 
+def test_no_shell_line_starts_a_word_with_a_tilde() -> None:
+    """bash expands ``-r ~/pose:=...`` to ``-r $HOME/pose:=...``: a remapping that matches no
+    topic, and the node listens where nobody publishes."""
+    bad = [f"{path.relative_to(REPO)}:{n}: {line.strip()}" for path in DOCS
+           for block in code_blocks(path.read_text()) for n, line in block
+           if re.search(r"(^|\s)~", line.split(" #")[0])]
+    assert not bad, "unquoted ~ in shell lines:\n" + "\n".join(bad)
+
+
 @pytest.mark.parametrize(("unit", "argv"), COMMANDS,
                          ids=[f"{u.where}:{' '.join(a[:2])}" for u, a in COMMANDS])
 def test_every_command_line_parses(unit: Unit, argv: list[str]) -> None:
