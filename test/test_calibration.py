@@ -62,6 +62,56 @@ def test_the_held_out_person_never_reaches_what_train_chooses(
     assert results["default"]["1.0"]["accuracy"] > 0.9
 
 
+def test_adapting_to_the_held_out_person_sees_only_its_adaptation_movements(
+        movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--adapt-per-class``: the person's scored movements reach no fit and no adaptation,
+    every fit still sees the training persons only, and the adapted model keeps the
+    calibration its training persons chose (nothing is re-chosen on the tested person)."""
+    from promp_predictor.core import adaptation
+    from promp_predictor.core.adapted_evaluation import AdaptSpec
+
+    seen: list[bytes] = []
+    adapted_on: list[bytes] = []
+    original_fit = MovementModel.fit.__func__
+    original_add = adaptation.Adapter.add
+    original_evaluate = evaluate.evaluate
+    persons: list[str] = []
+
+    def spy_fit(cls, trajectories, labels, *args, **kwargs):
+        seen.extend(fingerprint(x) for x in trajectories)
+        return original_fit(cls, trajectories, labels, *args, **kwargs)
+
+    def spy_add(self, x, label):
+        adapted_on.append(fingerprint(x))
+        return original_add(self, x, label)
+
+    def spy_evaluate(model, test, *args, **kwargs):
+        tested = {fingerprint(resample(m.t, m.xyz, model.rate_hz)) for m in test}
+        person = {m.person for m in test}
+        assert len(person) == 1 and tested
+        assert not tested & set(seen), "a scored movement reached a fit"
+        assert not tested & set(adapted_on), "a scored movement adapted the model"
+        assert model.calibration["folds"] == 3
+        if "adapted" in model.metadata:  # first the adapted model, then the base one
+            assert model.metadata["adapted"]["person"] in person
+            persons.append(model.metadata["adapted"]["person"])
+        else:  # the fold is done: the next one fits and adapts afresh
+            seen.clear()
+            adapted_on.clear()
+        return original_evaluate(model, test, *args, **kwargs)
+
+    monkeypatch.setattr(MovementModel, "fit", classmethod(spy_fit))
+    monkeypatch.setattr(adaptation.Adapter, "add", spy_add)
+    monkeypatch.setattr(evaluate, "evaluate", spy_evaluate)
+    results, unadapted, info = evaluate.leave_one_person_out(
+        movements, ["default"], fractions=(1.0, 0.5), adapt=AdaptSpec(1, "true"))
+    assert sorted(persons) == sorted({m.person for m in movements})
+    assert all(record["used"] == len(synth.TABLE_LABELS) for record in info.values())
+    assert (sum(v["total"] for v in results["default"]["1.0"]["per_class"].values())
+            == sum(v["total"] for v in unadapted["default"]["1.0"]["per_class"].values())
+            == len(movements) - 4 * len(synth.TABLE_LABELS))
+
+
 def test_one_person_counts_a_slow_sensors_frames_once_in_the_folds_as_in_the_model(
         movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
     """Recorded at 20 Hz: with one training person every fold model and the model weigh a

@@ -187,40 +187,28 @@ def cmd_evaluate(args) -> None:
     movements = load_dataset(args.dataset)
     say = (lambda _m: None) if args.quiet else progress
     total = len(movements) * len(args.methods)
+    adapt = adapt_spec(args)
     if args.lopo:
         say(f"leave-one-person-out over {len(movements)} movements")
         with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
             results = evaluate.leave_one_person_out(movements, args.methods, args.fractions,
                                                     params, jobs=args.jobs, progress=say,
-                                                    advance=advance)
+                                                    advance=advance, adapt=adapt)
         title = f"{args.dataset}: leave-one-person-out"
     else:
-        if not args.model:
-            raise CommandError("evaluate: --model MODEL is required (or --lopo)")
-        model = MovementModel.load(args.model)
-        labels = {m.label for m in movements}
-        unknown = sorted(labels - set(model.classes))
-        if len(unknown) == len(labels):
-            raise CommandError(f"{args.dataset}: none of its classes ({', '.join(unknown)}) "
-                               f"is in the model {args.model} ({', '.join(model.classes)})")
-        if unknown:
-            from promp_predictor.online.report import unknown_classes_warning
-
-            print(unknown_classes_warning(unknown, model.classes, str(args.dataset)),
-                  file=sys.stderr)
-        train = load_dataset(args.train) if args.train else None
-        with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
-            results = evaluate.evaluate(model, movements, args.methods, args.fractions, params,
-                                        jobs=args.jobs, progress=say, train=train,
-                                        advance=advance)
-        title = f"{args.dataset} with model {args.model}"
+        results, title = _evaluate_model(args, movements, params, say, total, adapt)
+    extra: dict = {}
+    if adapt is not None:
+        results, unadapted, info = results
+        extra = adapted_report(adapt, unadapted, info, title)
+        title += f", adapted ({adapt.per_class} per class, {adapt.labels} labels)"
     calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
     print("\n" + tables.calibration_table(results, calibration))
     if args.json:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
-                                      "calibration": calibration, "results": results})
+                                      "calibration": calibration, "results": results, **extra})
         say(f"wrote {args.json}")
     if args.plot:
         from promp_predictor.core.plots import plot_accuracy, plot_reliability, reliability_path
@@ -228,6 +216,80 @@ def cmd_evaluate(args) -> None:
         plot_accuracy(results, args.plot, title)
         plot_reliability(results, reliability_path(args.plot), title)
         say(f"wrote {args.plot} and {reliability_path(args.plot)}")
+
+
+def _evaluate_model(args, movements, params, say, total, adapt):
+    """evaluate with --model (not --lopo): the results and the title."""
+    from promp_predictor.core import evaluate
+
+    if not args.model:
+        raise CommandError("evaluate: --model MODEL is required (or --lopo)")
+    model = MovementModel.load(args.model)
+    labels = {m.label for m in movements}
+    unknown = sorted(labels - set(model.classes))
+    if len(unknown) == len(labels):
+        raise CommandError(f"{args.dataset}: none of its classes ({', '.join(unknown)}) "
+                           f"is in the model {args.model} ({', '.join(model.classes)})")
+    if unknown:
+        from promp_predictor.online.report import unknown_classes_warning
+
+        print(unknown_classes_warning(unknown, model.classes, str(args.dataset)),
+              file=sys.stderr)
+    train = load_dataset(args.train) if args.train else None
+    with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
+        if adapt is None:
+            results = evaluate.evaluate(model, movements, args.methods, args.fractions,
+                                        params, jobs=args.jobs, progress=say, train=train,
+                                        advance=advance)
+        else:
+            from promp_predictor.core.adapted_evaluation import evaluate_adapted
+
+            results = evaluate_adapted(model, movements, args.methods, adapt,
+                                       args.fractions, params, args.jobs, train, advance)
+    return results, f"{args.dataset} with model {args.model}"
+
+
+def add_adapt_arguments(s) -> None:
+    """evaluate's --adapt-* options (docs/adaptation.md)."""
+    s.add_argument("--adapt-per-class", type=whole_number(0, 1000), metavar="N",
+                   help="adapt the model to each test person with N of their movements per "
+                        "class (seeded order), score the rest (docs/adaptation.md)")
+    s.add_argument("--adapt-labels", choices=("self", "true"), default="self",
+                   help="label the adaptation movements as the node does (self: its own "
+                        "prediction at the end, >= 0.95) or with the known label (true)")
+    s.add_argument("--adapt-wrong", type=number_in(0.0, 1.0), default=0.0, metavar="SHARE",
+                   help="replace this share of the adaptation labels by a wrong class (a fault)")
+    s.add_argument("--adapt-seed", type=whole_number(0, 2**31), default=0,
+                   help="seed of the adaptation order (default 0)")
+
+
+def adapt_spec(args):
+    """The ``AdaptSpec`` of evaluate's --adapt-* options, or None without --adapt-per-class."""
+    if args.adapt_per_class is None:
+        if args.adapt_labels != "self" or args.adapt_wrong:
+            raise CommandError("evaluate: --adapt-labels and --adapt-wrong need "
+                               "--adapt-per-class N")
+        return None
+    from promp_predictor.core.adapted_evaluation import AdaptSpec
+
+    return AdaptSpec(args.adapt_per_class, args.adapt_labels, args.adapt_wrong, args.adapt_seed)
+
+
+def adapted_report(adapt, unadapted: dict, info: dict, title: str) -> dict:
+    """Print the base model's table on the same scored movements and what was adapted on; the
+    JSON fields of an adapted evaluation."""
+    from promp_predictor.core import evaluate, tables
+
+    print(tables.report(unadapted, f"{title}, unadapted (the same scored movements)"))
+    for person, record in info.items():
+        print(f"adapted to {person}: {record['used']} of {record['offered']} movements "
+              f"({record['correct_labels']} correctly labelled; {record['reasons']})")
+    print()
+    return {"results_unadapted": unadapted,
+            "calibration_unadapted": {n: evaluate.pooled_calibration(r)
+                                      for n, r in unadapted.items()},
+            "adaptation": {"per_class": adapt.per_class, "labels": adapt.labels,
+                           "wrong": adapt.wrong, "seed": adapt.seed, "persons": info}}
 
 
 def cmd_plot(args) -> None:
@@ -420,6 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
                                   "the reliability diagram (NAME_reliability.png)")
     s.add_argument("--train", help="the training dataset, for the reference methods "
                                    "(aeon_knn_dtw, aeon_knn_dtw_cuts) when not --lopo")
+    add_adapt_arguments(s)
     rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 

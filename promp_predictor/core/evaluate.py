@@ -195,12 +195,19 @@ def leave_one_person_out(
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
     advance: Callable[[int], None] | None = None,
-) -> dict[str, dict]:
-    """Train on all persons but one, test on that one, for each person; counts are summed."""
+    adapt=None,
+):
+    """Train on all persons but one, test on that one, for each person; counts are summed.
+
+    With ``adapt`` (an ``adapted_evaluation.AdaptSpec``) each fold's model is adapted to the
+    test person first (``adapted_evaluation.evaluate_adapted``): then the adapted results, the
+    base model's on the same scored movements, and what was adapted on per person."""
     persons = sorted({m.person for m in movements})
     if len(persons) < 2:
         raise ValueError(f"leave-one-person-out needs >= 2 persons, found {persons}")
     total: dict[str, dict] = {}
+    total_unadapted: dict[str, dict] = {}
+    adapt_info: dict[str, dict] = {}
     for person in persons:
         train = [m for m in movements if m.person != person]
         test = [m for m in movements if m.person == person]
@@ -217,20 +224,40 @@ def leave_one_person_out(
             model = train_model(train, params=(params or {}).get("default"))
         except ModelError as exc:
             raise ModelError(f"fold {person} (trained without that person): {exc}") from None
-        fold = evaluate(model, test, methods, fractions, params, jobs, train=train,
-                        advance=advance)
-        for name, per_fraction in fold.items():
-            acc = total.setdefault(name, {})
-            for f, res in per_fraction.items():
-                slot = acc.setdefault(f, {"none": 0, "per_class": {}, "top_proba": [],
-                                          "top_correct": [], "brier_each": []})
-                slot["none"] += res["none"]
-                for key in ("top_proba", "top_correct", "brier_each"):
-                    slot[key] += res[key]
-                for c, v in res["per_class"].items():
-                    pc = slot["per_class"].setdefault(c, {"correct": 0, "total": 0})
-                    pc["correct"] += v["correct"]
-                    pc["total"] += v["total"]
+        if adapt is None:
+            add_pooled(total, evaluate(model, test, methods, fractions, params, jobs,
+                                       train=train, advance=advance))
+            continue
+        from promp_predictor.core.adapted_evaluation import evaluate_adapted
+
+        adapted, unadapted, info = evaluate_adapted(model, test, methods, adapt, fractions,
+                                                    params, jobs, train, advance)
+        add_pooled(total, adapted)
+        add_pooled(total_unadapted, unadapted)
+        adapt_info |= info
+    if adapt is None:
+        return finish_pooled(total)
+    return finish_pooled(total), finish_pooled(total_unadapted), adapt_info
+
+
+def add_pooled(total: dict, fold: dict[str, dict]) -> None:
+    """Add one fold's (or person's) results per method and fraction to ``total``."""
+    for name, per_fraction in fold.items():
+        acc = total.setdefault(name, {})
+        for f, res in per_fraction.items():
+            slot = acc.setdefault(f, {"none": 0, "per_class": {}, "top_proba": [],
+                                      "top_correct": [], "brier_each": []})
+            slot["none"] += res["none"]
+            for key in ("top_proba", "top_correct", "brier_each"):
+                slot[key] += res[key]
+            for c, v in res["per_class"].items():
+                pc = slot["per_class"].setdefault(c, {"correct": 0, "total": 0})
+                pc["correct"] += v["correct"]
+                pc["total"] += v["total"]
+
+
+def finish_pooled(total: dict) -> dict[str, dict]:
+    """The summed counts of ``add_pooled`` as ``evaluate``'s results (accuracy, ECE, Brier)."""
     for per_fraction in total.values():
         for slot in per_fraction.values():
             correct = sum(v["correct"] for v in slot["per_class"].values())

@@ -100,6 +100,9 @@ class MovementModel:
     calibration: dict = field(default_factory=dict)  # e.g. {"temperature": ...}, calibration.py
     paths: PathIndex | None = None  # the demonstrations' path records (paths.py)
     sensor_rate_hz: float | None = None  # the recordings' own rate; None: ``rate_hz``
+    # Per class (C, 2): mean and std of the log duration (s) that ``default``'s duration prior
+    # takes as it is, instead of one from ``durations`` (an adapted model, ``adaptation.py``).
+    duration_prior: np.ndarray | None = None
 
     @property
     def n_basis(self) -> int:
@@ -203,6 +206,8 @@ class MovementModel:
             arrays |= self.paths.to_arrays()
         if self.sensor_rate_hz is not None:
             arrays["sensor_rate_hz"] = np.array(self.sensor_rate_hz)
+        if self.duration_prior is not None:
+            arrays["duration_prior"] = np.asarray(self.duration_prior, dtype=float)
         for name, promps in (("absolute", self.absolute), ("relative", self.relative)):
             arrays[f"{name}_mu_w"] = np.stack([p.mu_w for p in promps])
             arrays[f"{name}_cov_w"] = np.stack([p.cov_w for p in promps])
@@ -254,8 +259,7 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
     if version not in READABLE_VERSIONS:
         raise ModelError(f"{path}: model version {version}, this code reads versions "
                          f"{', '.join(map(str, READABLE_VERSIONS))}")
-    classes = f.classes()
-    n = len(classes)
+    n = len(classes := f.classes())
     counts = f.need("duration_counts").astype(int)
     values = f.need("durations")
     if len(counts) != n or counts.sum() != len(values):
@@ -294,6 +298,7 @@ def _from_arrays(data: dict, path: Path) -> MovementModel:
         calibration=_calibration(data, path) if version >= 2 else {},
         paths=paths,
         sensor_rate_hz=sensor,
+        duration_prior=_duration_prior(data, path, n),
     )
     if not MIN_BASIS <= model.n_basis <= MAX_BASIS:
         raise ModelError(f"{path}: {model.n_basis} basis functions; a model has {MIN_BASIS} to "
@@ -474,6 +479,17 @@ def _calibration(data: dict, path: Path) -> dict:
     except ValueError as exc:
         raise ModelError(f"{path}: field 'calibration': {exc}") from None
     return calibration
+
+
+def _duration_prior(data: dict, path: Path, n: int) -> np.ndarray | None:
+    """The optional ``duration_prior`` field: (n, 2), finite, standard deviations > 0."""
+    if "duration_prior" not in data:
+        return None
+    prior = data["duration_prior"]
+    if prior.shape != (n, 2) or not np.all(np.isfinite(prior)) or np.any(prior[:, 1] <= 0):
+        raise ModelError(f"{path}: field 'duration_prior' must be {n} finite (mean, std > 0) "
+                         f"pairs, got shape {prior.shape}")
+    return prior.astype(float)
 
 
 def _is_number(value) -> bool:

@@ -124,8 +124,10 @@ class DefaultMethod(Method):
         self.durations_ = np.geomspace(lo, hi, self.n_durations)  # (K,)
         log_t = np.log(self.durations_)
         priors = []
-        for d in model.durations:
+        for c, d in enumerate(model.durations):
             mean, std = np.log(d).mean(), max(np.log(d).std(), 0.1) * self.duration_spread
+            if model.duration_prior is not None:  # an adapted model's own (adaptation.py)
+                mean, std = model.duration_prior[c]
             lp = -0.5 * ((log_t - mean) / std) ** 2
             priors.append(lp - np.logaddexp.reduce(lp))
         self.log_prior_ = np.array(priors)  # (C, K)
