@@ -36,3 +36,14 @@ promp_predictor:
     frame_id: ""
     # A movement longer than this many samples (30 s at 100 Hz) is reset.
     max_points: 3000
+    # --- adaptation to the person (docs/adaptation.md) ---
+    # After each movement that ends with a label, adapt the model to the person (built off the
+    # executor thread, swapped in for the next movement). The service ~/adapt_reset
+    # (std_srvs/Trigger) goes back to the base model (a new person).
+    adapt: false
+    # Without targets_path, a movement is labelled by the model's own prediction at its end
+    # when that is at least this probable (in [0.5, 1]).
+    adapt_min_probability: 0.95
+    # Targets file (YAML, as `promp-predictor extract --targets` takes): a movement is labelled
+    # by the nearest target within the labelling radius. Empty: labels from the model itself.
+    targets_path: ""

@@ -192,3 +192,43 @@ def test_evaluate_adapt_per_class_writes_both_results(base: MovementModel,
     assert doc["results"]["default"].keys() == doc["results_unadapted"]["default"].keys()
     assert main(["evaluate", "--model", str(model_path), str(data),
                  "--adapt-labels", "true"]) == 1  # needs --adapt-per-class
+
+
+@pytest.fixture(scope="module")
+def person_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A recording of the held-out person (6 reaches per class and their returns) and its
+    targets file."""
+    out = tmp_path_factory.mktemp("bag")
+    bag, targets = out / "bag", out / "targets.yaml"
+    assert main(["synth", "--bag", str(bag), "--person", PERSON, "--movements-per-class", "6",
+                 "--seed", "3", "--targets-out", str(targets)]) == 0
+    return bag, targets
+
+
+def test_stream_adapts_on_each_reach_and_refuses_the_returns(
+        base: MovementModel, person_bag: tuple[Path, Path], tmp_path: Path) -> None:
+    from promp_predictor.online.pipeline import stream_bag
+
+    bag, targets = person_bag
+    model_path = tmp_path / "base.npz"
+    base.save(model_path)
+    off = stream_bag(bag, model_path, {})
+    on = stream_bag(bag, model_path, {"adapt": True})
+    given = stream_bag(bag, model_path, {"adapt": True, "targets_path": str(targets)})
+    assert "adaptation" not in off
+    for report, source in ((on, "self"), (given, "given")):
+        counts = report["adaptation"]
+        assert counts["adapted"] == counts[source] == 24  # every reach, labelled
+        assert counts["return"] == 24 and counts["refused"] == 24  # every return refused
+    # the later half of the reaches, after the first half adapted the model
+    assert on["second_half"]["first_correct"] >= off["second_half"]["first_correct"]
+    assert on["second_half"]["decision_fraction"] <= off["second_half"]["decision_fraction"]
+    assert on["predictions"] == off["predictions"]  # no prediction missed
+
+
+def test_a_finished_movement_loses_its_hold_before_it_adapts() -> None:
+    from promp_predictor.online.adapting import trimmed
+
+    reach = np.linspace([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], 50)
+    hold = np.repeat(reach[-1:], 30, axis=0) + 1e-4
+    assert len(trimmed(np.concatenate([reach, hold]), 0.005)) == 50

@@ -310,11 +310,17 @@ def _online_output(report: dict, args) -> None:
         known = [c for c in report["classes"] if c not in unknown]
         print(unknown_classes_warning(unknown, known, args.bag), file=sys.stderr)
     print(format_online_report(report))
+    if "second_half" in report:
+        late = report["second_half"]
+        print(f"second half ({late['movements']} movements): first correct "
+              f"{late['first_correct']}, decision fraction {late['decision_fraction']}")
+    if "adaptation" in report:
+        print(f"adaptation: {report['adaptation']}")
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
                 "method", "threshold", "counts", "replay", "passes",
-                "unknown_classes")  # stream: no replay;
+                "unknown_classes", "second_half", "adaptation")  # stream: no replay;
         # passes: a replay whose stamps went back in time (played twice, --passes)
         atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")

@@ -26,7 +26,7 @@ class ParamSpec:
     ``choices`` gives the allowed strings."""
 
     name: str
-    default: str | int | float
+    default: str | bool | int | float
     description: str
     low: float | None = None
     high: float | None = None
@@ -39,6 +39,9 @@ class ParamSpec:
 
     def check(self, value: object) -> str | None:
         """Why ``value`` is unusable for this parameter, or None."""
+        if isinstance(self.default, bool):
+            return None if isinstance(value, bool) else (f"{self.name} must be true or false, "
+                                                         f"got {value!r}")
         if isinstance(self.default, str):
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {value!r}"
@@ -84,6 +87,13 @@ _SPECS = (
               positive=True),
     ParamSpec("frame_id", "", "accepted header frame_id; empty: the first frame seen"),
     ParamSpec("max_points", 3000, "samples in one movement before it is reset", 3, 10_000_000),
+    # Adaptation to the person (docs/adaptation.md)
+    ParamSpec("adapt", False, "adapt the model to the person after each movement that ends "
+              "with a label (targets_path, else the model's own prediction)"),
+    ParamSpec("adapt_min_probability", 0.95, "with adapt and no targets_path: the probability "
+              "the model's prediction at a movement's end needs to label it", 0.5, 1.0),
+    ParamSpec("targets_path", "", "targets file (YAML, as extract takes): with adapt, a "
+              "movement is labelled by the nearest target within its radius; empty: none"),
 )
 PARAMS: dict[str, ParamSpec] = {spec.name: spec for spec in _SPECS}
 DEFAULT_PARAMS: dict = {spec.name: spec.default for spec in _SPECS}

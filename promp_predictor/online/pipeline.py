@@ -14,6 +14,7 @@ from promp_predictor.constants import NS
 from promp_predictor.core.methods import Method, Prediction, make_method
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
+from promp_predictor.online.adapting import OnlineAdaptation
 from promp_predictor.online.handoff import Predictor, Snapshot
 from promp_predictor.online.passes import unrolled
 from promp_predictor.online.segmenter import Segmenter, SegmenterConfig, segmenter_config
@@ -35,21 +36,29 @@ def run_stream(
     config: SegmenterConfig,
     threshold: float,
     latencies_ms: list[float] | None = None,
+    adaptation: OnlineAdaptation | None = None,
 ) -> tuple[list[OnlinePrediction], Segmenter]:
     """Segment (stamp ns, frame, xyz) poses and predict after every accepted pose once ready.
 
     Deterministic. If ``latencies_ms`` is given, the compute time of each prediction (wall
-    clock, ms) is appended to it; it does not affect the results.
+    clock, ms) is appended to it; it does not affect the results. With ``adaptation``, each
+    movement that ends adapts the method of the next ones (``adapting.OnlineAdaptation``).
     """
     segmenter, predictor = Segmenter(config), Predictor()
     out: list[OnlinePrediction] = []
+    last: tuple[int, object] | None = None  # the newest snapshot's movement id and points
     for stamp, frame, xyz in poses:
-        if segmenter.push(stamp, frame, xyz) is not None or not segmenter.ready:
+        rejected = segmenter.push(stamp, frame, xyz) is not None
+        if adaptation is not None and last is not None and segmenter.movement_id != last[0]:
+            method = adaptation.finished(last[1], method) or method
+            last = None
+        if rejected or not segmenter.ready:
             continue
         start = time.perf_counter()
         snap = Snapshot(segmenter.movement_id, segmenter.points(), segmenter.last_stamp_ns,
                         method, threshold)
         prediction = predictor.predict(snap)
+        last = (snap.movement_id, snap.points)
         if latencies_ms is not None:
             latencies_ms.append(1e3 * (time.perf_counter() - start))
         out.append(OnlinePrediction(snap.stamp_ns, snap.movement_id, len(snap.points),
@@ -108,15 +117,44 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
             if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
                 advance(i % 500 or 500)
 
+    adaptation = online_adaptation(checked, model)
     predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
-                                        checked["threshold"], latencies)
+                                        checked["threshold"], latencies, adaptation)
     laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
                            round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
-    report = online_report(model.classes, segments,
-                           [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
+    labelled_predictions = [(s, o.prediction.label) for s, o in zip(laid, predictions)]
+    report = online_report(model.classes, segments, labelled_predictions, latencies)
     if trace is not None:
         trace.record(model.classes, segments, [(s, o.prediction.proba, o.prediction.label)
                                                for s, o in zip(laid, predictions)],
                      checked["threshold"])
+    extra = {"second_half": second_half(model.classes, segments, labelled_predictions)}
+    if adaptation is not None:
+        extra["adaptation"] = dict(adaptation.counts)
     return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
-            "threshold": checked["threshold"], "counts": dict(segmenter.counts)}
+            "threshold": checked["threshold"], "counts": dict(segmenter.counts), **extra}
+
+
+def second_half(classes, segments, predictions) -> dict:
+    """First correct and decision fraction over the later half of the movements (by onset):
+    where an adapting model has seen the first half."""
+    from promp_predictor.online.report import online_report
+
+    late = sorted(segments)[len(segments) // 2:]
+    report = online_report(classes, late, predictions)
+    return {"movements": len(late), "first_correct": report["first_correct"]["all"],
+            "decision_fraction": report["decision_fraction"]}
+
+
+def online_adaptation(params: dict, model) -> OnlineAdaptation | None:
+    """The ``OnlineAdaptation`` the checked parameters ``params`` ask for (``adapt``), of
+    ``model``; None without ``adapt``. ValueError for a targets file that does not load."""
+    if not params["adapt"]:
+        return None
+    targets = None
+    if params["targets_path"]:
+        from promp_predictor.recordings.targets import load_targets  # YAML: only for targets
+
+        targets = load_targets(params["targets_path"])
+    return OnlineAdaptation(model, params["method"], params["adapt_min_probability"], targets,
+                            params["onset_distance"])
