@@ -69,6 +69,7 @@ from promp_predictor.online.segmenter import (
 )
 from promp_predictor.ros.fault_log import FaultLog
 from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold
+from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import (
     LatchedClasses,
     Publishers,
@@ -117,6 +118,7 @@ class PredictorNode(Node):
         self._reverting = False  # True while the node sets its parameters back itself
         self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
         self._diag_time = time.monotonic()
+        self._adaptation: NodeAdaptation | None = None
 
     # ----- start-up -----
     def start(self) -> None:
@@ -132,6 +134,7 @@ class PredictorNode(Node):
             raise StartupError(str(exc)) from None
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
         self._publish = Publishers(self)
+        self._adaptation = NodeAdaptation(self, self._values, self._active)
         self._log_model("using")
         self._swap_guard = self.create_guard_condition(self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -181,6 +184,7 @@ class PredictorNode(Node):
             self._stats.add("time_resets")
             self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
                                       throttle_duration_sec=LOG_THROTTLE_S)
+        self._adaptation.pose(seg)
         if seg.ready:
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
                                     self._active.method, self._values["threshold"], frame_id,
@@ -244,6 +248,7 @@ class PredictorNode(Node):
         self._swap.request(self._prepared)  # None: no change; else swapped in by _swap_in
         if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
             self._reconfigure()
+        self._adaptation.configure(self._values, old)
         if self._values["threshold"] != old["threshold"]:
             self.get_logger().info(f"threshold {self._values['threshold']}")
 
@@ -257,24 +262,14 @@ class PredictorNode(Node):
         if isinstance(built, Exception):  # counted as model_errors; the old model stays
             self._worker_error("model", built)
             if change is self._target:  # not when a newer change is on its way
-                self._revert_model_parameters()
+                revert_model_parameters(self)
         elif built is not None:  # the next snapshot uses it; the old model is let go
-            rate_changed, self._active = built.model.rate_hz != self._active.model.rate_hz, built
+            rate_changed = built.model.rate_hz != self._active.model.rate_hz
+            self._adaptation.rebase(built)  # the active model is the new one
             self._stats.add("model_swaps")
             self._log_model("switched to")
             if rate_changed:
                 self._reconfigure()
-
-    def _revert_model_parameters(self) -> None:
-        """After a model change that failed to build: the parameters name the running model."""
-        a, self._target, self._reverting = self._active, self._active, True
-        try:  # model_path as it was set for that model ("" for the demo model)
-            self.set_parameters([Parameter("model_path", value=a.model_path),
-                                 Parameter("method", value=a.method_name)])
-        finally:
-            self._reverting = False
-        self.get_logger().warning(f"parameters set back to model_path {a.model_path!r}, "
-                                  f"method {a.method_name}")
 
     # ----- diagnostics (executor thread) -----
     def _publish_diagnostics(self) -> None:
@@ -282,6 +277,7 @@ class PredictorNode(Node):
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
         values = diagnostic_values(stats, elapsed, self._segmenter, self._slot.overwritten,
                                    self._active, self._values["threshold"])
+        values |= self._adaptation.values()
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
         self._publish.diagnostics(diagnostic_array(
@@ -295,6 +291,8 @@ class PredictorNode(Node):
         """Close the slot and join the worker (idempotent)."""
         self._stop.set()
         self._swap.close()
+        if self._adaptation is not None:
+            self._adaptation.close()
         self._slot.close()
         if self._worker is not None:
             try:
@@ -302,6 +300,18 @@ class PredictorNode(Node):
             except RuntimeError:  # SIGINT hit Thread.start(): a thread that runs at all finds
                 pass  # the slot closed and returns at once (and it is a daemon)
             self._worker = None
+
+
+def revert_model_parameters(node: PredictorNode) -> None:
+    """After a model change that failed to build: the parameters name the running model."""
+    a, node._target, node._reverting = node._active, node._active, True
+    try:  # model_path as it was set for that model ("" for the demo model)
+        node.set_parameters([Parameter("model_path", value=a.model_path),
+                             Parameter("method", value=a.method_name)])
+    finally:
+        node._reverting = False
+    node.get_logger().warning(f"parameters set back to model_path {a.model_path!r}, "
+                              f"method {a.method_name}")
 
 
 TIME_RESET = ("time reset: stamp {} ns is more than max_gap before the previous pose (a bag "

@@ -39,6 +39,7 @@ def declare_parameters(node: Node) -> dict:
     reason = check_values(values)
     if reason:
         raise ValueError(f"invalid parameters: {reason}")
+    check_targets(values)
     unknown = sorted(set(getattr(node, "_parameter_overrides", {})) - set(PARAMS) - ROS_OWN)
     if unknown:
         node.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}; "
@@ -66,4 +67,15 @@ def prepare_change(values: dict, new: dict, names: set[str],
     elif new["method"] != values["method"]:
         change = ModelChange(active.path, active.model, new["method"], active.model_path)
     segmenter_config(new, (change or active).model.rate_hz)
+    if "targets_path" in names:
+        check_targets(new)
     return change
+
+
+def check_targets(values: dict) -> None:
+    """ValueError naming the file and the problem unless ``targets_path`` is empty or a
+    targets file that loads (``recordings.targets``)."""
+    if values["targets_path"]:
+        from promp_predictor.recordings.targets import load_targets
+
+        load_targets(values["targets_path"])
