@@ -476,8 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fractions", type=fraction_list,
                    default=fraction_list("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
     s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
-    s.add_argument("--threshold", type=number_in(0.0, 1.0),
-                   help="override every method's threshold")
+    s.add_argument("--threshold", type=number_in(0.0, 1.0), help="override each method's threshold")
     s.add_argument("--params", type=method_params,
                    help='JSON of method parameters, e.g. {"default": {...}}')
     s.add_argument("--jobs", type=whole_number(1, 64), default=2,
