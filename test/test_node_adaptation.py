@@ -32,7 +32,8 @@ def counts_reach(c: Client, node, what: str, cond) -> dict[str, str]:
 
 
 def test_the_node_adapts_to_a_person_and_a_reset_starts_the_next(
-        client: Client, start_node, models: dict[str, Path]) -> None:  # noqa: F811
+        client: Client, start_node, models: dict[str, Path],  # noqa: F811
+        tmp_path: Path) -> None:
     node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.0",
                       "-p", "adapt:=true")
     client.wait_ready(node)
@@ -61,4 +62,11 @@ def test_the_node_adapts_to_a_person_and_a_reset_starts_the_next(
     assert int(counts["adapt_adapted"]) == 5
     assert int(counts["predictions"]) > before
     assert "adaptation failed" not in node.stderr()
+
+    missing = tmp_path / "missing.yaml"  # a targets file that does not load is refused
+    result = client.set_params(targets_path=str(missing))[0]
+    assert not result.successful and "missing.yaml" in result.reason
+    assert client.set_params(adapt=False)[0].successful  # off: the base model again
+    counts_reach(client, node, "adapt off", lambda d: d["adapt"] == "False"
+                 and int(d["adapt_movements"]) == 0)
     assert node.stop() == 0, node.stderr()

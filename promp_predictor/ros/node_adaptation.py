@@ -57,7 +57,9 @@ class NodeAdaptation:
 
     def configure(self, values: dict, old: dict) -> None:
         """After a parameter change: start over if an adaptation parameter changed."""
-        if any(values[n] != old[n] for n in ADAPT_PARAMS):
+        changed = any(values[n] != old[n] for n in ADAPT_PARAMS)
+        self._values = values  # the node's new values (a new dict at every change)
+        if changed:
             self.rebase(self.base, values)
 
     def pose(self, segmenter) -> None:
