@@ -9,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from promp_predictor.core.adapted_evaluation import AdaptSpec, adapt_model, split_person
 from promp_predictor.core.calibration import CalibrationMismatch, calibration_mismatch
 from promp_predictor.core.dataset import Movement, resample
 from promp_predictor.core.fractions import CALIBRATION_FRACTIONS, PAPER_FRACTIONS, cut_length
@@ -195,12 +196,19 @@ def leave_one_person_out(
     jobs: int = 1,
     progress: Callable[[str], None] | None = None,
     advance: Callable[[int], None] | None = None,
-) -> dict[str, dict]:
-    """Train on all persons but one, test on that one, for each person; counts are summed."""
+    adapt=None,
+):
+    """Train on all persons but one, test on that one, for each person; counts are summed.
+
+    With ``adapt`` (an ``adapted_evaluation.AdaptSpec``) each fold's model is adapted to the
+    test person first (``evaluate_adapted``): then the adapted results, the
+    base model's on the same scored movements, and what was adapted on per person."""
     persons = sorted({m.person for m in movements})
     if len(persons) < 2:
         raise ValueError(f"leave-one-person-out needs >= 2 persons, found {persons}")
     total: dict[str, dict] = {}
+    total_unadapted: dict[str, dict] = {}
+    adapt_info: dict[str, dict] = {}
     for person in persons:
         train = [m for m in movements if m.person != person]
         test = [m for m in movements if m.person == person]
@@ -217,20 +225,38 @@ def leave_one_person_out(
             model = train_model(train, params=(params or {}).get("default"))
         except ModelError as exc:
             raise ModelError(f"fold {person} (trained without that person): {exc}") from None
-        fold = evaluate(model, test, methods, fractions, params, jobs, train=train,
-                        advance=advance)
-        for name, per_fraction in fold.items():
-            acc = total.setdefault(name, {})
-            for f, res in per_fraction.items():
-                slot = acc.setdefault(f, {"none": 0, "per_class": {}, "top_proba": [],
-                                          "top_correct": [], "brier_each": []})
-                slot["none"] += res["none"]
-                for key in ("top_proba", "top_correct", "brier_each"):
-                    slot[key] += res[key]
-                for c, v in res["per_class"].items():
-                    pc = slot["per_class"].setdefault(c, {"correct": 0, "total": 0})
-                    pc["correct"] += v["correct"]
-                    pc["total"] += v["total"]
+        if adapt is None:
+            add_pooled(total, evaluate(model, test, methods, fractions, params, jobs,
+                                       train=train, advance=advance))
+            continue
+        adapted, unadapted, info = evaluate_adapted(model, test, methods, adapt, fractions,
+                                                    params, jobs, train, advance)
+        add_pooled(total, adapted)
+        add_pooled(total_unadapted, unadapted)
+        adapt_info |= info
+    if adapt is None:
+        return finish_pooled(total)
+    return finish_pooled(total), finish_pooled(total_unadapted), adapt_info
+
+
+def add_pooled(total: dict, fold: dict[str, dict]) -> None:
+    """Add one fold's (or person's) results per method and fraction to ``total``."""
+    for name, per_fraction in fold.items():
+        acc = total.setdefault(name, {})
+        for f, res in per_fraction.items():
+            slot = acc.setdefault(f, {"none": 0, "per_class": {}, "top_proba": [],
+                                      "top_correct": [], "brier_each": []})
+            slot["none"] += res["none"]
+            for key in ("top_proba", "top_correct", "brier_each"):
+                slot[key] += res[key]
+            for c, v in res["per_class"].items():
+                pc = slot["per_class"].setdefault(c, {"correct": 0, "total": 0})
+                pc["correct"] += v["correct"]
+                pc["total"] += v["total"]
+
+
+def finish_pooled(total: dict) -> dict[str, dict]:
+    """The summed counts of ``add_pooled`` as ``evaluate``'s results (accuracy, ECE, Brier)."""
     for per_fraction in total.values():
         for slot in per_fraction.values():
             correct = sum(v["correct"] for v in slot["per_class"].values())
@@ -242,3 +268,31 @@ def leave_one_person_out(
             "brier_each")
     return {name: {f: {k: s[k] for k in keys} for f, s in r.items()}
             for name, r in total.items()}
+
+
+def evaluate_adapted(model: MovementModel, test: Sequence[Movement], methods: Sequence[str],
+                     spec: AdaptSpec, fractions: Sequence[float] = PAPER_FRACTIONS,
+                     params: dict | None = None, jobs: int = 1,
+                     train: Sequence[Movement] | None = None,
+                     advance: Callable[[int], None] | None = None
+                     ) -> tuple[dict, dict, dict]:
+    """For each person of ``test``: adapt ``model`` to them (``adapt_model``) and score their
+    other movements. The adapted results, the base model's on the same movements (both pooled
+    over the persons as ``leave_one_person_out`` pools), and per person what was
+    adapted on."""
+    adapted: dict = {}
+    unadapted: dict = {}
+    info: dict = {}
+    for person in sorted({m.person for m in test}):
+        mine = [m for m in test if m.person == person]
+        adapt, scored = split_person(mine, spec.per_class, spec.seed)
+        if not scored:
+            raise ValueError(f"person {person!r}: no movement left to score after "
+                             f"{spec.per_class} per class adapt the model")
+        person_model, used, info[person] = adapt_model(model, adapt, spec, person)
+        more = list(train or []) + used if train is not None else None
+        add_pooled(adapted, evaluate(person_model, scored, methods, fractions, params, jobs,
+                                     train=more, advance=advance))
+        add_pooled(unadapted, evaluate(model, scored, methods, fractions, params, jobs,
+                                       train=train))
+    return finish_pooled(adapted), finish_pooled(unadapted), info

@@ -8,6 +8,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from promp_predictor.core.methods import Method, Prediction
+from promp_predictor.online.adapting import OnlineAdaptation
 from promp_predictor.online.handoff import Predictor, Snapshot
 from promp_predictor.online.passes import unrolled
 from promp_predictor.online.segmenter import Segmenter, SegmenterConfig
@@ -29,21 +30,29 @@ def run_stream(
     config: SegmenterConfig,
     threshold: float,
     latencies_ms: list[float] | None = None,
+    adaptation: OnlineAdaptation | None = None,
 ) -> tuple[list[OnlinePrediction], Segmenter]:
     """Segment (stamp ns, frame, xyz) poses and predict after every accepted pose once ready.
 
     Deterministic. If ``latencies_ms`` is given, the compute time of each prediction (wall
-    clock, ms) is appended to it; it does not affect the results.
+    clock, ms) is appended to it; it does not affect the results. With ``adaptation``, each
+    movement that ends adapts the method of the next ones (``adapting.OnlineAdaptation``).
     """
     segmenter, predictor = Segmenter(config), Predictor()
     out: list[OnlinePrediction] = []
+    last: tuple[int, object] | None = None  # the newest snapshot's movement id and points
     for stamp, frame, xyz in poses:
-        if segmenter.push(stamp, frame, xyz) is not None or not segmenter.ready:
+        rejected = segmenter.push(stamp, frame, xyz) is not None
+        if adaptation is not None and last is not None and segmenter.movement_id != last[0]:
+            method = adaptation.finished(last[1], method) or method
+            last = None
+        if rejected or not segmenter.ready:
             continue
         start = time.perf_counter()
         snap = Snapshot(segmenter.movement_id, segmenter.points(), segmenter.last_stamp_ns,
                         method, threshold)
         prediction = predictor.predict(snap)
+        last = (snap.movement_id, snap.points)
         if latencies_ms is not None:
             latencies_ms.append(1e3 * (time.perf_counter() - start))
         out.append(OnlinePrediction(snap.stamp_ns, snap.movement_id, len(snap.points),

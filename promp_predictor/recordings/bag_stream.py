@@ -10,10 +10,12 @@ from promp_predictor.constants import NS
 from promp_predictor.core.methods import make_method
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
+from promp_predictor.online.adapting import OnlineAdaptation
 from promp_predictor.online.pipeline import laid_out_stamps, run_stream
 from promp_predictor.online.report import online_report
 from promp_predictor.online.segmenter import segmenter_config
 from promp_predictor.recordings.bagfile import labelled_segments, read_bag
+from promp_predictor.recordings.targets import load_targets
 
 
 def stream_bag(bag_path: str | Path, model_path: str | Path | None,
@@ -29,7 +31,6 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
     whose stamps go back in time (played more than once) is scored pass by pass, each
     prediction against the ground truth of its own pass (``passes``).
     """
-
     checked = check_params(dict(params or {}), "stream_bag parameters")
     path, model = load_model(model_path or checked["model_path"])
     bag = read_bag(bag_path, pose_topic)
@@ -45,15 +46,40 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
             if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
                 advance(i % 500 or 500)
 
+    adaptation = online_adaptation(checked, model)
     predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
-                                        checked["threshold"], latencies)
+                                        checked["threshold"], latencies, adaptation)
     laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
                            round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
-    report = online_report(model.classes, segments,
-                           [(s, o.prediction.label) for s, o in zip(laid, predictions)], latencies)
+    labelled_predictions = [(s, o.prediction.label) for s, o in zip(laid, predictions)]
+    report = online_report(model.classes, segments, labelled_predictions, latencies)
     if trace is not None:
         trace.record(model.classes, segments, [(s, o.prediction.proba, o.prediction.label)
                                                for s, o in zip(laid, predictions)],
                      checked["threshold"])
+    extra = {"second_half": second_half(model.classes, segments, labelled_predictions)}
+    if adaptation is not None:
+        extra["adaptation"] = dict(adaptation.counts)
     return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
-            "threshold": checked["threshold"], "counts": dict(segmenter.counts)}
+            "threshold": checked["threshold"], "counts": dict(segmenter.counts), **extra}
+
+
+def second_half(classes, segments, predictions) -> dict:
+    """First correct and decision fraction over the later half of the movements (by onset):
+    where an adapting model has seen the first half."""
+    late = sorted(segments)[len(segments) // 2:]
+    report = online_report(classes, late, predictions)
+    return {"movements": len(late), "first_correct": report["first_correct"]["all"],
+            "decision_fraction": report["decision_fraction"]}
+
+
+def online_adaptation(params: dict, model) -> OnlineAdaptation | None:
+    """The ``OnlineAdaptation`` the checked parameters ``params`` ask for (``adapt``), of
+    ``model``; None without ``adapt``. ValueError for a targets file that does not load."""
+    if not params["adapt"]:
+        return None
+    targets = None
+    if params["targets_path"]:
+        targets = load_targets(params["targets_path"])
+    return OnlineAdaptation(model, params["method"], params["adapt_min_probability"], targets,
+                            params["onset_distance"])
