@@ -151,17 +151,11 @@ def pooled_calibration(per_fraction: dict) -> dict:
             "predictions": len(top), "fractions": [float(k) for k in keys]}
 
 
-def evaluate(
-    model: MovementModel,
-    test: Sequence[Movement],
-    methods: Sequence[str],
-    fractions: Sequence[float] = PAPER_FRACTIONS,
-    params: dict[str, dict] | None = None,
-    jobs: int = 1,
-    progress: Callable[[str], None] | None = None,
-    train: Sequence[Movement] | None = None,
-    advance: Callable[[int], None] | None = None,
-) -> dict[str, dict]:
+def evaluate(model: MovementModel, test: Sequence[Movement], methods: Sequence[str],
+             fractions: Sequence[float] = PAPER_FRACTIONS, params: dict[str, dict] | None = None,
+             jobs: int = 1, progress: Callable[[str], None] | None = None,
+             train: Sequence[Movement] | None = None,
+             advance: Callable[[int], None] | None = None) -> dict[str, dict]:
     """Results per method and fraction for a model and a test set. The reference methods
     (``reference.py``) learn from ``train``, the movements the model was learned from.
     ``advance(k)``: k more (movement, method) pairs done."""

@@ -87,14 +87,9 @@ class Method:
                     input_tags=InputTags(two_d_array=False, three_d_array=True))
 
     # ----- estimator API -----
-    def fit(
-        self,
-        X: Sequence[np.ndarray],
-        y: Sequence[str],
-        rate_hz: float = DEFAULT_RATE_HZ,
-        n_basis: int | None = DEFAULT_N_BASIS,
-        groups: Sequence[str] | None = None,
-    ) -> Method:
+    def fit(self, X: Sequence[np.ndarray], y: Sequence[str], rate_hz: float = DEFAULT_RATE_HZ,
+            n_basis: int | None = DEFAULT_N_BASIS, groups: Sequence[str] | None = None
+            ) -> Method:
         """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``
         (``groups``, the person of each, is for the methods that calibrate: unused here)."""
         check_groups(groups, y)
