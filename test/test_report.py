@@ -13,13 +13,14 @@ from promp_predictor.online.report import format_online_report, online_report
 SEGMENTS = [(0, 100, "a"), (200, 300, "b"), (400, 500, "a"), (600, 700, "b")]
 PREDICTIONS = [
     (10, None), (20, "b"), (50, "a"), (80, "a"),  # first decided wrong, ends right from 50%
-    (150, "a"),  # between movements: ignored
+    (150, "a"),  # between movements: the tail of the first (its own label)
     (210, "b"), (250, "a"), (290, "b"), (300, "b"),  # first right, ends right from 90%
     (410, "a"), (450, None),  # first right, ends undecided
-    (550, "b"),  # ignored; the last movement gets no prediction at all
+    (550, "b"),  # a false alarm; the last movement gets no prediction at all
 ]
 KEYS = {"classes", "movements", "predictions", "confusion", "first_correct", "last_correct",
-        "accuracy", "precision", "decision_fraction", "latency_ms", "unknown_classes"}
+        "accuracy", "precision", "decision_fraction", "latency_ms", "unknown_classes",
+        "false_alarms", "precision_published"}
 
 
 @pytest.fixture

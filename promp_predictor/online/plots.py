@@ -16,6 +16,7 @@ from matplotlib.patches import Patch
 
 from promp_predictor.constants import NONE_LABEL as NONE
 from promp_predictor.core.dataset import atomic_write_bytes
+from promp_predictor.online.false_alarms import NO_REACH
 from promp_predictor.online.trace import DEFAULT_MOVEMENTS, OnlineTrace
 
 NS = 10**9
@@ -42,11 +43,17 @@ def class_colours(classes: Sequence[str]) -> dict[str, str]:
 
 
 def plot_confusion(report: dict, path: str | Path, title: str = "") -> Path:
-    """Rows: the actual class; columns: the predicted one and None. Colour: the share of the
+    """Rows: the actual class (and "no reach": the predictions outside every movement, with a
+    report that has them); columns: the predicted one and None. Colour: the share of the
     row's predictions; text: the count (and the share)."""
     labels = list(report["classes"])
     cols = [*labels, NONE]
-    counts = np.array([[report["confusion"][a][c] for c in cols] for a in labels], dtype=float)
+    rows = [[report["confusion"][a][c] for c in cols] for a in labels]
+    alarms = report.get("false_alarms")
+    if alarms is not None:  # the predictions outside every movement: None or a class
+        rows.append([alarms["no_reach"].get(c, 0) for c in cols])
+        labels.append(NO_REACH)
+    counts = np.array(rows, dtype=float)
     totals = counts.sum(axis=1, keepdims=True)
     shares = np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
     size = 1.2 + 0.9 * len(cols)

@@ -1,8 +1,9 @@
 """Scores of an online run: predictions made while labelled movements were under way.
 
 A prediction is (header stamp ns of the newest pose it used, label or None). It belongs to the
-labelled movement whose [onset, end] contains its stamp; predictions outside every labelled
-movement (rest, hold, return) are ignored. Ratios with nothing to count (0/0) are None, so that
+labelled movement whose [onset, end] contains its stamp; those outside every labelled movement
+(rest, hold, return) are scored as what they are, false alarms when they carry a class label
+(``false_alarms``). Ratios with nothing to count (0/0) are None, so that
 the report stays valid JSON.
 """
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from promp_predictor.constants import NONE_LABEL as NONE
 from promp_predictor.core.tables import format_rows, percent
+from promp_predictor.online.false_alarms import NO_REACH, TAIL_S, false_alarms, precision_published
 
 
 def _ratio(num: float, den: float) -> float | None:
@@ -52,6 +54,7 @@ def online_report(
     segments: Sequence[tuple[int, int, str]],
     predictions: Sequence[tuple[int, str | None]],
     latencies_ms: Sequence[float] | None = None,
+    tail_s: float = TAIL_S,
 ) -> dict:
     """Confusion (with a None column), first/last correct per class, accuracy, precision,
     decision fraction and latency percentiles of an online run.
@@ -64,6 +67,11 @@ def online_report(
     - ``decision_fraction``: over the movements that end correct, the mean fraction of the
       movement's duration (from its onset) elapsed at the first prediction from which it was
       correct and stayed correct to the end; movements that do not end correct are left out.
+    - ``false_alarms``: the predictions outside every labelled movement, a reach's tail
+      (``tail_s``) left out: per gap whether a class label was published in it, the shares
+      and seconds of class labels, and the ``no_reach`` confusion row (``false_alarms.py``);
+      ``precision_published[c]``: correct ``c`` labels over every ``c`` label published,
+      outside movements counting as wrong (None if never published).
     - ``latency_ms``: p50, p99 and max of ``latencies_ms``; None values without latencies.
 
     Labels in ``segments`` or ``predictions`` that are not in ``classes`` are appended to it;
@@ -92,6 +100,7 @@ def online_report(
     predicted = {c: sum(confusion[a][c] for a in labels) for c in labels}
     latency = latency_summary(latencies_ms)
     n_mov = len(segments)
+    alarms = false_alarms(segments, predictions, labels, tail_s)
     return {
         "classes": labels,
         "movements": n_mov,
@@ -104,6 +113,8 @@ def online_report(
         "accuracy": _ratio(correct, n_pred),
         "precision": {c: _ratio(confusion[c][c], predicted[c]) or 0.0 for c in labels},
         "decision_fraction": float(np.mean(fractions)) if fractions else None,
+        "false_alarms": alarms,
+        "precision_published": precision_published(confusion, alarms["no_reach"], labels),
         "latency_ms": latency,
         "unknown_classes": unknown,
     }
@@ -135,15 +146,24 @@ def format_online_report(report: dict) -> str:
     cols = [*labels, NONE]
     rows = [["actual \\ predicted", *cols]]
     rows += [[a, *(str(report["confusion"][a][c]) for c in cols)] for a in labels]
+    alarms = report.get("false_alarms")
+    if alarms is not None:  # the predictions outside every movement
+        rows.append([NO_REACH, *(str(alarms["no_reach"].get(c, 0)) for c in cols)])
     parts = [f"{report['movements']} labelled movements, {report['predictions']} predictions "
-             "during them", "Table 5: predictions during movements\n" + format_rows(rows)]
+             "during them", "Table 5: predictions during movements (and outside them: "
+             f"{NO_REACH})\n" + format_rows(rows)]
     rows = [["", *labels, "All"]]
     for key, name in (("first_correct", "first prediction"), ("last_correct", "last prediction")):
         rows.append([name, *(_pct(report[key][c]) for c in [*labels, "all"])])
     parts.append("Table 6: movements correctly predicted\n" + format_rows(rows)
                  + f"\naccuracy over all predictions: {_pct(report['accuracy'])}")
     rows = [["precision", *(_pct(report["precision"][c]) for c in labels)]]
+    if "precision_published" in report:
+        rows.append(["precision published", *(_pct(report["precision_published"][c])
+                                              for c in labels)])
     parts.append(format_rows([["", *labels], *rows]))
+    if alarms is not None:
+        parts.append(format_false_alarms(alarms))
     parts.append("decision fraction (movements ending correct): "
                  + _pct(report["decision_fraction"]))
     lat = report["latency_ms"]
@@ -151,3 +171,13 @@ def format_online_report(report: dict) -> str:
         parts.append(f"latency: p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, "
                      f"max {lat['max']:.2f} ms")
     return "\n\n".join(parts)
+
+
+def format_false_alarms(alarms: dict) -> str:
+    """The ``false_alarms`` of a report as text."""
+    return (f"false alarms: a class label in {alarms['gaps_with_label']} of {alarms['gaps']} "
+            f"gaps between movements ({_pct(alarms['gap_share'])}); on "
+            f"{_pct(alarms['labelled_share'])} of the {alarms['predictions']} predictions "
+            f"outside movements ({alarms['labelled_seconds']:.1f} s; row '{NO_REACH}'; "
+            f"{alarms['tail_predictions']} tails, a reach's own label up to "
+            f"{alarms['tail_s']:g} s after its end, left out)")
