@@ -24,6 +24,8 @@ GOAL_TOPIC = "~/goal"
 PATH_TOPIC = "~/predicted_path"
 PROBABILITIES_TOPIC = "~/probabilities"
 LABEL_TOPIC = "~/label"
+REASON_TOPIC = "~/reason"  # why the label is None (core.silence.REASONS), or KNOWN_REACH
+KNOWN_REACH = "reach"  # the reason published with a class label: a known reach under way
 CLASSES_TOPIC = "~/classes"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 

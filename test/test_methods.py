@@ -3,6 +3,8 @@ the scikit-learn style API."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.special import softmax
@@ -154,7 +156,12 @@ def test_columns_do_not_depend_on_training_order(fitted: dict[str, Method], trai
 
 
 def test_euclidean_probabilities(fitted: dict[str, Method]) -> None:
-    method = fitted["euclidean"]
+    # A jump from the start to an end point is no path of a demonstration: the silence
+    # (core.silence) would make it None; the decision rule is tested without it.
+    model = fitted["euclidean"].model_
+    bare = dataclasses.replace(model, calibration={k: v for k, v in model.calibration.items()
+                                                   if k != "silence"})
+    method = METHODS["euclidean"]().use_model(bare)
     ends = method.model_.end_points
     for k in range(4):
         x = np.array([[0.0, 0.0, 0.0], ends[k] + 0.01])

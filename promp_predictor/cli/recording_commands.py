@@ -107,6 +107,9 @@ def add_synth_bag(s: argparse.ArgumentParser) -> None:
     s.add_argument("--person",
                    help="--bag: whose movement style: anna, ben, carla or dmitri (default anna)")
     s.add_argument("--storage", default="sqlite3", choices=("sqlite3", "mcap"))
+    s.add_argument("--layout", choices=("table", "five"),
+                   help="--bag: the paper's table (default) or the five trajectories of its "
+                        "§4.2 (traj1..traj5)")
 
 
 # ----- commands -----
@@ -115,7 +118,8 @@ def check_synth_sets(args) -> None:
     only_with((("--topic", args.topic is not None), ("--no-truth", args.no_truth),
                ("--targets-out", bool(args.targets_out)), ("--storage", args.storage != "sqlite3"),
                ("--movements-per-class", args.movements_per_class is not None),
-               ("--person", args.person is not None)), "--bag BAG")
+               ("--person", args.person is not None), ("--layout", args.layout is not None)),
+              "--bag BAG")
 
 
 def only_with(options: Iterable[tuple[str, bool]], kind: str, command: str = "") -> None:
@@ -139,13 +143,16 @@ def synth_bag(args) -> None:
     topic = args.topic or bagfile.POSE_TOPIC
     stream = bagfile.synth_bag(args.bag, args.seed, args.movements_per_class or 5,
                                force=args.force, pose_topic=topic, truth=not args.no_truth,
-                               person=args.person or "anna", storage=args.storage)
+                               person=args.person or "anna", storage=args.storage,
+                               layout=args.layout or "table")
     print(f"wrote {args.bag}: {len(stream.t)} poses on {topic}, {len(stream.segments)} "
           f"movements{' (no ground truth)' if args.no_truth else ''}, {stream.dropped} "
           "dropped frames")
     if args.targets_out:
-        atomic_write_text(args.targets_out, targets_text("world", synth.TARGETS))
-        print(f"wrote {args.targets_out}: {len(synth.TARGETS)} targets")
+        targets = synth.TARGETS if args.layout != "five" else {
+            label: points[-1] for label, points in synth.FIVE_WAYPOINTS.items()}
+        atomic_write_text(args.targets_out, targets_text("world", targets))
+        print(f"wrote {args.targets_out}: {len(targets)} targets")
 
 
 def _labelling(args, model=None):

@@ -57,6 +57,7 @@ FIVE_SIBLINGS = {"traj1": ("traj1", "traj2"), "traj2": ("traj1", "traj2"),
                  "traj3": ("traj3", "traj4"), "traj4": ("traj3", "traj4")}
 FIVE_PATH_SIGMA_M = 0.004
 FIVE_NOISE_M = 0.0005
+LAYOUTS = {"table": TABLE_LABELS, "five": FIVE_LABELS}  # continuous_stream's layouts
 
 
 @dataclass(frozen=True)
@@ -267,16 +268,28 @@ def _drop_mask(rng: np.random.Generator, n: int, drop_prob: float) -> np.ndarray
 
 def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.0,
                       drop_prob: float = 0.01, noise_m: float = 0.001,
-                      person: str = "anna", classes: Sequence[str] = TABLE_LABELS) -> Recording:
+                      person: str = "anna", classes: Sequence[str] | None = None,
+                      layout: str = "table") -> Recording:
     """Rest, outbound movement (labelled), hold, return, rest ... at ``rate_hz``, shuffled classes
-    (``movements_per_class`` of each of ``classes``).
+    (``movements_per_class`` of each of ``classes``, default all of the layout's): ``layout``
+    "table" (the paper's table, ``TABLE_LABELS``, in the style of ``person``) or "five" (the
+    five §4.2 trajectories, ``FIVE_LABELS``, from the origin).
 
     Onset/end samples of the outbound movements are never dropped.
     """
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
     rng = np.random.default_rng(seed)
-    style = _person(person)
+    style = _person(person) if layout == "table" else _NEUTRAL
+    classes = LAYOUTS[layout] if classes is None else classes
     labels = [str(x) for x in rng.permutation(np.repeat(list(classes), movements_per_class))]
     start = np.add(START, style.start_offset)
+
+    def reach(label: str) -> np.ndarray:
+        if layout == "table":
+            return table_movement(rng, label, person, noise_m=0.0, rate_hz=rate_hz).xyz
+        return _movement(rng, _five_route(label), style, label, FIVE_PATH_SIGMA_M, 0.0,
+                         rate_hz).xyz
 
     def still(at: np.ndarray, low: float, high: float) -> np.ndarray:
         return np.repeat(at[None], round(rng.uniform(low, high) * rate_hz), axis=0)
@@ -285,8 +298,7 @@ def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.
     marks: list[tuple[int, int, str]] = []
     size = len(pieces[0])
     for label in labels:
-        out = table_movement(rng, label, person, noise_m=0.0, rate_hz=rate_hz).xyz
-        back = table_movement(rng, label, person, noise_m=0.0, rate_hz=rate_hz).xyz[::-1]
+        out, back = reach(label), reach(label)[::-1]
         marks.append((size, size + len(out) - 1, label))
         for piece in (out, still(out[-1], 0.5, 1.0), back, still(start, 0.6, 1.2)):
             pieces.append(piece)

@@ -83,6 +83,24 @@ class Predictor:
         return entry
 
 
+class RestWatch:
+    """Tells when a movement that was predicted has ended and the hand is at rest (the
+    segmenter restarted it and the new one is not ready): once per movement."""
+
+    def __init__(self) -> None:
+        self._ready_id: int | None = None
+
+    def update(self, movement_id: int, ready: bool) -> bool:
+        """After each accepted pose: whether the movement predicted last has just ended."""
+        if ready:
+            self._ready_id = movement_id
+            return False
+        if self._ready_id is not None and movement_id != self._ready_id:
+            self._ready_id = None
+            return True
+        return False
+
+
 class LatestSlot:
     """Latest-wins, thread-safe hand-off of snapshots from the pose callback to the worker.
 

@@ -76,6 +76,18 @@ def online_report(
 
     Labels in ``segments`` or ``predictions`` that are not in ``classes`` are appended to it;
     ``unknown_classes``: the movements' labels among them (the model cannot name them)."""
+    report = _in_movements(classes, segments, predictions, latencies_ms)
+    labels = report["classes"]
+    alarms = false_alarms(segments, predictions, labels, tail_s)
+    return {**report, "false_alarms": alarms,
+            "precision_published": precision_published(report["confusion"], alarms["no_reach"],
+                                                       labels)}
+
+
+def _in_movements(classes: Sequence[str], segments: Sequence[tuple[int, int, str]],
+                  predictions: Sequence[tuple[int, str | None]],
+                  latencies_ms: Sequence[float] | None) -> dict:
+    """``online_report`` but its scores of what is published outside the movements."""
     labels = list(dict.fromkeys(classes))
     unknown = sorted({s[2] for s in segments} - set(labels))
     extra = {s[2] for s in segments} | {p[1] for p in predictions if p[1] is not None}
@@ -100,7 +112,6 @@ def online_report(
     predicted = {c: sum(confusion[a][c] for a in labels) for c in labels}
     latency = latency_summary(latencies_ms)
     n_mov = len(segments)
-    alarms = false_alarms(segments, predictions, labels, tail_s)
     return {
         "classes": labels,
         "movements": n_mov,
@@ -113,8 +124,6 @@ def online_report(
         "accuracy": _ratio(correct, n_pred),
         "precision": {c: _ratio(confusion[c][c], predicted[c]) or 0.0 for c in labels},
         "decision_fraction": float(np.mean(fractions)) if fractions else None,
-        "false_alarms": alarms,
-        "precision_published": precision_published(confusion, alarms["no_reach"], labels),
         "latency_ms": latency,
         "unknown_classes": unknown,
     }

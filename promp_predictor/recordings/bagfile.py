@@ -429,15 +429,16 @@ def extract(bag_path: str | Path, out_dir: str | Path, force: bool = False,
 
 def synth_bag(path: str | Path, seed: int, movements_per_class: int,
               force: bool = False, pose_topic: str = POSE_TOPIC, truth: bool = True,
-              person: str = "anna", storage: str = "sqlite3") -> Recording:
+              person: str = "anna", storage: str = "sqlite3", layout: str = "table"
+              ) -> Recording:
     """Write a synthetic continuous wrist bag of ``person``; return the stream it holds.
 
     ``truth`` False and a ``pose_topic`` such as ``/vrpn_mocap/wrist/pose`` give a bag as a user
-    records it with ``ros2 bag record``.
+    records it with ``ros2 bag record``; ``layout``: ``synth.continuous_stream``'s.
     """
     check_topic(pose_topic, truth)
     if movements_per_class < 1:
         raise ValueError(f"movements_per_class must be at least 1, got {movements_per_class}")
-    stream = continuous_stream(seed, movements_per_class, person=person)
+    stream = continuous_stream(seed, movements_per_class, person=person, layout=layout)
     write_bag(path, stream, force=force, pose_topic=pose_topic, truth=truth, storage=storage)
     return stream

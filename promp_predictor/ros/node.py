@@ -13,7 +13,13 @@ classification, and nothing queues without bound. The worker runs
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
 - ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
   ``layout.dim[0].label`` is the comma-joined class list;
-- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``.
+- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold`` and
+  whenever no known reach is under way (a return, a target the model does not know:
+  ``core.silence``);
+- ``~/reason`` (``std_msgs/msg/String``): why that label is None (``return``, ``unknown target``,
+  ``undecided``), or ``reach``; alone, ``rest`` when a predicted movement has ended (the label
+  topic then keeps its last value). Each reason is counted in ``/diagnostics``
+  (``none_<reason>``).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -131,7 +137,7 @@ class PredictorNode(Node):
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
-        self._publish = Publishers(self)
+        self._publish = Publishers(self, self._stats)
         self._log_model("using")
         self._swap_guard = self.create_guard_condition(self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -181,7 +187,7 @@ class PredictorNode(Node):
             self._stats.add("time_resets")
             self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
                                       throttle_duration_sec=LOG_THROTTLE_S)
-        if seg.ready:
+        if self._publish.at_pose(seg.movement_id, seg.ready):  # at rest: ~/reason says so
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
                                     self._active.method, self._values["threshold"], frame_id,
                                     received))

@@ -1,5 +1,5 @@
-"""The node's output topics and their messages: goal, predicted path, probabilities and label of
-each prediction (reliable), the latched class list, and /diagnostics."""
+"""The node's output topics and their messages: goal, predicted path, probabilities, label and
+reason of each prediction (reliable), the latched class list, and /diagnostics."""
 
 from __future__ import annotations
 
@@ -22,15 +22,18 @@ from promp_predictor.constants import (
     CLASSES_TOPIC,
     DIAGNOSTICS_TOPIC,
     GOAL_TOPIC,
+    KNOWN_REACH,
     LABEL_TOPIC,
     NONE_LABEL,
     NS,
     PATH_TOPIC,
     PROBABILITIES_TOPIC,
+    REASON_TOPIC,
 )
 from promp_predictor.core.methods import Prediction
-from promp_predictor.online.handoff import Snapshot
-from promp_predictor.ros.stats import StatsWindow
+from promp_predictor.core.silence import REASONS, REST
+from promp_predictor.online.handoff import RestWatch, Snapshot
+from promp_predictor.ros.stats import NodeStats, StatsWindow
 
 if TYPE_CHECKING:
     from promp_predictor.core.model import MovementModel
@@ -42,6 +45,11 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def reason_counter(reason: str) -> str:
+    """The diagnostics counter of the None labels given for ``reason`` (``silence.REASONS``)."""
+    return "none_" + reason.replace(" ", "_")
 
 
 class Outputs:
@@ -85,13 +93,16 @@ class Outputs:
 
 class Publishers:
     """The node's publishers. ``prediction`` is called by the worker only, the others by the
-    executor thread."""
+    executor thread. The reasons published are counted in ``stats`` (``reason_counter``)."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, stats: NodeStats | None = None) -> None:
+        self._stats = stats
+        self._rest = RestWatch()
         self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
         self._path = node.create_publisher(PathMsg, PATH_TOPIC, RELIABLE)
         self._proba = node.create_publisher(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
         self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
+        self._reason = node.create_publisher(String, REASON_TOPIC, RELIABLE)
         self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
         self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self._messages = Outputs()
@@ -103,8 +114,26 @@ class Publishers:
         self._goal.publish(out.goal)
         self._proba.publish(out.proba)
         self._label.publish(out.label)
+        if prediction.reason:
+            self.reason(prediction.reason)
+        else:
+            self._reason.publish(String(data=KNOWN_REACH))
         # The path last: it is the largest message, and the label should not wait for it.
         self._path.publish(out.path)
+
+    def reason(self, reason: str) -> None:
+        """Why the label is None (``silence.REASONS``), or ``KNOWN_REACH`` with a class label;
+        alone (``silence.REST``) when a movement has ended and the hand is at rest."""
+        self._reason.publish(String(data=reason))
+        if self._stats is not None:
+            self._stats.add(reason_counter(reason))
+
+    def at_pose(self, movement_id: int, ready: bool) -> bool:
+        """After each accepted pose: ``ready`` (whether to predict), and ``silence.REST`` on
+        ``~/reason`` once a movement that was predicted has ended (``handoff.RestWatch``)."""
+        if self._rest.update(movement_id, ready):
+            self.reason(REST)
+        return ready
 
     def classes(self, classes: Sequence[str]) -> None:
         self._classes.publish(String(data=json.dumps(list(classes))))
@@ -200,6 +229,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "slot_overwrites": slot_overwrites,
         **{k: stats.totals.get(k, 0)
            for k in ("predictions", "stale_predictions", "model_swaps", *ERRORS)},
+        **{reason_counter(r): stats.totals.get(reason_counter(r), 0) for r in REASONS},
         "movement_id": segmenter.movement_id,
         "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)
         "model_path": active.path, "method": active.method_name,

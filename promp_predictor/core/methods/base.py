@@ -13,6 +13,7 @@ import numpy as np
 
 from promp_predictor.core.model import DEFAULT_N_BASIS, DEFAULT_RATE_HZ, MovementModel
 from promp_predictor.core.samples import checked_points, checked_trajectory
+from promp_predictor.core.silence import Silence, SilenceTracker, learn_silence, silenced
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -23,14 +24,17 @@ class NotFittedError(ValueError, AttributeError):
 class Prediction:
     """One prediction for a partial movement.
 
-    ``proba`` sums to 1 over the classes; ``label`` is None below the threshold; ``goal`` is the
-    predicted end position (3,) and ``path`` the predicted rest of the movement (m, 3).
+    ``proba`` sums to 1 over the classes; ``label`` is None below the threshold, or when the
+    movement is no reach of a known class (``silence.py``); ``goal`` is the predicted end
+    position (3,) and ``path`` the predicted rest of the movement (m, 3). ``reason``: why the
+    label is None (one of ``silence.REASONS``), None with a label.
     """
 
     proba: np.ndarray
     label: str | None
     goal: np.ndarray
     path: np.ndarray
+    reason: str | None = None
 
 
 class Method:
@@ -41,6 +45,8 @@ class Method:
 
     name = "base"
     prepared_: object | None = None  # a new token each time it is prepared (streams keep it)
+    silence_: Silence | None = None  # the model's (silence.py), None: never silenced
+    silences_itself = False  # its _predict_one applies the silence already
 
     def __init__(self, threshold: float = 0.0) -> None:
         self.threshold = checked_threshold(threshold)
@@ -96,9 +102,10 @@ class Method:
         groups: Sequence[str] | None = None,
     ) -> Method:
         """Learn from whole demonstrations ``X`` (each (n_i, 3) at ``rate_hz``), labels ``y``
-        (``groups``, the person of each, is for the methods that calibrate: unused here)."""
+        (``groups``, the person of each: the held-out folds of the silence, ``silence.py``)."""
         check_groups(groups, y)
-        return self.use_model(MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis))
+        model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
+        return self.use_model(learn_silence(model, X, y, groups))
 
     def use_model(self, model: MovementModel) -> Method:
         """Use an already learned model (as loaded from a file) instead of fitting."""
@@ -110,6 +117,7 @@ class Method:
         (a copy is prepared, then taken); a new ``prepared_`` token, which streams keep."""
         ready = copy.copy(self)
         ready.model_ = model
+        ready.silence_ = Silence.from_calibration(model.calibration)
         ready._prepare()
         ready.prepared_ = object()
         self.__dict__.update(ready.__dict__)
@@ -145,8 +153,14 @@ class Method:
 
     def predict_one(self, x: np.ndarray) -> Prediction:
         """Prediction for one partial trajectory (n, 3), sampled at the model's rate."""
-        self.fitted_model()
-        return self._predict_one(checked_trajectory(x))
+        model = self.fitted_model()
+        x = checked_trajectory(x)
+        prediction = self._predict_one(x)
+        if self.silences_itself:
+            return prediction
+        tracker = SilenceTracker(model, self.silence_)
+        tracker.extend(x)
+        return silenced(prediction, tracker.reason())
 
     def predict_prefixes(self, x: np.ndarray, lengths: Sequence[int]) -> list[Prediction]:
         """Predictions for the first ``n`` samples of ``x``, for each ``n`` in ``lengths``."""
@@ -229,6 +243,7 @@ class Stream:
         self.method = method
         self.model, self.prepared = method.fitted_model(), method.prepared_
         self._points: list[np.ndarray] = []
+        self.silence = SilenceTracker(self.model, method.silence_)
 
     def __len__(self) -> int:
         return len(self._points)
@@ -237,7 +252,9 @@ class Stream:
         """Append samples (k, 3) (or one (3,)) at the model's rate; ValueError for a sample
         that is not finite (nothing of it is taken)."""
         check_same_model(self)
-        self._points.extend(checked_points(points))
+        points = checked_points(points)
+        self._points.extend(points)
+        self.silence.extend(points)
 
     def predict(self) -> Prediction:
         """The prediction for the samples so far. Their reach is not bounded here, as online
@@ -245,7 +262,8 @@ class Stream:
         check_same_model(self)
         if not self._points:
             raise ValueError("no samples in the stream")
-        return self.method._predict_one(np.array(self._points))
+        return silenced(self.method._predict_one(np.array(self._points)),
+                        self.silence.reason())
 
 
 def check_same_model(stream: Stream) -> None:

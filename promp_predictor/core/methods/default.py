@@ -56,6 +56,7 @@ from promp_predictor.core.model import DEFAULT_RATE_HZ, MovementModel
 from promp_predictor.core.paths import PathRecorder
 from promp_predictor.core.promp import N_DOF, basis
 from promp_predictor.core.samples import checked_points, checked_trajectory
+from promp_predictor.core.silence import SilenceTracker, learn_silence, silenced
 
 FRAMES = ("relative", "absolute")
 
@@ -70,6 +71,7 @@ class DefaultMethod(Method):
     space."""
 
     name = "default"
+    silences_itself = True  # through its stream
 
     def __init__(
         self,
@@ -178,6 +180,7 @@ class DefaultMethod(Method):
         check_groups(groups, y)
         model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
         model = calibrate(model, X, y, groups, self.get_params(), type(self))
+        model = learn_silence(model, X, y, groups)
         if self.calibrated and not model.calibration:
             warnings.warn(UNCALIBRATED, LibraryWarning, stacklevel=2)
         return self.use_model(model)
@@ -238,6 +241,7 @@ class DefaultStream(Stream):
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
+        self.silence = SilenceTracker(self.model, method.silence_)
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
         if table is not None:
@@ -263,6 +267,7 @@ class DefaultStream(Stream):
         if len(points) == 0:
             return
         self.path.extend(points)
+        self.silence.extend(points)
         if self.n == 0:
             self._start()
             points = points[1:]
@@ -334,7 +339,8 @@ class DefaultStream(Stream):
         n_classes = len(m.model_.classes)
         weights = self.bank.mean[f * n_classes + c, k].reshape(N_DOF, b)
         path = self.origin + basis(z, b) @ weights.T
-        return Prediction(proba, m._decide(proba, c), path[-1], path)
+        return silenced(Prediction(proba, m._decide(proba, c), path[-1], path),
+                        self.silence.reason())
 
 
 def _distances(end_points: np.ndarray, point: np.ndarray) -> np.ndarray:
