@@ -174,6 +174,30 @@ def temperature_text(calibration: dict) -> str:
     return f"{start:.3g}" if end == start else f"{start:.3g} -> {end:.3g}"
 
 
+def evaluate_unknown_classes(args, params: dict) -> None:
+    """``evaluate --unknown``: models trained without those classes (``core.unknown``)."""
+    from promp_predictor.core.unknown import evaluate_unknown, format_unknown
+
+    if args.model or not (args.lopo or args.train):
+        raise CommandError("evaluate --unknown trains the models itself: give --lopo (each "
+                           "fold's training persons) or --train DATASET, not --model")
+    test = load_dataset(args.dataset)
+    train = test if args.lopo else load_dataset(args.train)
+    unknown = [c.strip() for c in args.unknown.split(",") if c.strip()]
+    known = {m.label for m in train} - set(unknown)
+    if not unknown or len(known) < 2:
+        raise CommandError(f"evaluate --unknown {args.unknown}: leave at least two known "
+                           f"classes of {', '.join(sorted({m.label for m in train}))}")
+    say = (lambda _m: None) if args.quiet else progress
+    results = evaluate_unknown(train, test, unknown, args.methods, args.fractions, params,
+                               args.jobs, args.lopo, say)
+    print(format_unknown(results, unknown))
+    if args.json:
+        atomic_write_json(args.json, {"dataset": str(args.dataset), "unknown": unknown,
+                                      "lopo": bool(args.lopo), "results": results})
+        say(f"wrote {args.json}")
+
+
 def cmd_evaluate(args) -> None:
     from promp_predictor.core import evaluate, tables
 
@@ -181,6 +205,9 @@ def cmd_evaluate(args) -> None:
     if args.threshold is not None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
+    if args.unknown:
+        evaluate_unknown_classes(args, params)
+        return
     if args.lopo and (args.model or args.train):
         raise CommandError("evaluate: --lopo trains a model of each fold's training persons: "
                            "--model and --train are for an evaluation without it")
@@ -408,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fractions", type=fraction_list,
                    default=fraction_list("1.0,0.9,0.8,0.7,0.6,0.5,0.4,0.3"))
     s.add_argument("--lopo", action="store_true", help="leave-one-person-out on DATASET")
+    s.add_argument("--unknown", metavar="CLASS[,CLASS...]",
+                   help="train without these classes (with --lopo or --train) and report the "
+                        "share of their prefixes answered None")
     s.add_argument("--threshold", type=number_in(0.0, 1.0),
                    help="override every method's threshold")
     s.add_argument("--params", type=method_params,
