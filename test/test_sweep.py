@@ -45,8 +45,10 @@ def test_parse_sweep() -> None:
 
 
 def test_choose_the_lowest_threshold_with_the_precision() -> None:
-    rows = [{"threshold": t, "precision": p} for t, p in ((0.5, 0.8), (0.6, 0.92), (0.7, 0.89),
-                                                          (0.8, 0.95))]
+    """By the worst class's precision of every label published, not the pooled precision
+    during movements (high at 0.5 here, while one class's published labels are 80% right)."""
+    rows = [{"threshold": t, "precision": 0.97, "worst_precision_published": p}
+            for t, p in ((0.5, 0.8), (0.6, 0.92), (0.7, 0.89), (0.8, 0.95))]
     assert sweep.choose(rows, 0.9)["threshold"] == 0.6
     assert sweep.choose(rows, 0.99) is None
 
@@ -86,8 +88,9 @@ def test_stream_sweep_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert f"proposed threshold: {proposed:g}" in out and "None share" in out
     assert load_params(params)["threshold"] == proposed
     chosen = next(r for r in result["rows"] if r["threshold"] == proposed)
-    assert chosen["precision"] >= 0.775
-    assert all(r["precision"] < 0.775 for r in result["rows"] if r["threshold"] < proposed)
+    key = "worst_precision_published"
+    assert chosen[key] >= 0.775 and "gaps with a label" in out
+    assert all(r[key] < 0.775 for r in result["rows"] if r["threshold"] < proposed)
     assert [p.name for p in (tmp_path / "plots").iterdir()] == ["threshold.png"]
     assert (tmp_path / "plots" / "threshold.png").read_bytes().startswith(PNG_MAGIC)
     before = params.read_text()

@@ -279,7 +279,7 @@ def _online_output(report: dict, args) -> None:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
                 "method", "threshold", "counts", "replay", "passes",
-                "unknown_classes")  # stream: no replay;
+                "unknown_classes", "false_alarms", "precision_published")  # stream: no replay;
         # passes: a replay whose stamps went back in time (played twice, --passes)
         atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")

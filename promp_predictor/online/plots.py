@@ -155,12 +155,15 @@ def plot_timeline(trace: OnlineTrace, path: str | Path, movements: int = DEFAULT
 
 def plot_threshold(rows: Sequence[dict], path: str | Path, chosen: dict | None = None,
                    min_precision: float | None = None, title: str = "") -> Path:
-    """First/last correct, precision, decision fraction and the None share against the
-    threshold, with the chosen threshold marked."""
+    """First/last correct, precision (and the worst class's of every label published),
+    decision fraction, the None share and the gaps with a label against the threshold, with the
+    chosen threshold marked."""
     x = [r["threshold"] for r in rows]
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    curves = (("precision", "precision", "tab:red"), ("first_correct", "first correct",
-                                                      "tab:blue"),
+    curves = (("precision", "precision", "tab:red"),
+              ("worst_precision_published", "worst class's precision, published", "tab:orange"),
+              ("gap_share", "gaps with a label", "tab:brown"),
+              ("first_correct", "first correct", "tab:blue"),
               ("last_correct", "last correct", "tab:green"),
               ("decision_fraction", "decision fraction", "tab:purple"),
               ("none_share", "share of None", "tab:gray"))
@@ -173,8 +176,8 @@ def plot_threshold(rows: Sequence[dict], path: str | Path, chosen: dict | None =
     if chosen is not None:
         ax.axvline(chosen["threshold"], color="black", ls="--", lw=1,
                    label=f"proposed {chosen['threshold']:g}")
-        ax.plot([chosen["threshold"]], [100 * chosen["precision"]], "*", color="black", ms=12,
-                zorder=5)
+        ax.plot([chosen["threshold"]], [100 * chosen["worst_precision_published"]], "*",
+                color="black", ms=12, zorder=5)
     ax.set_xlabel("threshold")
     ax.set_ylabel("%")
     ax.set_ylim(0, 103)

@@ -22,7 +22,8 @@ from promp_predictor.online.trace import OnlineTrace
 
 SWEEPABLE = ("default", "euclidean")
 DEFAULT_MIN_PRECISION = 0.9
-COLUMNS = ("first_correct", "last_correct", "decision_fraction", "precision", "none_share")
+COLUMNS = ("first_correct", "last_correct", "decision_fraction", "precision", "none_share",
+           "worst_precision_published", "gap_share", "outside_labelled_share")
 
 
 MAX_THRESHOLDS = 1001  # a sweep's thresholds: 0:1:0.001 at the finest
@@ -59,17 +60,24 @@ def labels_at(trace: OnlineTrace, threshold: float) -> list[str | None]:
 
 def scores(report: dict) -> dict:
     """The sweep's columns of one online report: first and last correct, decision fraction,
-    precision over all non-None predictions during movements, and the share of None."""
+    precision over all non-None predictions during movements, the share of None, the worst
+    class's ``precision_published`` (outside movements counting as wrong; the classes never
+    published left out) and the false alarms: the share of gaps with a class label and of the
+    predictions outside movements that carry one."""
     confusion = report["confusion"]
     decided = sum(n for row in confusion.values() for c, n in row.items() if c != "None")
     correct = sum(row.get(a, 0) for a, row in confusion.items())
     nones = sum(row["None"] for row in confusion.values())
     total = decided + nones
+    published = [v for v in report["precision_published"].values() if v is not None]
     return {"first_correct": report["first_correct"]["all"],
             "last_correct": report["last_correct"]["all"],
             "decision_fraction": report["decision_fraction"],
             "precision": correct / decided if decided else None,
-            "none_share": nones / total if total else None}
+            "none_share": nones / total if total else None,
+            "worst_precision_published": min(published) if published else None,
+            "gap_share": report["false_alarms"]["gap_share"],
+            "outside_labelled_share": report["false_alarms"]["labelled_share"]}
 
 
 def sweep(trace: OnlineTrace, thresholds: Sequence[float]) -> list[dict]:
@@ -79,8 +87,10 @@ def sweep(trace: OnlineTrace, thresholds: Sequence[float]) -> list[dict]:
 
 
 def choose(rows: Sequence[dict], min_precision: float = DEFAULT_MIN_PRECISION) -> dict | None:
-    """The row of the lowest threshold whose precision is at least ``min_precision``."""
-    good = [r for r in rows if r["precision"] is not None and r["precision"] >= min_precision]
+    """The row of the lowest threshold whose worst class's ``precision_published`` is at least
+    ``min_precision``."""
+    key = "worst_precision_published"
+    good = [r for r in rows if r[key] is not None and r[key] >= min_precision]
     return min(good, key=lambda r: r["threshold"]) if good else None
 
 
@@ -91,17 +101,20 @@ def _pct(value: float | None) -> str:
 def format_sweep(rows: Sequence[dict], chosen: dict | None, min_precision: float) -> str:
     """The table, one row per threshold, the chosen one marked, and the proposal."""
     table = [["threshold", "first correct", "last correct", "decision fraction", "precision",
-              "None share"]]
+              "None share", "worst class precision published", "gaps with a label",
+              "outside labelled"]]
     for r in rows:
         mark = " *" if chosen is not None and r["threshold"] == chosen["threshold"] else ""
         table.append([f"{r['threshold']:g}{mark}", *(_pct(r[c]) for c in COLUMNS)])
     if chosen is None:
-        best = max((r["precision"] or 0.0 for r in rows), default=0.0)
-        tail = (f"no threshold reaches precision {percent(min_precision)} (best "
-                f"{percent(best)}); lower --min-precision or widen --sweep")
+        best = max((r["worst_precision_published"] or 0.0 for r in rows), default=0.0)
+        tail = (f"no threshold reaches precision {percent(min_precision)} for its worst class, "
+                f"published labels (best {percent(best)}); lower --min-precision or widen "
+                "--sweep")
     else:
-        tail = (f"proposed threshold: {chosen['threshold']:g} (the lowest with precision >= "
-                f"{percent(min_precision)}: {percent(chosen['precision'])})")
+        tail = (f"proposed threshold: {chosen['threshold']:g} (the lowest whose worst class's "
+                f"precision, of every label published, is >= {percent(min_precision)}: "
+                f"{percent(chosen['worst_precision_published'])})")
     return format_rows(table) + "\n" + tail
 
 
