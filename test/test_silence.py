@@ -90,3 +90,41 @@ def test_demo_bag_online_is_silent_between_movements() -> None:
     assert alarms["labelled_share"] <= 0.02
     assert report["last_correct"]["all"] >= 0.98
     assert all(v is not None and v >= 0.8 for v in report["precision_published"].values())
+
+
+def test_evaluate_unknown_answers_the_left_out_classes_none() -> None:
+    from promp_predictor.core.unknown import evaluate_unknown, format_unknown
+
+    train, test = synth.five_set(5, 12), synth.five_set(6, 3)
+    results = evaluate_unknown(train, test, ["traj3", "traj4"], ["default", "euclidean"],
+                               fractions=(1.0, 0.7))
+    for name in ("default", "euclidean"):
+        for f in ("1.0", "0.7"):
+            r = results[name][f]
+            assert r["unknown_movements"] == 6 and r["known_movements"] == 9
+            assert r["unknown_none"] >= 0.9
+            assert r["known_accuracy"] >= r["known_accuracy_all"] - 0.12
+    assert "traj3+traj4: None" in format_unknown(results, ["traj3", "traj4"])
+
+
+def test_evaluate_unknown_needs_training_data(tmp_path: Path) -> None:
+    from promp_predictor.cli.main import main
+
+    assert main(["evaluate", str(tmp_path), "--unknown", "traj3", "--model", "m.npz"]) != 0
+
+
+def test_unknown_targets_online_are_silent(five, tmp_path: Path) -> None:
+    """A recording that reaches for all five through the online path, with the model of three."""
+    from promp_predictor.recordings import bagfile
+
+    model, _, _ = five
+    model.save(tmp_path / "m.npz")
+    bagfile.synth_bag(tmp_path / "bag", seed=7, movements_per_class=3, layout="five")
+    report = stream_bag(tmp_path / "bag", tmp_path / "m.npz", {"threshold": 0.8})
+    assert sorted(report["unknown_classes"]) == ["traj3", "traj4"]
+    rows = [report["confusion"][c] for c in ("traj3", "traj4")]
+    labelled = sum(n for row in rows for c, n in row.items() if c != "None")
+    total = sum(sum(row.values()) for row in rows)
+    assert total > 0 and labelled <= 0.1 * total  # the issue's figure (0.7% here)
+    assert all(report["last_correct"][c] == 1.0 for c in KNOWN)
+    assert report["false_alarms"]["gaps_with_label"] <= 1
