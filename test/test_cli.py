@@ -327,7 +327,8 @@ def test_stream_of_the_shipped_bag_writes_the_online_report(tmp_path: Path, caps
     report = json.loads(out.read_text())
     assert list(report) == ["classes", "movements", "predictions", "confusion", "first_correct",
                             "last_correct", "accuracy", "precision", "decision_fraction",
-                            "latency_ms", "method", "threshold", "counts", "unknown_classes"]
+                            "latency_ms", "method", "threshold", "counts", "unknown_classes",
+                            "false_alarms", "precision_published"]
     assert report["unknown_classes"] == []  # every labelled class is one of the model's
     assert report["movements"] == 12 and report["last_correct"]["all"] >= 0.9
     assert report["method"] == "default" and report["counts"]["accepted"] > 0
