@@ -124,18 +124,23 @@ def novelty(model: MovementModel, recorder: PathRecorder) -> float:
 
 class SilenceTracker:
     """One movement's silence, fed sample by sample (the same in any chunking): ``reason()`` is
-    RETURN or UNKNOWN when the movement is no reach of a known class, else None."""
+    RETURN or UNKNOWN when the movement is no reach of a known class, else None. A stream that
+    keeps the movement's path record already gives it as ``recorder`` (then ``extend`` is
+    left to the stream)."""
 
-    def __init__(self, model: MovementModel, silence: Silence | None) -> None:
+    def __init__(self, model: MovementModel, silence: Silence | None,
+                 recorder: PathRecorder | None = None) -> None:
         self.model, self.silence = model, silence
-        self.recorder = PathRecorder(model.rate_hz)
+        self._own = recorder is None
+        self.recorder = PathRecorder(model.rate_hz) if recorder is None else recorder
         self._return: bool | None = None
 
     def extend(self, points: np.ndarray) -> None:
-        if self.silence is not None and len(points):
+        if self._own and self.silence is not None and len(points):
             self.recorder.extend(points)
 
-    def reason(self) -> str | None:
+    def reason(self, distances: np.ndarray | None = None) -> str | None:
+        """The reason; ``distances``: the path record's class distances, if already known."""
         s = self.silence
         if s is None or self.recorder.count == 0:
             return None
@@ -146,7 +151,13 @@ class SilenceTracker:
         if self._return:
             return RETURN
         bound = s.novelty_bound(self.recorder.reach)
-        if bound is not None and novelty(self.model, self.recorder) > bound:
+        if bound is None:
+            return None
+        if distances is not None and self.model.paths is not None:
+            value = float(np.min(distances))
+        else:
+            value = novelty(self.model, self.recorder)
+        if value > bound:
             return UNKNOWN
         return None
 

@@ -241,7 +241,7 @@ class DefaultStream(Stream):
         self.n = 0
         self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
-        self.silence = SilenceTracker(self.model, method.silence_)
+        self.silence = SilenceTracker(self.model, method.silence_, self.path)
         table = method.gain_table_
         self.bank: TabledBank | FilterBank
         if table is not None:
@@ -266,8 +266,7 @@ class DefaultStream(Stream):
         points = checked_points(points)
         if len(points) == 0:
             return
-        self.path.extend(points)
-        self.silence.extend(points)
+        self.path.extend(points)  # the silence's path record too
         if self.n == 0:
             self._start()
             points = points[1:]
@@ -339,8 +338,9 @@ class DefaultStream(Stream):
         n_classes = len(m.model_.classes)
         weights = self.bank.mean[f * n_classes + c, k].reshape(N_DOF, b)
         path = self.origin + basis(z, b) @ weights.T
+        known = readout.path_distances if m.path_.weight > 0.0 else None  # computed already
         return silenced(Prediction(proba, m._decide(proba, c), path[-1], path),
-                        self.silence.reason())
+                        self.silence.reason(known))
 
 
 def _distances(end_points: np.ndarray, point: np.ndarray) -> np.ndarray:
