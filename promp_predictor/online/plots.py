@@ -17,6 +17,7 @@ from matplotlib.patches import Patch
 from promp_predictor.constants import NONE_LABEL as NONE
 from promp_predictor.constants import NS
 from promp_predictor.core.dataset import atomic_write_bytes
+from promp_predictor.online.false_alarms import NO_REACH
 from promp_predictor.online.trace import DEFAULT_MOVEMENTS, OnlineTrace
 
 NONE_COLOUR = "#c8c8c8"
@@ -42,11 +43,17 @@ def class_colours(classes: Sequence[str]) -> dict[str, str]:
 
 
 def plot_confusion(report: dict, path: str | Path, title: str = "") -> Path:
-    """Rows: the actual class; columns: the predicted one and None. Colour: the share of the
+    """Rows: the actual class (and "no reach": the predictions outside every movement, with a
+    report that has them); columns: the predicted one and None. Colour: the share of the
     row's predictions; text: the count (and the share)."""
     labels = list(report["classes"])
     cols = [*labels, NONE]
-    counts = np.array([[report["confusion"][a][c] for c in cols] for a in labels], dtype=float)
+    rows = [[report["confusion"][a][c] for c in cols] for a in labels]
+    alarms = report.get("false_alarms")
+    if alarms is not None:  # the predictions outside every movement: None or a class
+        rows.append([alarms["no_reach"].get(c, 0) for c in cols])
+        labels.append(NO_REACH)
+    counts = np.array(rows, dtype=float)
     totals = counts.sum(axis=1, keepdims=True)
     shares = np.divide(counts, totals, out=np.zeros_like(counts), where=totals > 0)
     size = 1.2 + 0.9 * len(cols)
@@ -148,12 +155,15 @@ def plot_timeline(trace: OnlineTrace, path: str | Path, movements: int = DEFAULT
 
 def plot_threshold(rows: Sequence[dict], path: str | Path, chosen: dict | None = None,
                    min_precision: float | None = None, title: str = "") -> Path:
-    """First/last correct, precision, decision fraction and the None share against the
-    threshold, with the chosen threshold marked."""
+    """First/last correct, precision (and the worst class's of every label published),
+    decision fraction, the None share and the gaps with a label against the threshold, with the
+    chosen threshold marked."""
     x = [r["threshold"] for r in rows]
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    curves = (("precision", "precision", "tab:red"), ("first_correct", "first correct",
-                                                      "tab:blue"),
+    curves = (("precision", "precision", "tab:red"),
+              ("worst_precision_published", "worst class's precision, published", "tab:orange"),
+              ("gap_share", "gaps with a label", "tab:brown"),
+              ("first_correct", "first correct", "tab:blue"),
               ("last_correct", "last correct", "tab:green"),
               ("decision_fraction", "decision fraction", "tab:purple"),
               ("none_share", "share of None", "tab:gray"))
@@ -166,8 +176,8 @@ def plot_threshold(rows: Sequence[dict], path: str | Path, chosen: dict | None =
     if chosen is not None:
         ax.axvline(chosen["threshold"], color="black", ls="--", lw=1,
                    label=f"proposed {chosen['threshold']:g}")
-        ax.plot([chosen["threshold"]], [100 * chosen["precision"]], "*", color="black", ms=12,
-                zorder=5)
+        ax.plot([chosen["threshold"]], [100 * chosen["worst_precision_published"]], "*",
+                color="black", ms=12, zorder=5)
     ax.set_xlabel("threshold")
     ax.set_ylabel("%")
     ax.set_ylim(0, 103)
