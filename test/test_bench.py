@@ -6,7 +6,7 @@ import numpy as np
 
 from promp_predictor.core.dtw import fastdtw_backend, fastdtw_backends
 from promp_predictor.ros import bench
-from promp_predictor.ros.bench_e2e import format_e2e, stream_for
+from promp_predictor.ros.bench_e2e import compared, format_e2e, restamped, stream_for
 
 
 def test_many_class_model_and_timing_tables() -> None:
@@ -35,9 +35,41 @@ def test_end_to_end_stream_is_sampled_at_the_asked_rate() -> None:
     stream = stream_for(6.0, 1000.0)
     assert np.allclose(np.diff(stream.t), 0.001) and stream.t[-1] < 6.0
     assert stream.segments and all(end <= stream.t[-1] for _, end, _ in stream.segments)
-    run = {"poses": 10, "received": 9, "latency_ms": {"p50": 1.0, "p99": 2.0, "max": 3.0},
-           "predictions_per_s": 50.0, "never_classified": 0, "node_cpu_percent": 10.0,
-           "node_rss_mb_start": 100.0, "node_rss_mb_end": 101.0, "answered_poses": 7,
-           "stream_predictions": 7, "missed": 0}
-    text = format_e2e({"method": "default", "duration_s": 6.0, "runs": {"100": run}})
-    assert "never classified" in text and "100" in text and "7/7" in text
+    lat = {"p50": 1.0, "p99": 2.0, "max": 3.0}
+    echo = {"poses": 10, "answered": 10, "latency_ms": lat, "cpu_ms_per_pose": 0.1}
+    node = {"poses": 10, "answered": 7, "latency_ms": {"p50": 2.0, "p99": 5.0, "max": 6.0},
+            "cpu_ms_per_pose": 0.5, "stream_predictions": 7, "missed": 0, "received": 10,
+            "skipped": 0}
+    text = format_e2e({"method": "default", "model": "demo", "duration_s": 6.0,
+                       "load_before": (1.0, 1.0, 1.0), "load_after": (1.5, 1.0, 1.0),
+                       "runs": {"100": {"echo": echo, "node": node, **compared(echo, node)}}})
+    assert "2.0x / 2.5x" in text and "7/7" in text and "0.100 / 0.500" in text
+    assert "1.00 -> 1.50" in text
+
+
+def test_restamping_keeps_the_intervals_and_the_bytes_agree(tmp_path) -> None:
+    from promp_predictor.recordings.bagfile import read_bag, write_bag
+
+    write_bag(tmp_path / "bag", stream_for(2.0, 100.0))
+    bag = read_bag(tmp_path / "bag")
+    moved = restamped(bag, 1_700_000_000_123_456_789)
+    assert moved.poses[0].stamp_ns == 1_700_000_000_123_456_789
+    assert np.array_equal(np.diff(moved.stamps_ns), np.diff(bag.stamps_ns))
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for p in moved.poses[:5]:
+        msg = store.deserialize_cdr(p.raw, "geometry_msgs/msg/PoseStamped")
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == p.stamp_ns
+        assert [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z] == list(p.xyz)
+
+
+def test_per_pose_parts_add_up() -> None:
+    from promp_predictor.core.model import MovementModel
+    from promp_predictor.core.model_loading import demo_model_path
+
+    r = bench.time_per_pose(MovementModel.load(demo_model_path()), duration_s=6.0)
+    assert r["poses"] > 0 and r["at_rest"] > 0 and r["path_term"]
+    assert set(r["parts"]) == set(bench.POSE_PARTS)
+    assert abs(sum(v["share"] for v in r["parts"].values()) - 1.0) < 1e-9
+    assert "path term" in bench.format_per_pose({"demo": r})

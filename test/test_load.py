@@ -1,7 +1,8 @@
-"""Load held (issue 10): the node over DDS at 100 Hz and 360 Hz input classifies every pose of a
-movement, as the deterministic ``stream`` does on the same input; at 1000 Hz it stays up and its
-staleness is reported. Short runs of ``bench --e2e``; the figures of the full runs are in the
-README. Nothing here asserts on timing."""
+"""Load held (issues 10 and 24): the node over DDS at 100 Hz and 500 Hz input classifies every
+pose of a movement, as the deterministic ``stream`` does on the same input; at 1000 Hz it stays
+up and its staleness is reported. Short runs of ``bench --e2e`` (each beside the bare rclpy echo
+under the same driver); the figures of the full runs are in docs/performance.md. Nothing here
+asserts on timing: only counts."""
 
 from __future__ import annotations
 
@@ -10,20 +11,22 @@ import pytest
 from promp_predictor.ros.bench_e2e import run_e2e
 
 
-@pytest.mark.parametrize("rate_hz", [100.0, 360.0])
-def test_every_pose_is_classified(rate_hz: float, domain_id: int) -> None:
-    r = run_e2e(12.0, rates_hz=(rate_hz,), domain_id=domain_id)["runs"][str(int(rate_hz))]
-    assert r["received"] == r["poses"], r  # poses in = poses received
-    assert r["stream_predictions"] > 0
-    assert r["answered_poses"] == r["stream_predictions"], r  # = the deterministic stream
-    assert r["never_classified"] == 0, r
-    assert r["node_returncode"] == 0
+@pytest.mark.parametrize("rate_hz", [100.0, 500.0])
+def test_every_pose_of_a_movement_is_answered(rate_hz: float, domain_id: int) -> None:
+    r = run_e2e(10.0, rates_hz=(rate_hz,), domain_id=domain_id)["runs"][f"{rate_hz:g}"]
+    node, echo = r["node"], r["echo"]
+    assert echo["returncode"] == 0 and echo["answered"] == echo["poses"], echo
+    assert node["received"] == node["poses"], node  # poses in = poses received
+    assert node["stream_predictions"] > 0
+    assert node["missed"] == 0, node  # every pose the deterministic stream predicts after
+    assert node["skipped"] == 0, node
+    assert node["returncode"] == 0
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    r = run_e2e(6.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
+    r = run_e2e(6.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]["node"]
     assert 0 < r["received"] <= r["poses"]
-    assert 0 < r["answered_poses"] <= r["stream_predictions"]
-    assert r["node_returncode"] == 0  # stopped cleanly after the run
+    assert 0 < r["stream_predictions"] - r["missed"] <= r["stream_predictions"]
+    assert r["returncode"] == 0  # stopped cleanly after the run
     for key in ("p50", "p99", "max"):
         assert r["latency_ms"][key] > 0  # staleness: pose published to label received

@@ -311,7 +311,7 @@ def _bench_options(args) -> None:
     kinds = ((not args.e2e, [o for o in given if o != "--quick"], "--e2e"),
              (args.e2e and bool(args.bag), ["--rate-hz", "--duration", "--quick"],
               "--e2e without --bag"),
-             (args.e2e and not args.bag, ["--model", "--topic"], "--e2e --bag"))
+             (args.e2e and not args.bag, ["--topic"], "--e2e --bag"))
     for applies, options, kind in kinds:
         if applies:
             rec.only_with(((o, o in given) for o in options), kind, "bench: ")
@@ -332,7 +332,7 @@ def cmd_bench(args) -> None:
             duration = args.duration or (15.0 if args.quick else 60.0)  # > 0 if given
             results = run_e2e(duration, rates_hz=tuple(args.rate_hz or (100.0, 1000.0)),
                               method=args.method or "default", progress=progress,
-                              domain_id=args.domain_id)
+                              domain_id=args.domain_id, model_path=args.model)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -454,10 +454,11 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="per-update classification latency benchmark")
     s.add_argument("--quick", action="store_true", help="a shorter run (under a minute)")
     s.add_argument("--e2e", action="store_true",
-                   help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz")
+                   help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz, "
+                   "beside a bare rclpy echo node under the same driver")
     s.add_argument("--method", help="method for --e2e (default: default)")
     s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
-    s.add_argument("--model", help="--e2e --bag: the node's model (default: the demo model)")
+    s.add_argument("--model", help="--e2e: the node's model (default: the demo model)")
     rec.add_topic(s)
     s.add_argument("--rate-hz", type=rate_list,
                    help="input rates for --e2e, comma-separated (default 100,1000)")

@@ -3,6 +3,13 @@
 For a stream at observed length ``n``, one update is what the node does for a new pose: ``default``
 folds in one sample and reads out its posterior; ``paper`` and ``euclidean`` have no incremental
 form and classify the whole buffer again.
+
+``per_pose`` times the node's whole work per pose of a movement, part by part, as its threads do
+it on a synthetic continuous stream at 100 Hz (rest, reach, hold, return): the segmenter
+(``Segmenter.push`` and the snapshot's points), the update (the stream folds in the new
+samples), the decision (``predict``: the readout, the posterior, the predicted path), the path
+term inside it (``PathIndex.distances``, timed again on the same record, and reported apart from
+the decision) and filling the output messages (``outputs.Outputs.fill``).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from promp_predictor.core.dataset import interpolate
 from promp_predictor.core.dtw import fastdtw_backend, fastdtw_backends
 from promp_predictor.core.methods import make_method
 from promp_predictor.core.model import MovementModel
+from promp_predictor.core.model_loading import demo_model_path
 from promp_predictor.core.tables import format_rows
 from promp_predictor.online.report import latency_summary
 
@@ -104,6 +112,55 @@ def time_fastdtw(template: np.ndarray, x: np.ndarray, repeats: int) -> dict[str,
     return out
 
 
+POSE_PARTS = ("segmenter", "update", "path term", "decision", "messages")
+
+
+def time_per_pose(model: MovementModel, duration_s: float = 60.0, rate_hz: float = 100.0) -> dict:
+    """``POSE_PARTS`` of every pose of a movement (module docstring): p50 and p99 of each (ms)
+    and its share of the total time; the poses at rest (segmenter only) are counted apart."""
+    from promp_predictor.core.params import DEFAULT_PARAMS
+    from promp_predictor.online.segmenter import Segmenter, segmenter_config
+    from promp_predictor.ros.bench_e2e import stream_for
+    from promp_predictor.ros.outputs import Outputs  # the node's messages: rclpy
+
+    rec = stream_for(duration_s, rate_hz)
+    method = make_method("default", model)
+    segmenter = Segmenter(segmenter_config(DEFAULT_PARAMS, model.rate_hz))
+    out, index, classes = Outputs(), model.paths, model.classes
+    path_on = index is not None and method.path_.weight > 0.0
+    parts: dict[str, list[float]] = {k: [] for k in POSE_PARTS}
+    stream, movement, at_rest = None, -1, 0
+    clock = time.perf_counter
+    for t, xyz in zip(rec.t, rec.xyz):
+        stamp = 10**18 + round(t * 1e9)
+        t0 = clock()
+        segmenter.push(stamp, "world", xyz)
+        if not segmenter.ready:
+            at_rest += 1
+            continue
+        points = segmenter.points()
+        t1 = clock()
+        if stream is None or segmenter.movement_id != movement or len(points) < len(stream):
+            stream, movement = method.new_stream(), segmenter.movement_id
+        stream.extend(points[len(stream):])
+        t2 = clock()
+        prediction = stream.predict()
+        t3 = clock()
+        out.fill(stamp, "world", classes, prediction)
+        t4 = clock()
+        path = 0.0
+        if path_on:
+            index.distances(stream.path)
+            path = clock() - t4
+        for name, dt in zip(POSE_PARTS, (t1 - t0, t2 - t1, path, t3 - t2 - path, t4 - t3)):
+            parts[name].append(dt * 1e3)
+    total = np.sum([parts[k] for k in POSE_PARTS], axis=0)
+    return {"poses": len(total), "at_rest": at_rest, "path_term": path_on,
+            "total": latency_summary(total),
+            "parts": {k: {**latency_summary(v), "share": float(np.sum(v) / np.sum(total))}
+                      for k, v in parts.items()}}
+
+
 def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> dict:
     """The benchmark; ``quick`` uses fewer repetitions and no 16/64-class long runs."""
     say = progress or (lambda _m: None)
@@ -136,6 +193,11 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
         n: paper4[n]["p50"] / default4[n]["p50"] for n in paper4 if n in default4
     }
     results["default_growth_300_over_50"] = default4["300"]["p50"] / default4["50"]["p50"]
+    say("the node's work per pose, the demo model (4 classes) and 64 classes")
+    duration = 20.0 if quick else 60.0
+    results["per_pose"] = {
+        "demo, 4 classes": time_per_pose(MovementModel.load(demo_model_path()), duration),
+        "64 classes": time_per_pose(many_class_model(64), duration)}
     results["peak_rss_mb"] = peak_rss_mb()
     return results
 
@@ -148,9 +210,10 @@ def format_results(results: dict) -> str:
             for n, s in per_length.items():
                 rows.append([name, n_classes, n, f"{s['p50']:.3f}", f"{s['p99']:.3f}",
                              f"{s['max']:.3f}"])
-    lines = [format_rows(rows)]
+    lines = [format_rows(rows), ""]
+    if "per_pose" in results:
+        lines += [format_per_pose(results["per_pose"]), ""]
     ratios = ", ".join(f"n={n}: {v:.0f}x" for n, v in results["paper_over_default"].items())
-    lines += [""]
     if "fastdtw" in results:
         fd = results["fastdtw"]
         calls = ", ".join(f"{name} {ms:.2f} ms" for name, ms in fd["call_ms"].items())
@@ -162,3 +225,17 @@ def format_results(results: dict) -> str:
         f"peak resident memory: {results['peak_rss_mb']:.0f} MB",
     ]
     return "\n".join(lines)
+
+
+def format_per_pose(per_pose: dict) -> str:
+    """The per-pose table: each part's p50 and p99 (ms) and share of the time, per model."""
+    rows = [["model", "part", "p50 ms", "p99 ms", "share"]]
+    for name, r in per_pose.items():
+        for part, v in [*r["parts"].items(), ("total", {**r["total"], "share": 1.0})]:
+            rows.append([name, part, f"{v['p50']:.3f}", f"{v['p99']:.3f}",
+                         f"{100 * v['share']:.0f}%"])
+    counts = "; ".join(f"{name}: {r['poses']} poses of movements, {r['at_rest']} at rest"
+                       + ("" if r["path_term"] else " (no path term: uncalibrated)")
+                       for name, r in per_pose.items())
+    return ("the node's work per pose of a movement (100 Hz synthetic stream)\n"
+            + format_rows(rows) + "\n" + counts)

@@ -1,32 +1,46 @@
-"""End-to-end benchmark: the node fed over DDS on loopback for a minute, at 100 Hz and at 1000 Hz
-(or the rates asked for, e.g. 100, 360 and 1000 Hz).
+"""End-to-end benchmark: the node fed over DDS on loopback, beside the floor of a bare rclpy
+echo node (``echo.EchoNode``) under the same driver, in the same run (``bench --e2e``).
 
-A synthetic continuous wrist stream (rest, reach, hold, return) is written as a bag and replayed
-in real time through the node (``replay.replay_bag``). Reported: the poses the node received (its
-subscription is best effort and keeps the newest 100), pose-published to label-received latency,
-predictions per second, poses whose snapshot the latest-wins slot replaced before the worker took
-it (never classified on their own), the node's CPU use and its resident memory at the start and
-the end of the stream. Each run is checked against the deterministic online path
-(``pipeline.run_stream`` on the same poses): the poses the node answered against the predictions
-``stream`` makes, and poses in against poses received.
+A synthetic continuous wrist stream (rest, reach, hold, return) at each rate asked for (or a
+recording, at its own rate) is restamped to the wall clock (the stamps shifted to the run's start,
+their intervals kept to the ns, so that the node makes the very predictions the deterministic
+``stream`` makes on the recording) and published reliably, on its recorded timing, first to the
+echo node and then to the node (``replay.drive_process``, one driver for both). Timed: pose sent
+to the answer stamped with it (the echo's String; the node's ``~/label``, paired with the
+``~/goal`` that carries the stamp) in the driver's callback. Reported for each: latency p50, p99
+and max, the CPU time of its process per pose sent, the poses answered; for the node also the
+ratios of its p50 and p99 to the echo's, the poses it answered against the predictions ``stream``
+makes (``pipeline.run_stream`` on the same poses), the poses it received and the snapshots it
+skipped (``/diagnostics``), and its resident memory. The machine's load average before and after
+the run is part of the result: the machine is shared.
 """
 
 from __future__ import annotations
 
+import os
+import struct
+import sys
 import tempfile
+import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from promp_predictor.constants import NS
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import interpolate
 from promp_predictor.core.model_loading import demo_model_path
 from promp_predictor.core.tables import format_rows
-from promp_predictor.recordings.bagfile import write_bag
-from promp_predictor.ros.replay import replay_bag
+from promp_predictor.online.replay_scoring import pair
+from promp_predictor.online.report import latency_summary
+from promp_predictor.recordings.bagfile import BagData, read_bag, write_bag
+from promp_predictor.ros.replay import _node_env, drive_process, node_command
+from promp_predictor.ros.ros_env import default_domain_id
 
 SEED = 11
+TARGETS = ("echo", "node")
 
 
 def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
@@ -42,41 +56,106 @@ def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
     return synth.Recording(t=t, xyz=xyz, segments=segments, person=base.person)
 
 
-def stream_predictions(bag: Path, method: str, model_path: str | Path | None = None,
-                       pose_topic: str | None = None) -> int:
-    """How many predictions the deterministic online path makes on the bag's poses (node
-    defaults, the demo model unless ``model_path``): what the node should answer."""
+def stream_stamps(bag: BagData, method: str, model_path: str | Path | None = None) -> list[int]:
+    """The stamps of the poses the deterministic online path predicts after (node defaults, the
+    demo model unless ``model_path``): what the node should answer."""
     from promp_predictor.core.methods import make_method
     from promp_predictor.core.model_loading import load_model
     from promp_predictor.core.params import DEFAULT_PARAMS
     from promp_predictor.online.pipeline import run_stream
     from promp_predictor.online.segmenter import segmenter_config
-    from promp_predictor.recordings.bagfile import read_bag
 
     _, model = load_model(str(model_path or ""))
-    poses = read_bag(bag, pose_topic).poses
-    out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in poses),
+    out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses),
                         make_method(method, model), segmenter_config(DEFAULT_PARAMS,
                                                                      model.rate_hz),
                         DEFAULT_PARAMS["threshold"])
-    return len(out)
+    return [o.stamp_ns for o in out]
+
+
+def restamped(bag: BagData, base_ns: int) -> BagData:
+    """``bag`` with every pose's header stamp moved by ``base_ns - the first stamp`` (intervals
+    unchanged), in its record and in its CDR bytes (little-endian: the stamp follows the
+    4-byte encapsulation header)."""
+    shift = base_ns - bag.poses[0].stamp_ns
+    poses = []
+    for p in bag.poses:
+        if p.raw[1] != 1:
+            raise ValueError("restamping needs little-endian CDR poses")
+        stamp = p.stamp_ns + shift
+        raw = p.raw[:4] + struct.pack("<iI", *divmod(stamp, NS)) + p.raw[12:]
+        poses.append(replace(p, stamp_ns=stamp, raw=raw))
+    return replace(bag, poses=poses)
+
+
+def drive(target: str, bag: BagData, domain: int, model_path: str | Path | None,
+          method: str, expected: list[int] | None = None) -> dict:
+    """Publish ``bag`` (restamped to now) to ``target`` ("echo" or "node") and time its answers;
+    ``expected``: the stamps the node should answer (of ``bag`` before restamping)."""
+    from promp_predictor.ros.replay_client import EchoClient
+
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    echo = target == "echo"
+    cmd = ([sys.executable, "-m", "promp_predictor.ros.echo"] if echo else
+           node_command(None, None, str(model_path or demo_model_path()), method))
+    sent = restamped(bag, time.time_ns())
+    shift = sent.poses[0].stamp_ns - bag.poses[0].stamp_ns
+    capture, usage, returncode, stderr = drive_process(
+        cmd, _node_env(domain, None), domain, sent, 1.0, client_type=EchoClient if echo else None)
+    published: dict[int, float] = {}
+    for stamp, t in capture.published:
+        published.setdefault(stamp, t)
+    pairs, _ = pair(capture.goals, capture.labels)
+    latencies = [(t - published[s]) * 1e3 for s, _, t in pairs if s in published]
+    answered = {s for s, _ in capture.goals}
+    counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
+    row = {"poses": len(capture.published), "answered": len(answered),
+           "latency_ms": latency_summary(latencies),
+           "cpu_ms_per_pose": 1e3 * usage["node_cpu_s"] / max(len(capture.published), 1),
+           "cpu_percent": usage["node_cpu_percent"], "rss_mb_end": usage["node_rss_mb_end"],
+           "returncode": returncode, "stderr_tail": stderr[-2000:]}
+    if not echo:
+        want = {s + shift for s in expected or []}
+        row.update(stream_predictions=len(want), missed=len(want - answered),
+                   received=int(counts.get("received", -1)),
+                   skipped=int(counts.get("slot_overwrites", -1)))
+    return row
+
+
+def compared(echo: dict, node: dict) -> dict:
+    """The node's p50 and p99 as multiples of the echo's."""
+    e, n = echo["latency_ms"], node["latency_ms"]
+    return {f"{k}_ratio": (n[k] / e[k] if e[k] and n[k] is not None else None)
+            for k in ("p50", "p99")}
+
+
+def _run_pair(bag: BagData, domain: int, model_path, method: str,
+              say: Callable[[str], None], what: str) -> dict:
+    expected = stream_stamps(bag, method, model_path)
+    say(f"end to end: {what}: the bare rclpy echo")
+    echo = drive("echo", bag, domain, model_path, method)
+    say(f"end to end: {what}: the node ({method})")
+    node = drive("node", bag, domain, model_path, method, expected)
+    return {"echo": echo, "node": node, **compared(echo, node)}
 
 
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
-            method: str = "default",
-            progress: Callable[[str], None] | None = None,
-            domain_id: int | None = None) -> dict:
-    """One replay per input rate; the numbers of each."""
+            method: str = "default", progress: Callable[[str], None] | None = None,
+            domain_id: int | None = None, model_path: str | Path | None = None) -> dict:
+    """At each input rate, the echo then the node under the same driver; the numbers of each."""
     say = progress or (lambda _m: None)
-    out = {"duration_s": duration_s, "method": method, "runs": {}}
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    out = {"duration_s": duration_s, "method": method, "model": str(model_path or "demo"),
+           "load_before": os.getloadavg(), "runs": {}}
     with tempfile.TemporaryDirectory(prefix="promp_e2e_") as tmp:
         for rate_hz in rates_hz:
-            bag = Path(tmp) / f"stream_{int(rate_hz)}hz"
-            write_bag(bag, stream_for(duration_s, rate_hz))
-            say(f"end to end: {duration_s:g} s at {rate_hz:g} Hz through the node ({method})")
-            report = replay_bag(bag, model_path=demo_model_path(), rate=1.0, method=method,
-                                domain_id=domain_id)
-            out["runs"][str(int(rate_hz))] = run_row(report, stream_predictions(bag, method))
+            path = Path(tmp) / f"stream_{int(rate_hz)}hz"
+            write_bag(path, stream_for(duration_s, rate_hz))
+            out["runs"][f"{rate_hz:g}"] = _run_pair(
+                read_bag(path), domain, model_path, method, say,
+                f"{duration_s:g} s at {rate_hz:g} Hz")
+    out["load_after"] = os.getloadavg()
     return out
 
 
@@ -84,54 +163,47 @@ def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
                 pose_topic: str | None = None, method: str = "default",
                 progress: Callable[[str], None] | None = None,
                 domain_id: int | None = None) -> dict:
-    """One replay of a recorded bag (its own rate and length) through the node."""
-    from promp_predictor.recordings.bagfile import read_bag
-
+    """A recorded bag (its own rate and length) through the echo and the node."""
+    domain = default_domain_id() if domain_id is None else int(domain_id)
     recorded = read_bag(bag, pose_topic)
     stamps = recorded.stamps_ns
     duration = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else 0.0
     rate_hz = (len(stamps) - 1) / duration if duration > 0 else 0.0
-    (progress or (lambda _m: None))(f"end to end: {bag} ({duration:.0f} s, {rate_hz:.0f} Hz) "
-                                    f"through the node ({method})")
-    report = replay_bag(bag, model_path=model_path or demo_model_path(), rate=1.0,
-                        method=method, pose_topic=pose_topic, domain_id=domain_id)
-    expected = stream_predictions(Path(bag), method, model_path, pose_topic)
-    return {"duration_s": duration, "method": method, "bag": str(bag),
-            "runs": {f"{rate_hz:.0f}": run_row(report, expected)}}
+    out = {"duration_s": duration, "method": method, "bag": str(bag),
+           "model": str(model_path or "demo"), "load_before": os.getloadavg()}
+    out["runs"] = {f"{rate_hz:.0f}": _run_pair(recorded, domain, model_path, method,
+                                               progress or (lambda _m: None),
+                                               f"{bag} ({duration:.0f} s, {rate_hz:.0f} Hz)")}
+    out["load_after"] = os.getloadavg()
+    return out
 
 
-def run_row(report: dict, expected: int) -> dict:
-    """The benchmark's numbers of one replay report; ``expected``: the stream's predictions."""
-    replay, counts = report["replay"], report["counts"]
-    return {
-        "stream_predictions": expected,
-        "answered_poses": replay["answered_poses"],
-        "missed": expected - replay["answered_poses"],
-        "node_returncode": replay["node_returncode"],
-        "poses": replay["poses_published"],
-        "received": int(counts.get("received", -1)),  # by the node (best effort)
-        "latency_ms": report["latency_ms"],
-        "predictions_per_s": replay["labels_received"] / replay["duration_s"],
-        "never_classified": int(counts.get("slot_overwrites", -1)),
-        "node_cpu_percent": replay["node_cpu_percent"],
-        "node_rss_mb_start": replay["node_rss_mb_start"],
-        "node_rss_mb_end": replay["node_rss_mb_end"],
-        "last_correct": report["last_correct"]["all"],
-        "rejected": {k: counts.get(k, 0) for k in ("nonfinite", "stamp_duplicate",
-                                                   "stamp_backwards", "jump")},
-    }
+def _ms(lat: dict) -> str:
+    return "-" if lat["p50"] is None else f"{lat['p50']:.2f} / {lat['p99']:.2f}"
+
+
+def _ratio(r: dict) -> str:
+    if r["p50_ratio"] is None or r["p99_ratio"] is None:
+        return "-"
+    return f"{r['p50_ratio']:.1f}x / {r['p99_ratio']:.1f}x"
 
 
 def format_e2e(results: dict) -> str:
-    rows = [["input Hz", "poses", "received", "p50 ms", "p99 ms", "max ms", "pred/s",
-             "answered/stream", "never classified", "CPU %", "RSS start MB", "RSS end MB"]]
+    """The table of ``run_e2e``: per rate, the echo's and the node's latency, their ratio, CPU
+    per pose, what the node answered and skipped; then the load average."""
+    rows = [["input Hz", "poses", "echo p50 / p99 ms", "node p50 / p99 ms", "ratio p50 / p99",
+             "node max ms", "CPU ms/pose echo / node", "answered/stream", "received",
+             "skipped"]]
     for rate, r in results["runs"].items():
-        lat = r["latency_ms"]
-        rows.append([rate, str(r["poses"]), str(r["received"]), f"{lat['p50']:.2f}",
-                     f"{lat['p99']:.2f}", f"{lat['max']:.2f}", f"{r['predictions_per_s']:.0f}",
-                     f"{r['answered_poses']}/{r['stream_predictions']}",
-                     str(r["never_classified"]), f"{r['node_cpu_percent']:.0f}",
-                     f"{r['node_rss_mb_start']:.0f}", f"{r['node_rss_mb_end']:.0f}"])
+        e, n = r["echo"], r["node"]
+        rows.append([rate, str(n["poses"]), _ms(e["latency_ms"]), _ms(n["latency_ms"]),
+                     _ratio(r), "-" if n["latency_ms"]["max"] is None
+                     else f"{n['latency_ms']['max']:.1f}",
+                     f"{e['cpu_ms_per_pose']:.3f} / {n['cpu_ms_per_pose']:.3f}",
+                     f"{n['stream_predictions'] - n['missed']}/{n['stream_predictions']}",
+                     str(n["received"]), str(n["skipped"])])
     source = f", {results['bag']}" if results.get("bag") else ""
-    return (f"end to end over DDS, {results['method']}{source}, {results['duration_s']:g} s\n"
-            + format_rows(rows))
+    load = " -> ".join(f"{v[0]:.2f}" for v in (results["load_before"], results["load_after"]))
+    return (f"end to end over DDS, {results['method']}, model {results['model']}{source}, "
+            f"{results['duration_s']:g} s per run; echo and node under one driver\n"
+            + format_rows(rows) + f"\nload average (1 min) before -> after: {load}")

@@ -156,9 +156,11 @@ def _collection_paused() -> Iterator[None]:
 
 def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: float,
            startup_timeout: float, settle_s: float, probabilities: bool = False,
-           advance: Callable[[int], None] | None = None) -> tuple[ReplayCapture, dict]:
+           advance: Callable[[int], None] | None = None,
+           client_type: type | None = None) -> tuple[ReplayCapture, dict]:
     """Wait for the node, publish the bag, collect the answers; the capture and the node's
-    CPU and memory use while the poses went out. ``advance(k)``: k more poses published."""
+    CPU and memory use while the poses went out. ``advance(k)``: k more poses published;
+    ``client_type``: the DDS side (default ``replay_client.ReplayClient``)."""
     from promp_predictor.ros.replay_client import ReplayClient  # rclpy: only for a replay
 
     done = [0]
@@ -173,7 +175,7 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
             raise ReplayError(f"the node exited with code {proc.returncode}\n{_tail(err_file)}")
         published()
 
-    client = ReplayClient(domain, probabilities)
+    client = (client_type or ReplayClient)(domain, probabilities)
     try:
         deadline = time.monotonic() + startup_timeout
         client.spin_while(lambda: not client.connected(), node_alive, until=deadline)
@@ -188,14 +190,38 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
         last_pose = time.monotonic()
         client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers
         diagnostics = client.capture.diagnostics
-        client.spin_while(lambda: not (diagnostics and diagnostics[-1][0] > last_pose),
-                          until=time.monotonic() + 3.0)
+        client.spin_while(lambda: client.DIAGNOSTICS and not (
+            diagnostics and diagnostics[-1][0] > last_pose), until=time.monotonic() + 3.0)
     finally:
         client.close()
-    cpu = 100.0 * (usage_end[0] - usage_start[0]) / max(wall_end - wall_start, 1e-9)
-    return client.capture, {"node_cpu_percent": cpu, "node_rss_mb_start": usage_start[1],
+    cpu_s = usage_end[0] - usage_start[0]
+    cpu = 100.0 * cpu_s / max(wall_end - wall_start, 1e-9)
+    return client.capture, {"node_cpu_percent": cpu, "node_cpu_s": cpu_s,
+                            "node_rss_mb_start": usage_start[1],
                             "node_rss_mb_end": usage_end[1],
                             "duration_s": wall_end - wall_start}
+
+
+def drive_process(cmd: list[str], env: dict, domain: int, bag: BagData, rate: float,
+                  startup_timeout: float = 60.0, settle_s: float = 1.0,
+                  probabilities: bool = False, advance: Callable[[int], None] | None = None,
+                  client_type: type | None = None) -> tuple[ReplayCapture, dict, int, str]:
+    """Start ``cmd`` (a node) in ``env``, publish ``bag``'s poses to it at ``rate`` (``_drive``)
+    and stop it with SIGINT: the capture, the usage, its exit code and its stderr's tail."""
+    with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
+          _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
+                                stderr=err_file)
+        try:
+            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s,
+                                    probabilities, advance, client_type)
+        except ReplayError as exc:
+            raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
+        except RuntimeError as exc:  # the publisher thread failed
+            raise ReplayError(str(exc)) from None
+        finally:
+            returncode, _ = stop_process(proc)
+        return capture, usage, returncode, _tail(err_file)
 
 
 def replay_bag(
@@ -225,21 +251,10 @@ def replay_bag(
     domain = default_domain_id() if domain_id is None else int(domain_id)
     bag, params = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic, passes)
     segments = labelled_segments(bag)
-    cmd, env = node_command(node_cmd, params_path, model_path, method), _node_env(domain, node_cmd)
-    with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
-          _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
-        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
-                                stderr=err_file)
-        try:
-            capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s,
-                                    trace is not None, advance)
-        except ReplayError as exc:
-            raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
-        except RuntimeError as exc:  # the publisher thread failed
-            raise ReplayError(str(exc)) from None
-        finally:
-            returncode, _ = stop_process(proc)
-        stderr_tail = _tail(err_file)
+    cmd = node_command(node_cmd, params_path, model_path, method)
+    capture, usage, returncode, stderr_tail = drive_process(
+        cmd, _node_env(domain, node_cmd), domain, bag, rate, startup_timeout, settle_s,
+        trace is not None, advance)
     stamps = [p.stamp_ns for p in bag.poses]
     timeline = bag.counted(params["frame_id"])
     report, figures = score(capture, stamps, segments, params["max_gap"], timeline)

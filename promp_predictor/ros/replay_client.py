@@ -66,7 +66,10 @@ class ReplayClient(OwnContext):
     """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back
     (``~/probabilities`` too if asked: a subscription more for the client to serve)."""
 
-    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+    DIAGNOSTICS = True  # the node publishes /diagnostics: the replay waits for the last
+
+    def __init__(self, domain_id: int, probabilities: bool = False,
+                 pose_topic: str = node_topic(POSE_TOPIC)) -> None:
         super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
         self.capture = ReplayCapture()
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -86,7 +89,7 @@ class ReplayClient(OwnContext):
             n.create_subscription(
                 Float64MultiArray, node_topic(PROBABILITIES_TOPIC),
                 lambda m: c.probabilities.append((tuple(m.data), time.monotonic())), reliable)
-        self._pose_pub = n.create_publisher(PoseStamped, node_topic(POSE_TOPIC),
+        self._pose_pub = n.create_publisher(PoseStamped, pose_topic,
                                             QoSProfile(depth=100,
                                                        reliability=ReliabilityPolicy.RELIABLE))
 
@@ -140,3 +143,28 @@ class ReplayClient(OwnContext):
         self.spin_while(thread.is_alive, check)
         if failure:
             raise RuntimeError(f"publishing failed: {failure[0]!r}")
+
+
+class EchoClient(ReplayClient):
+    """The replay's side for ``echo.EchoNode``: poses to ``/promp_echo/pose``; each echo is
+    captured as a goal (its stamp) and a label (its text) received at once, so that it is paired
+    and timed as the node's answers are."""
+
+    DIAGNOSTICS = False
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        from promp_predictor.ros.echo import ECHO_POSE_TOPIC, ECHO_TOPIC
+
+        super().__init__(domain_id, probabilities, pose_topic=ECHO_POSE_TOPIC)
+        self._echo_sub = self.node.create_subscription(
+            String, ECHO_TOPIC, self._on_echo, QoSProfile(depth=1000,
+                                                          reliability=ReliabilityPolicy.RELIABLE))
+
+    def _on_echo(self, msg: String) -> None:
+        now = time.monotonic()
+        self.capture.goals.append((int(msg.data), now))
+        self.capture.labels.append((msg.data, now))
+
+    def connected(self) -> bool:
+        return (self._pose_pub.get_subscription_count() > 0
+                and self._echo_sub.get_publisher_count() > 0)
