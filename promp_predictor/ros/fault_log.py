@@ -68,3 +68,21 @@ class FaultLog:
             return [f"no pose on {self.topic} for {now_s - self._last_pose_s:.0f} s (publisher "
                     f"stopped or gone?); waiting"]
         return []
+
+
+class Throttle:
+    """At most one line per kind per ``period_s``, decided before the line is made: the pose
+    callback's rejections cost a clock read, not a formatted line and a logger call (rclpy's
+    own throttle looks up its caller first), when a fault repeats at the input rate."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+
+    def due(self, kind: str, now_s: float) -> bool:
+        """Whether a line of ``kind`` may go out at ``now_s`` (then it counts as gone out)."""
+        last = self._last.get(kind)
+        if last is not None and now_s - last < self.period_s:
+            return False
+        self._last[kind] = now_s
+        return True

@@ -10,10 +10,11 @@ classification, and nothing queues without bound. The worker runs
 ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
-- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
 - ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
   ``layout.dim[0].label`` is the comma-joined class list;
-- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``.
+- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``;
+- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement, only while
+  the topic has a subscriber (the largest message to fill and send).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -67,7 +68,7 @@ from promp_predictor.online.segmenter import (
     SegmenterConfig,
     segmenter_config,
 )
-from promp_predictor.ros.fault_log import FaultLog
+from promp_predictor.ros.fault_log import FaultLog, Throttle
 from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold
 from promp_predictor.ros.outputs import (
     LatchedClasses,
@@ -117,6 +118,7 @@ class PredictorNode(Node):
         self._reverting = False  # True while the node sets its parameters back itself
         self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
         self._diag_time = time.monotonic()
+        self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
 
     # ----- start-up -----
     def start(self) -> None:
@@ -163,9 +165,10 @@ class PredictorNode(Node):
             self._take_pose(msg, received)
         except Exception as exc:  # bad input must never stop the node
             self._stats.add("callback_errors")
-            self.get_logger().error(
-                f"pose callback failed ({self._stats.total('callback_errors')} so far): "
-                f"{type(exc).__name__}: {exc}", throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("callback", received):
+                self.get_logger().error(
+                    f"pose callback failed ({self._stats.total('callback_errors')} so far): "
+                    f"{type(exc).__name__}: {exc}")
 
     def _take_pose(self, msg: PoseStamped, received: float) -> None:
         stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
@@ -174,13 +177,13 @@ class PredictorNode(Node):
         reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
         if reason is not None:
             self._stats.add("rejected")
-            self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg),
-                                      throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("rejected", received):
+                self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg))
             return
         if seg.counts["time_resets"] != time_resets:
             self._stats.add("time_resets")
-            self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
-                                      throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("time_reset", received):
+                self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]))
         if seg.ready:
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
                                     self._active.method, self._values["threshold"], frame_id,
@@ -214,8 +217,8 @@ class PredictorNode(Node):
 
     def _worker_error(self, what: str, exc: Exception) -> None:
         self._stats.add(f"{what}_errors")
-        self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}",
-                                throttle_duration_sec=LOG_THROTTLE_S)
+        if self._throttle.due(what, time.monotonic()):
+            self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}")
 
     # ----- parameters (executor thread) -----
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
