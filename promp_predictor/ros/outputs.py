@@ -58,8 +58,9 @@ class Outputs:
         self._classes: tuple[str, ...] = ()
 
     def fill(self, stamp_ns: int, frame_id: str, classes: Sequence[str],
-             prediction: Prediction) -> None:
-        """Set every message from one prediction, stamped with ``stamp_ns``."""
+             prediction: Prediction, path: bool = True) -> None:
+        """Set every message from one prediction, stamped with ``stamp_ns`` (the path only if
+        ``path``: it is the costliest to fill)."""
         self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
         self.header.frame_id = frame_id
         self.goal.point.x, self.goal.point.y, self.goal.point.z = (
@@ -72,6 +73,11 @@ class Outputs:
         self.proba.data = array.array("d", np.asarray(prediction.proba, dtype=float).tobytes())
         label = prediction.label
         self.label.data = NONE_LABEL if label is None else str(label)
+        if path:
+            self.fill_path(prediction)
+
+    def fill_path(self, prediction: Prediction) -> None:
+        """Set the path message (its poses share the header ``fill`` set)."""
         path = np.asarray(prediction.path, dtype=float).tolist()
         while len(self._poses) < len(path):
             pose = PoseStamped(header=self.header)
@@ -97,14 +103,20 @@ class Publishers:
         self._messages = Outputs()
 
     def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
-        """Goal, probabilities, label, then the path, all stamped with the snapshot's pose."""
+        """Goal, probabilities, label, then the path, all stamped with the snapshot's pose. The
+        path only while ``~/predicted_path`` has a subscriber: it is the largest message to fill
+        and to send, and nobody may read it (the goal is its last point)."""
         out = self._messages
-        out.fill(snap.stamp_ns, snap.frame_id, snap.method.model_.classes, prediction)
+        path = self._path.get_subscription_count() > 0
+        out.fill(snap.stamp_ns, snap.frame_id, snap.method.model_.classes, prediction,
+                 path=False)
         self._goal.publish(out.goal)
         self._proba.publish(out.proba)
         self._label.publish(out.label)
         # The path last: it is the largest message, and the label should not wait for it.
-        self._path.publish(out.path)
+        if path:
+            out.fill_path(prediction)
+            self._path.publish(out.path)
 
     def classes(self, classes: Sequence[str]) -> None:
         self._classes.publish(String(data=json.dumps(list(classes))))
