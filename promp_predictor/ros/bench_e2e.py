@@ -6,13 +6,14 @@ recording, at its own rate) is restamped to the wall clock (the stamps shifted t
 their intervals kept to the ns, so that the node makes the very predictions the deterministic
 ``stream`` makes on the recording) and published reliably, on its recorded timing, first to the
 echo node and then to the node (``replay.drive_process``, one driver for both). Timed: pose sent
-to the answer stamped with it (the echo's String; the node's ``~/label``, paired with the
-``~/goal`` that carries the stamp) in the driver's callback. Reported for each: latency p50, p99
-and max, the CPU time of its process per pose sent, the poses answered; for the node also the
-ratios of its p50 and p99 to the echo's, the poses it answered against the predictions ``stream``
-makes (``pipeline.run_stream`` on the same poses), the poses it received and the snapshots it
-skipped (``/diagnostics``), and its resident memory. The machine's load average before and after
-the run is part of the result: the machine is shared.
+to the answer stamped with it, in the driver's callback: the echo's String, the node's
+``~/goal`` (its first output; ``~/probabilities`` and ``~/label`` follow it at once; the driver
+subscribes to nothing else per pose, so that it serves one message per answer for both).
+Reported for each: latency p50, p99 and max, the CPU time of its process per pose sent, the poses
+answered; for the node also the ratios of its p50 and p99 to the echo's, the poses it answered
+against the predictions ``stream`` makes (``pipeline.run_stream`` on the same poses), the poses it
+received and the snapshots it skipped (``/diagnostics``), and its resident memory. The machine's
+load average before and after the run is part of the result: the machine is shared.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ from promp_predictor.core import synth
 from promp_predictor.core.dataset import interpolate
 from promp_predictor.core.model_loading import demo_model_path
 from promp_predictor.core.tables import format_rows
-from promp_predictor.online.replay_scoring import pair
 from promp_predictor.online.report import latency_summary
 from promp_predictor.recordings.bagfile import BagData, read_bag, write_bag
 from promp_predictor.ros.replay import _node_env, drive_process, node_command
@@ -92,7 +92,7 @@ def drive(target: str, bag: BagData, domain: int, model_path: str | Path | None,
           method: str, expected: list[int] | None = None) -> dict:
     """Publish ``bag`` (restamped to now) to ``target`` ("echo" or "node") and time its answers;
     ``expected``: the stamps the node should answer (of ``bag`` before restamping)."""
-    from promp_predictor.ros.replay_client import EchoClient
+    from promp_predictor.ros.replay_client import EchoClient, GoalClient
 
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
@@ -102,12 +102,12 @@ def drive(target: str, bag: BagData, domain: int, model_path: str | Path | None,
     sent = restamped(bag, time.time_ns())
     shift = sent.poses[0].stamp_ns - bag.poses[0].stamp_ns
     capture, usage, returncode, stderr = drive_process(
-        cmd, _node_env(domain, None), domain, sent, 1.0, client_type=EchoClient if echo else None)
+        cmd, _node_env(domain, None), domain, sent, 1.0,
+        client_type=EchoClient if echo else GoalClient)
     published: dict[int, float] = {}
     for stamp, t in capture.published:
         published.setdefault(stamp, t)
-    pairs, _ = pair(capture.goals, capture.labels)
-    latencies = [(t - published[s]) * 1e3 for s, _, t in pairs if s in published]
+    latencies = [(t - published[s]) * 1e3 for s, t in capture.goals if s in published]
     answered = {s for s, _ in capture.goals}
     counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
     row = {"poses": len(capture.published), "answered": len(answered),

@@ -69,7 +69,7 @@ class ReplayClient(OwnContext):
     DIAGNOSTICS = True  # the node publishes /diagnostics: the replay waits for the last
 
     def __init__(self, domain_id: int, probabilities: bool = False,
-                 pose_topic: str = node_topic(POSE_TOPIC)) -> None:
+                 pose_topic: str = node_topic(POSE_TOPIC), labels: bool = True) -> None:
         super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
         self.capture = ReplayCapture()
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -81,7 +81,7 @@ class ReplayClient(OwnContext):
                                                self._on_goal, reliable)
         self._label_sub = n.create_subscription(
             String, node_topic(LABEL_TOPIC), lambda m: c.labels.append((m.data, time.monotonic())),
-            reliable)
+            reliable) if labels else None
         n.create_subscription(String, node_topic(CLASSES_TOPIC),
                               lambda m: c.classes.append(json.loads(m.data)), latched)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, reliable)
@@ -108,7 +108,7 @@ class ReplayClient(OwnContext):
         """The node's class list arrived and every topic is matched."""
         return bool(self.capture.classes and self._pose_pub.get_subscription_count() > 0
                     and self._goal_sub.get_publisher_count() > 0
-                    and self._label_sub.get_publisher_count() > 0)
+                    and (self._label_sub is None or self._label_sub.get_publisher_count() > 0))
 
     def spin_while(self, cond: Callable[[], bool], check: Callable[[], None] = lambda: None,
                    until: float | None = None) -> None:
@@ -145,25 +145,30 @@ class ReplayClient(OwnContext):
             raise RuntimeError(f"publishing failed: {failure[0]!r}")
 
 
+class GoalClient(ReplayClient):
+    """The replay's side that times the node by its stamped answer alone, ``~/goal`` (the first
+    output of a prediction): one message back per answered pose, as from the echo."""
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        super().__init__(domain_id, probabilities, labels=False)
+
+
 class EchoClient(ReplayClient):
     """The replay's side for ``echo.EchoNode``: poses to ``/promp_echo/pose``; each echo is
-    captured as a goal (its stamp) and a label (its text) received at once, so that it is paired
-    and timed as the node's answers are."""
+    captured as a goal (its stamp), so that it is timed as the node's answers are."""
 
     DIAGNOSTICS = False
 
     def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         from promp_predictor.ros.echo import ECHO_POSE_TOPIC, ECHO_TOPIC
 
-        super().__init__(domain_id, probabilities, pose_topic=ECHO_POSE_TOPIC)
+        super().__init__(domain_id, probabilities, pose_topic=ECHO_POSE_TOPIC, labels=False)
         self._echo_sub = self.node.create_subscription(
             String, ECHO_TOPIC, self._on_echo, QoSProfile(depth=1000,
                                                           reliability=ReliabilityPolicy.RELIABLE))
 
     def _on_echo(self, msg: String) -> None:
-        now = time.monotonic()
-        self.capture.goals.append((int(msg.data), now))
-        self.capture.labels.append((msg.data, now))
+        self.capture.goals.append((int(msg.data), time.monotonic()))
 
     def connected(self) -> bool:
         return (self._pose_pub.get_subscription_count() > 0
