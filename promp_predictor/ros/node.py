@@ -50,6 +50,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -99,6 +100,9 @@ SNAPSHOT_MAX_WAIT_S = 0.5
 SNAPSHOT_CAPACITY = 256
 
 
+SWAP_POLL_S = 0.05  # a model built off the executor thread is swapped in this soon after
+
+
 class StartupError(Exception):
     """A problem at start-up, reported as one line and a non-zero exit."""
 
@@ -116,7 +120,9 @@ class PredictorNode(Node):
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
         self._reverting = False  # True while the node sets its parameters back itself
-        self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
+        # Built off this thread; taken in by a timer (rclpy's EventsExecutor takes no guard
+        # condition, the way another thread would wake this one).
+        self._swap = ModelSwap(lambda: None)
         self._diag_time = time.monotonic()
         self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
 
@@ -135,7 +141,7 @@ class PredictorNode(Node):
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
         self._publish = Publishers(self)
         self._log_model("using")
-        self._swap_guard = self.create_guard_condition(self._swap_in)
+        self.create_timer(SWAP_POLL_S, self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
@@ -341,7 +347,7 @@ def main(args: list[str] | None = None) -> int:
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.
             gc.freeze()
-            rclpy.spin(node)
+            spin(node)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
             code = 1
@@ -354,6 +360,19 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         _finish(node)
     return code
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until the context shuts down, in rclpy's ``EventsExecutor`` (C++: the
+    executor's wait and dispatch cost a fraction of the ``SingleThreadedExecutor``'s Python).
+    One ``spin_once`` after the other: its ``spin()`` (rclpy 7.1.5) dispatches nothing."""
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.5)
+    finally:
+        executor.shutdown()
 
 
 def _finish(node: PredictorNode | None) -> None:
