@@ -58,6 +58,8 @@ class PathRecorder:
         self._positions = np.zeros((64, 3))  # grown by doubling; the first ``size`` rows hold
         self._log_speeds = np.zeros(64)  # the record (log speeds, see ``log_speed``)
         self.size = 0
+        # (index, size, its distances) of the last PathIndex.distances of this record
+        self.distances_cache: tuple[PathIndex, int, np.ndarray] | None = None
 
     def extend(self, points: np.ndarray) -> None:
         """Fold in absolute samples (k, 3)."""
@@ -200,13 +202,21 @@ class PathIndex:
         return cls(positions, log_speeds, reach, np.asarray(labels, dtype=int), int(n_classes))
 
     def distances(self, recorder: PathRecorder) -> np.ndarray:
-        """``D`` (module docstring) of each class to the movement recorded so far: (C,); zeros
-        before the hand has come one grid step from its start."""
+        """``D`` (module docstring) of each class to the movement recorded so far: (C,),
+        read-only; zeros before the hand has come one grid step from its start. Incremental:
+        ``D`` depends on the record alone, whose rows are only ever appended, so while it has
+        not grown (the hand has not come another grid step further) the last result is it."""
         g_now = recorder.size - 1
         if g_now < 1:
             return np.zeros(self.n_classes)
-        return _class_distances(recorder.positions, recorder.log_speeds, self.positions,
-                                self.log_speeds, self.reach, self.labels, self.n_classes)
+        cached = recorder.distances_cache
+        if cached is not None and cached[0] is self and cached[1] == recorder.size:
+            return cached[2]
+        out = _class_distances(recorder.positions, recorder.log_speeds, self.positions,
+                               self.log_speeds, self.reach, self.labels, self.n_classes)
+        out.flags.writeable = False
+        recorder.distances_cache = (self, recorder.size, out)
+        return out
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {"path_positions": self.positions, "path_log_speeds": self.log_speeds,
