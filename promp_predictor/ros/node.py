@@ -4,10 +4,10 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two (and a burst
-after a stall, for up to 0.5 s, unless the worker is saturated): it never waits for a
-classification, and nothing queues without bound. The worker runs
-``handoff.Predictor`` and publishes, from the same snapshot and in this order:
+the buffer to a worker thread through a latest-wins slot: every snapshot younger than 10 ms is
+answered, and when the worker is further behind it answers the newest and skips the others
+(counted as ``slot_overwrites``): it never waits for a classification, and nothing queues. The
+worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
 - ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
@@ -89,14 +89,15 @@ LOG_THROTTLE_S = 2.0
 POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
-# Snapshots the worker may be behind: two, so that a burst of two poses (one delayed on the way,
-# then the next) still gets a prediction each, while the worker is never more than one
-# prediction late when the input outruns it.
-PENDING_SNAPSHOTS = 2
-# Beyond those, unless the worker is saturated (1000 Hz, a slow method), a burst of up to
-# SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S waits for the worker: poses queued
-# in DDS while the process was stalled on a busy machine still get a prediction each.
-SNAPSHOT_MAX_WAIT_S = 0.5
+# When the worker is behind, it answers the newest pose: a snapshot is worth answering while it
+# is younger than SNAPSHOT_MAX_WAIT_S (a burst of poses queued in DDS while the process was
+# stalled on a busy machine still gets a prediction each, and at 500 Hz a late prediction or two
+# is caught up), and beyond that only the newest of those waiting is (the others are skipped,
+# counted in /diagnostics as slot_overwrites), so that an answer is never older than that plus
+# one prediction: at 1000 Hz, or with a method slower than the input, the node answers as fresh
+# as it can instead of queueing.
+PENDING_SNAPSHOTS = 1
+SNAPSHOT_MAX_WAIT_S = 0.01
 SNAPSHOT_CAPACITY = 256
 
 
