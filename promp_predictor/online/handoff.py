@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from promp_predictor.core.methods import Method, Prediction, Stream
+from promp_predictor.core.methods.base import check_same_model
 
 
 @dataclass(frozen=True)
@@ -35,12 +36,15 @@ class _Entry:
     movement_id: int
     stream: Stream
     first: np.ndarray
+    last: Prediction | None = None  # of the stream as it is now
 
 
 class Predictor:
     """Worker side: one method stream per (movement, method), fed only the samples it has not
-    seen, so the default method costs O(new samples) per prediction. Streams of older movements
-    are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one worker.
+    seen, so the default method costs O(new samples) per prediction, and none for a snapshot
+    that brings no new sample (its prediction is the last one, the same state's). Streams of
+    older movements are dropped; at most ``max_methods`` methods are kept. Not thread-safe: one
+    worker.
 
     The snapshot's threshold decides through a copy of its method that only this predictor's
     stream holds (``Method.with_threshold``): the shared method object is never written."""
@@ -65,9 +69,17 @@ class Predictor:
         entry = self._entry(snap)
         if len(points) > len(entry.stream):
             entry.stream.extend(points[len(entry.stream):])
+            entry.last = None
         if entry.stream.method.threshold != snap.threshold:
             entry.stream.method = snap.method.with_threshold(snap.threshold)
-        return entry.stream.predict()
+            entry.last = None
+        # A pose that brought no new grid sample (poses faster than the model's rate, e.g.
+        # 500 Hz on a 100 Hz model) leaves the stream as it was: its prediction is the last one.
+        if entry.last is None:
+            entry.last = entry.stream.predict()
+        else:
+            check_same_model(entry.stream)  # as predict would: the method prepared since?
+        return entry.last
 
     def _entry(self, snap: Snapshot) -> _Entry:
         method, points = snap.method, snap.points
