@@ -7,9 +7,11 @@ form and classify the whole buffer again.
 ``per_pose`` times the node's whole work per pose of a movement, part by part, as its threads do
 it on a synthetic continuous stream at 100 Hz (rest, reach, hold, return): the segmenter
 (``Segmenter.push`` and the snapshot's points), the update (the stream folds in the new
-samples), the decision (``predict``: the readout, the posterior, the predicted path), the path
-term inside it (``PathIndex.distances``, timed again on the same record, and reported apart from
-the decision) and filling the output messages (``outputs.Outputs.fill``).
+samples), the path term (``PathIndex.distances``, called first, so that ``predict`` finds it),
+the decision (the rest of ``predict``: the readout, the posterior, the predicted path; none for a
+pose that brought no new grid sample, as in ``handoff.Predictor``) and filling the output
+messages the node always publishes (``outputs.Outputs.fill``; ``~/predicted_path`` only goes out
+to a subscriber).
 """
 
 from __future__ import annotations
@@ -129,7 +131,7 @@ def time_per_pose(model: MovementModel, duration_s: float = 60.0, rate_hz: float
     out, index, classes = Outputs(), model.paths, model.classes
     path_on = index is not None and method.path_.weight > 0.0
     parts: dict[str, list[float]] = {k: [] for k in POSE_PARTS}
-    stream, movement, at_rest = None, -1, 0
+    stream, movement, at_rest, prediction = None, -1, 0, None
     clock = time.perf_counter
     for t, xyz in zip(rec.t, rec.xyz):
         stamp = 10**18 + round(t * 1e9)
@@ -141,18 +143,19 @@ def time_per_pose(model: MovementModel, duration_s: float = 60.0, rate_hz: float
         points = segmenter.points()
         t1 = clock()
         if stream is None or segmenter.movement_id != movement or len(points) < len(stream):
-            stream, movement = method.new_stream(), segmenter.movement_id
+            stream, movement, prediction = method.new_stream(), segmenter.movement_id, None
+        grew = len(points) > len(stream)
         stream.extend(points[len(stream):])
         t2 = clock()
-        prediction = stream.predict()
-        t3 = clock()
-        out.fill(stamp, "world", classes, prediction)
-        t4 = clock()
-        path = 0.0
-        if path_on:
+        if path_on:  # computed here, and found by predict (PathIndex.distances is incremental)
             index.distances(stream.path)
-            path = clock() - t4
-        for name, dt in zip(POSE_PARTS, (t1 - t0, t2 - t1, path, t3 - t2 - path, t4 - t3)):
+        t3 = clock()
+        if grew or prediction is None:  # as handoff.Predictor: no new sample, same prediction
+            prediction = stream.predict()
+        t4 = clock()
+        out.fill(stamp, "world", classes, prediction, path=False)
+        t5 = clock()
+        for name, dt in zip(POSE_PARTS, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
             parts[name].append(dt * 1e3)
     total = np.sum([parts[k] for k in POSE_PARTS], axis=0)
     return {"poses": len(total), "at_rest": at_rest, "path_term": path_on,
@@ -193,11 +196,12 @@ def run(quick: bool = False, progress: Callable[[str], None] | None = None) -> d
         n: paper4[n]["p50"] / default4[n]["p50"] for n in paper4 if n in default4
     }
     results["default_growth_300_over_50"] = default4["300"]["p50"] / default4["50"]["p50"]
-    say("the node's work per pose, the demo model (4 classes) and 64 classes")
+    say("the node's work per pose, the demo model (4 classes, 100 and 500 Hz) and 64 classes")
     duration = 20.0 if quick else 60.0
-    results["per_pose"] = {
-        "demo, 4 classes": time_per_pose(MovementModel.load(demo_model_path()), duration),
-        "64 classes": time_per_pose(many_class_model(64), duration)}
+    demo = MovementModel.load(demo_model_path())
+    results["per_pose"] = {"demo, 4 classes, 100 Hz": time_per_pose(demo, duration),
+                           "demo, 4 classes, 500 Hz": time_per_pose(demo, duration / 5, 500.0),
+                           "64 classes, 100 Hz": time_per_pose(many_class_model(64), duration)}
     results["peak_rss_mb"] = peak_rss_mb()
     return results
 
@@ -237,5 +241,5 @@ def format_per_pose(per_pose: dict) -> str:
     counts = "; ".join(f"{name}: {r['poses']} poses of movements, {r['at_rest']} at rest"
                        + ("" if r["path_term"] else " (no path term: uncalibrated)")
                        for name, r in per_pose.items())
-    return ("the node's work per pose of a movement (100 Hz synthetic stream)\n"
+    return ("the node's work per pose of a movement (a synthetic stream)\n"
             + format_rows(rows) + "\n" + counts)
