@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, String
@@ -48,12 +49,14 @@ class OwnContext:
     """A node in an rclpy context of its own (in ``domain_id``, without signal handlers, so it
     lives beside any other) and its executor: the replay's and the tests' side of DDS."""
 
+    EXECUTOR: Callable = SingleThreadedExecutor
+
     def __init__(self, domain_id: int, node_name: str) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(node_name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = type(self).EXECUTOR(context=self.context)
         self.executor.add_node(self.node)
 
     def close(self) -> None:
@@ -147,7 +150,11 @@ class ReplayClient(OwnContext):
 
 class GoalClient(ReplayClient):
     """The replay's side that times the node by its stamped answer alone, ``~/goal`` (the first
-    output of a prediction): one message back per answered pose, as from the echo."""
+    output of a prediction): one message back per answered pose, as from the echo. Spun by
+    rclpy's ``EventsExecutor`` (``spin_once`` by ``spin_once``), so that at 500 Hz and more the
+    driver is not what falls behind."""
+
+    EXECUTOR = EventsExecutor
 
     def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         super().__init__(domain_id, probabilities, labels=False)
@@ -158,6 +165,7 @@ class EchoClient(ReplayClient):
     captured as a goal (its stamp), so that it is timed as the node's answers are."""
 
     DIAGNOSTICS = False
+    EXECUTOR = EventsExecutor
 
     def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         from promp_predictor.ros.echo import ECHO_POSE_TOPIC, ECHO_TOPIC
