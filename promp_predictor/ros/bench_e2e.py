@@ -192,14 +192,15 @@ def format_e2e(results: dict) -> str:
     """The table of ``run_e2e``: per rate, the echo's and the node's latency, their ratio, CPU
     per pose, what the node answered and skipped; then the load average."""
     rows = [["input Hz", "poses", "echo p50 / p99 ms", "node p50 / p99 ms", "ratio p50 / p99",
-             "node max ms", "CPU ms/pose echo / node", "answered/stream", "received",
-             "skipped"]]
+             "node max ms", "CPU ms/pose echo / node", "echo answered/sent",
+             "node answered/stream", "received", "skipped"]]
     for rate, r in results["runs"].items():
         e, n = r["echo"], r["node"]
         rows.append([rate, str(n["poses"]), _ms(e["latency_ms"]), _ms(n["latency_ms"]),
                      _ratio(r), "-" if n["latency_ms"]["max"] is None
                      else f"{n['latency_ms']['max']:.1f}",
                      f"{e['cpu_ms_per_pose']:.3f} / {n['cpu_ms_per_pose']:.3f}",
+                     f"{e['answered']}/{e['poses']}",
                      f"{n['stream_predictions'] - n['missed']}/{n['stream_predictions']}",
                      str(n["received"]), str(n["skipped"])])
     source = f", {results['bag']}" if results.get("bag") else ""
