@@ -102,7 +102,6 @@ SNAPSHOT_CAPACITY = 256
 
 
 SWAP_POLL_S = 0.05  # a model built off the executor thread is swapped in this soon after
-GIL_SWITCH_S = 0.0005  # the longest one thread of the node waits for the other's GIL
 
 
 class StartupError(Exception):
@@ -349,9 +348,6 @@ def main(args: list[str] | None = None) -> int:
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.
             gc.freeze()
-            # Two threads share the GIL: the pose callback waits for the worker to let go of
-            # it, up to the switch interval (5 ms by default) when the worker computes.
-            sys.setswitchinterval(GIL_SWITCH_S)
             spin(node)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
