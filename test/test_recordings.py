@@ -430,7 +430,8 @@ def test_bench_e2e_over_a_recording(tmp_path: Path, domain_id: int,
     assert rc == 0, err
     result = json.loads((tmp_path / "e2e.json").read_text())
     assert result["bag"] == str(tmp_path / "rec") and list(result["runs"]) == ["100"]
-    assert result["runs"]["100"]["poses"] == int(keep.sum())
+    rows = result["runs"]["100"]
+    assert rows["node"]["poses"] == rows["echo"]["poses"] == int(keep.sum())  # the floor beside
     assert "end to end over DDS, default, " in out
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -148,13 +149,23 @@ class ReplayClient(OwnContext):
             raise RuntimeError(f"publishing failed: {failure[0]!r}")
 
 
+def events_executor(context: Context):
+    """rclpy's ``EventsExecutor`` for ``context``. It enables ``faulthandler`` on ``sys.stderr``,
+    which must then be a file: under a capture that is none (pytest's), the process's own."""
+    saved, sys.stderr = sys.stderr, sys.__stderr__
+    try:
+        return EventsExecutor(context=context)
+    finally:
+        sys.stderr = saved
+
+
 class GoalClient(ReplayClient):
     """The replay's side that times the node by its stamped answer alone, ``~/goal`` (the first
     output of a prediction): one message back per answered pose, as from the echo. Spun by
     rclpy's ``EventsExecutor`` (``spin_once`` by ``spin_once``), so that at 500 Hz and more the
     driver is not what falls behind."""
 
-    EXECUTOR = EventsExecutor
+    EXECUTOR = staticmethod(events_executor)
 
     def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         super().__init__(domain_id, probabilities, labels=False)
@@ -165,7 +176,7 @@ class EchoClient(ReplayClient):
     captured as a goal (its stamp), so that it is timed as the node's answers are."""
 
     DIAGNOSTICS = False
-    EXECUTOR = EventsExecutor
+    EXECUTOR = staticmethod(events_executor)
 
     def __init__(self, domain_id: int, probabilities: bool = False) -> None:
         from promp_predictor.ros.echo import ECHO_POSE_TOPIC, ECHO_TOPIC
