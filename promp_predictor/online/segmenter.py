@@ -104,6 +104,42 @@ def segmenter_config(params: dict, rate_hz: float) -> SegmenterConfig:
     return SegmenterConfig(rate_hz=rate_hz, **{k: params[k] for k in SEGMENTER_PARAMS})
 
 
+class _Rows:
+    """The positions of the reset window's poses, oldest first, in one array that only grows:
+    the window is a view of it (the very numbers an array made of them would hold, without
+    making one at every pose: 150 poses at 500 Hz)."""
+
+    def __init__(self) -> None:
+        self._buf = np.empty((64, 3))
+        self._start = self._end = 0
+
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        return self._buf[self._start + i]
+
+    def clear(self) -> None:
+        self._start = self._end = 0
+
+    def popleft(self) -> None:
+        self._start += 1
+
+    def append(self, p: np.ndarray) -> None:
+        if self._end == len(self._buf):  # move the window to the front, in a larger one if full
+            n = len(self)
+            buf = np.empty((2 * len(self._buf), 3)) if 2 * n > len(self._buf) else self._buf
+            buf[:n] = self._buf[self._start:self._end]
+            self._buf, self._start, self._end = buf, 0, n
+        self._buf[self._end] = p
+        self._end += 1
+
+    def view(self) -> np.ndarray:
+        return self._buf[self._start:self._end]
+
+
 class Segmenter:
     """Cuts a stream of wrist poses into movements on the model's uniform time grid (the rules:
     the module docstring). ``points()`` is a read-only view of a buffer that is only appended
@@ -130,7 +166,7 @@ class Segmenter:
         self._gap_ns = round(config.max_gap * NS)
         self._steps: deque[int] = deque(maxlen=RATE_STEPS)  # for frame_rate_hz
         self._hist_t: deque[int] = deque()  # accepted poses covering the reset window
-        self._hist_x: deque[np.ndarray] = deque()
+        self._hist_x = _Rows()
         self._last_x: np.ndarray | None = None
         self._armed = False
         self._buf = np.empty((_INITIAL_CAPACITY, 3))
@@ -270,7 +306,7 @@ class Segmenter:
         if self._hist_t[0] > boundary:
             return  # the window does not span reset_time yet
         self._armed = True
-        window = np.array(self._hist_x)
+        window = self._hist_x.view()
         if np.max(np.sum((window - p) ** 2, axis=1)) > self.config.reset_distance**2:
             return
         j = len(window) - 1
