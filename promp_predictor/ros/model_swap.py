@@ -17,6 +17,10 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
+SWAP_POLL_S = 0.05
+"""A model built off the executor thread is swapped in this soon after (s): the executor
+(rclpy's EventsExecutor) takes no guard condition, so a timer polls for it."""
+
 
 class BackgroundBuilder[Job, Built]:
     """A daemon thread that runs ``build(job)`` for the newest requested job and passes

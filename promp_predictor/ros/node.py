@@ -4,13 +4,12 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot that keeps the newest two (and a burst
-after a stall, for up to 0.5 s, unless the worker is saturated): it never waits for a
-classification, and nothing queues without bound. The worker runs
-``handoff.Predictor`` and publishes, from the same snapshot and in this order:
+the buffer to a worker thread through a latest-wins slot: every snapshot younger than 10 ms is
+answered, and when the worker is further behind it answers the newest and skips the others
+(counted as ``slot_overwrites``): it never waits for a classification, and nothing queues. The
+worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
 - ``~/goal`` (``geometry_msgs/msg/PointStamped``): the predicted end position;
-- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
 - ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
   ``layout.dim[0].label`` is the comma-joined class list;
 - ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold`` and
@@ -19,7 +18,9 @@ classification, and nothing queues without bound. The worker runs
 - ``~/reason`` (``std_msgs/msg/String``): why that label is None (``return``, ``unknown target``,
   ``undecided``), or ``reach``; alone, ``rest`` when a predicted movement has ended (the label
   topic then keeps its last value). Each reason is counted in ``/diagnostics``
-  (``none_<reason>``).
+  (``none_<reason>``);
+- ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement, only while
+  the topic has a subscriber (the largest message to fill and send).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -55,6 +56,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -73,8 +75,8 @@ from promp_predictor.online.segmenter import (
     SegmenterConfig,
     segmenter_config,
 )
-from promp_predictor.ros.fault_log import FaultLog
-from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold
+from promp_predictor.ros.fault_log import FaultLog, Throttle
+from promp_predictor.ros.model_swap import SWAP_POLL_S, ModelSwap, pin_mmap_threshold
 from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import (
     LatchedClasses,
@@ -94,15 +96,18 @@ LOG_THROTTLE_S = 2.0
 POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
-# Snapshots the worker may be behind: two, so that a burst of two poses (one delayed on the way,
-# then the next) still gets a prediction each, while the worker is never more than one
-# prediction late when the input outruns it.
-PENDING_SNAPSHOTS = 2
-# Beyond those, unless the worker is saturated (1000 Hz, a slow method), a burst of up to
-# SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S waits for the worker: poses queued
-# in DDS while the process was stalled on a busy machine still get a prediction each.
-SNAPSHOT_MAX_WAIT_S = 0.5
+# When the worker is behind, it answers the newest pose: a snapshot is worth answering while it
+# is younger than SNAPSHOT_MAX_WAIT_S (a burst of poses queued in DDS while the process was
+# stalled on a busy machine still gets a prediction each, and at 500 Hz a late prediction or two
+# is caught up), and beyond that only the newest of those waiting is (the others are skipped,
+# counted in /diagnostics as slot_overwrites), so that an answer is never older than that plus
+# one prediction: at 1000 Hz, or with a method slower than the input, the node answers as fresh
+# as it can instead of queueing.
+PENDING_SNAPSHOTS = 1
+SNAPSHOT_MAX_WAIT_S = 0.01
 SNAPSHOT_CAPACITY = 256
+
+
 
 
 class StartupError(Exception):
@@ -122,9 +127,12 @@ class PredictorNode(Node):
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
         self._reverting = False  # True while the node sets its parameters back itself
-        self._swap = ModelSwap(lambda: self._swap_guard.trigger())  # built off this thread
+        # Built off this thread; taken in by a timer (rclpy's EventsExecutor takes no guard
+        # condition, the way another thread would wake this one).
+        self._swap = ModelSwap(lambda: None)
         self._diag_time = time.monotonic()
         self._adaptation: NodeAdaptation | None = None
+        self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
 
     # ----- start-up -----
     def start(self) -> None:
@@ -142,7 +150,7 @@ class PredictorNode(Node):
         self._publish = Publishers(self, self._stats)
         self._adaptation = NodeAdaptation(self, self._values, self._active)
         self._log_model("using")
-        self._swap_guard = self.create_guard_condition(self._swap_in)
+        self.create_timer(SWAP_POLL_S, self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
@@ -172,9 +180,10 @@ class PredictorNode(Node):
             self._take_pose(msg, received)
         except Exception as exc:  # bad input must never stop the node
             self._stats.add("callback_errors")
-            self.get_logger().error(
-                f"pose callback failed ({self._stats.total('callback_errors')} so far): "
-                f"{type(exc).__name__}: {exc}", throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("callback", received):
+                self.get_logger().error(
+                    f"pose callback failed ({self._stats.total('callback_errors')} so far): "
+                    f"{type(exc).__name__}: {exc}")
 
     def _take_pose(self, msg: PoseStamped, received: float) -> None:
         stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
@@ -183,13 +192,13 @@ class PredictorNode(Node):
         reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
         if reason is not None:
             self._stats.add("rejected")
-            self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg),
-                                      throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("rejected", received):
+                self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg))
             return
         if seg.counts["time_resets"] != time_resets:
             self._stats.add("time_resets")
-            self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]),
-                                      throttle_duration_sec=LOG_THROTTLE_S)
+            if self._throttle.due("time_reset", received):
+                self.get_logger().warning(TIME_RESET.format(stamp_ns, seg.counts["time_resets"]))
         self._adaptation.pose(seg)
         if self._publish.at_pose(seg.movement_id, seg.ready):  # at rest: ~/reason says so
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
@@ -224,8 +233,8 @@ class PredictorNode(Node):
 
     def _worker_error(self, what: str, exc: Exception) -> None:
         self._stats.add(f"{what}_errors")
-        self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}",
-                                throttle_duration_sec=LOG_THROTTLE_S)
+        if self._throttle.due(what, time.monotonic()):
+            self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}")
 
     # ----- parameters (executor thread) -----
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -354,7 +363,7 @@ def main(args: list[str] | None = None) -> int:
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.
             gc.freeze()
-            rclpy.spin(node)
+            spin(node)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
             code = 1
@@ -367,6 +376,19 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         _finish(node)
     return code
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until the context shuts down, in rclpy's ``EventsExecutor`` (C++: the
+    executor's wait and dispatch cost a fraction of the ``SingleThreadedExecutor``'s Python).
+    One ``spin_once`` after the other: its ``spin()`` (rclpy 7.1.5) dispatches nothing."""
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.5)
+    finally:
+        executor.shutdown()
 
 
 def _finish(node: PredictorNode | None) -> None:

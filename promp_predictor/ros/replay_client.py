@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -14,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, String
@@ -48,12 +50,14 @@ class OwnContext:
     """A node in an rclpy context of its own (in ``domain_id``, without signal handlers, so it
     lives beside any other) and its executor: the replay's and the tests' side of DDS."""
 
+    EXECUTOR: Callable = SingleThreadedExecutor
+
     def __init__(self, domain_id: int, node_name: str) -> None:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(node_name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = type(self).EXECUTOR(context=self.context)
         self.executor.add_node(self.node)
 
     def close(self) -> None:
@@ -66,7 +70,10 @@ class ReplayClient(OwnContext):
     """Publishes raw PoseStamped bytes on the node's ``~/pose`` and captures what comes back
     (``~/probabilities`` too if asked: a subscription more for the client to serve)."""
 
-    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+    DIAGNOSTICS = True  # the node publishes /diagnostics: the replay waits for the last
+
+    def __init__(self, domain_id: int, probabilities: bool = False,
+                 pose_topic: str = node_topic(POSE_TOPIC), labels: bool = True) -> None:
         super().__init__(domain_id, f"{NODE_NAME}_replay_{os.getpid()}")
         self.capture = ReplayCapture()
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -78,7 +85,7 @@ class ReplayClient(OwnContext):
                                                self._on_goal, reliable)
         self._label_sub = n.create_subscription(
             String, node_topic(LABEL_TOPIC), lambda m: c.labels.append((m.data, time.monotonic())),
-            reliable)
+            reliable) if labels else None
         n.create_subscription(String, node_topic(CLASSES_TOPIC),
                               lambda m: c.classes.append(json.loads(m.data)), latched)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, reliable)
@@ -86,7 +93,7 @@ class ReplayClient(OwnContext):
             n.create_subscription(
                 Float64MultiArray, node_topic(PROBABILITIES_TOPIC),
                 lambda m: c.probabilities.append((tuple(m.data), time.monotonic())), reliable)
-        self._pose_pub = n.create_publisher(PoseStamped, node_topic(POSE_TOPIC),
+        self._pose_pub = n.create_publisher(PoseStamped, pose_topic,
                                             QoSProfile(depth=100,
                                                        reliability=ReliabilityPolicy.RELIABLE))
 
@@ -105,7 +112,7 @@ class ReplayClient(OwnContext):
         """The node's class list arrived and every topic is matched."""
         return bool(self.capture.classes and self._pose_pub.get_subscription_count() > 0
                     and self._goal_sub.get_publisher_count() > 0
-                    and self._label_sub.get_publisher_count() > 0)
+                    and (self._label_sub is None or self._label_sub.get_publisher_count() > 0))
 
     def spin_while(self, cond: Callable[[], bool], check: Callable[[], None] = lambda: None,
                    until: float | None = None) -> None:
@@ -140,3 +147,48 @@ class ReplayClient(OwnContext):
         self.spin_while(thread.is_alive, check)
         if failure:
             raise RuntimeError(f"publishing failed: {failure[0]!r}")
+
+
+def events_executor(context: Context):
+    """rclpy's ``EventsExecutor`` for ``context``. It enables ``faulthandler`` on ``sys.stderr``,
+    which must then be a file: under a capture that is none (pytest's), the process's own."""
+    saved, sys.stderr = sys.stderr, sys.__stderr__
+    try:
+        return EventsExecutor(context=context)
+    finally:
+        sys.stderr = saved
+
+
+class GoalClient(ReplayClient):
+    """The replay's side that times the node by its stamped answer alone, ``~/goal`` (the first
+    output of a prediction): one message back per answered pose, as from the echo. Spun by
+    rclpy's ``EventsExecutor`` (``spin_once`` by ``spin_once``), so that at 500 Hz and more the
+    driver is not what falls behind."""
+
+    EXECUTOR = staticmethod(events_executor)
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        super().__init__(domain_id, probabilities, labels=False)
+
+
+class EchoClient(ReplayClient):
+    """The replay's side for ``echo.EchoNode``: poses to ``/promp_echo/pose``; each echo is
+    captured as a goal (its stamp), so that it is timed as the node's answers are."""
+
+    DIAGNOSTICS = False
+    EXECUTOR = staticmethod(events_executor)
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        from promp_predictor.ros.echo import ECHO_POSE_TOPIC, ECHO_TOPIC
+
+        super().__init__(domain_id, probabilities, pose_topic=ECHO_POSE_TOPIC, labels=False)
+        self._echo_sub = self.node.create_subscription(
+            String, ECHO_TOPIC, self._on_echo, QoSProfile(depth=1000,
+                                                          reliability=ReliabilityPolicy.RELIABLE))
+
+    def _on_echo(self, msg: String) -> None:
+        self.capture.goals.append((int(msg.data), time.monotonic()))
+
+    def connected(self) -> bool:
+        return (self._pose_pub.get_subscription_count() > 0
+                and self._echo_sub.get_publisher_count() > 0)
