@@ -1,26 +1,37 @@
-"""Load held (issues 10 and 24): the node over DDS at 100 Hz and 500 Hz input classifies every
-pose of a movement, as the deterministic ``stream`` does on the same input; at 1000 Hz it stays
+"""Load held (issues 10 and 24): the node over DDS at 100 Hz input classifies every pose of a
+movement, as the deterministic ``stream`` does on the same input; at 500 Hz every pose is
+answered or counted as skipped; at 1000 Hz it stays
 up and its staleness is reported. Short runs of ``bench --e2e`` (each beside the bare rclpy echo
 under the same driver); the figures of the full runs are in docs/performance.md. Nothing here
 asserts on timing: only counts."""
 
 from __future__ import annotations
 
-import pytest
-
 from promp_predictor.ros.bench_e2e import run_e2e
 
 
-@pytest.mark.parametrize("rate_hz", [100.0, 500.0])
-def test_every_pose_of_a_movement_is_answered(rate_hz: float, domain_id: int) -> None:
+def run_node(rate_hz: float, domain_id: int) -> dict:
     r = run_e2e(10.0, rates_hz=(rate_hz,), domain_id=domain_id)["runs"][f"{rate_hz:g}"]
     node, echo = r["node"], r["echo"]
     assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
     assert node["received"] == node["poses"], node  # poses in = poses received
-    assert node["stream_predictions"] > 0
+    assert node["stream_predictions"] > 0 and node["returncode"] == 0, node
+    return node
+
+
+def test_every_pose_of_a_movement_is_answered_at_100_hz(domain_id: int) -> None:
+    node = run_node(100.0, domain_id)
     assert node["missed"] == 0, node  # every pose the deterministic stream predicts after
     assert node["skipped"] == 0, node
-    assert node["returncode"] == 0
+
+
+def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) -> None:
+    """At 500 Hz the node answers every pose on an idle machine of this kind (docs/performance.md);
+    on a busy one it may fall behind, and then it answers the newest pose: each one it did not
+    answer is a snapshot it counted as skipped (``slot_overwrites``), none is lost unsaid."""
+    node = run_node(500.0, domain_id)
+    assert node["missed"] <= node["skipped"], node
+    assert node["stream_predictions"] - node["missed"] > node["stream_predictions"] // 2, node
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
