@@ -9,9 +9,7 @@ import numpy as np
 import pytest
 from ros_helpers import leased_domain
 
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import Movement, resample
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import Movement, MovementModel, resample, synth
 from promp_predictor.ros.ros_env import ros_env
 
 TRAIN_SEED, TEST_SEED = 1, 2

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from promp_predictor.core import PaperMethod, Prediction
 from promp_predictor.core.dtw import fastdtw_align, jump_rescale
-from promp_predictor.core.methods import PaperMethod, Prediction
 from promp_predictor.core.promp import N_DOF, basis
 
 

@@ -10,14 +10,20 @@ import numpy as np
 import pytest
 
 from promp_predictor.cli import main
-from promp_predictor.core import adaptation, synth
+from promp_predictor.core import (
+    ModelError,
+    Movement,
+    MovementModel,
+    adaptation,
+    cut_length,
+    make_method,
+    resample,
+    synth,
+    write_dataset,
+)
 from promp_predictor.core.adaptation import Adapter, labelled
 from promp_predictor.core.adapted_evaluation import AdaptSpec, split_person
-from promp_predictor.core.dataset import Movement, resample, write_dataset
 from promp_predictor.core.evaluate import evaluate_adapted
-from promp_predictor.core.fractions import cut_length
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model import ModelError, MovementModel
 from promp_predictor.core.promp import fit_weights
 
 PERSON = "dmitri"  # the slowest synthetic person, with the highest arc: far from the others
@@ -208,7 +214,7 @@ def person_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 def test_stream_adapts_on_each_reach_and_refuses_the_returns(
         base: MovementModel, person_bag: tuple[Path, Path], tmp_path: Path) -> None:
-    from promp_predictor.recordings.bag_stream import stream_bag
+    from promp_predictor.recordings import stream_bag
 
     bag, targets = person_bag
     model_path = tmp_path / "base.npz"

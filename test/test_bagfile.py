@@ -10,10 +10,8 @@ import pytest
 from rosbags.rosbag2 import Writer
 
 from promp_predictor.constants import NS, STAMP0_NS
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import load_dataset
-from promp_predictor.recordings import bagfile
-from promp_predictor.recordings.bagfile import BagData, PoseRecord
+from promp_predictor.core import load_dataset, synth
+from promp_predictor.recordings import BagData, PoseRecord, bagfile
 
 
 @pytest.fixture(scope="module")

@@ -48,7 +48,7 @@ def test_end_to_end_stream_is_sampled_at_the_asked_rate() -> None:
 
 
 def test_restamping_keeps_the_intervals_and_the_bytes_agree(tmp_path) -> None:
-    from promp_predictor.recordings.bagfile import read_bag, write_bag
+    from promp_predictor.recordings import read_bag, write_bag
 
     write_bag(tmp_path / "bag", stream_for(2.0, 100.0))
     bag = read_bag(tmp_path / "bag")
@@ -65,8 +65,7 @@ def test_restamping_keeps_the_intervals_and_the_bytes_agree(tmp_path) -> None:
 
 
 def test_per_pose_parts_add_up() -> None:
-    from promp_predictor.core.model import MovementModel
-    from promp_predictor.core.model_loading import demo_model_path
+    from promp_predictor.core import MovementModel, demo_model_path
 
     r = bench.time_per_pose(MovementModel.load(demo_model_path()), duration_s=6.0)
     assert r["poses"] > 0 and r["at_rest"] > 0 and r["path_term"]

@@ -11,11 +11,18 @@ import numpy as np
 import pytest
 from test_model import at_rate
 
-from promp_predictor.core import calibration, evaluate, reference, synth, training
-from promp_predictor.core.dataset import Movement, resample
-from promp_predictor.core.methods import DefaultMethod
+from promp_predictor.core import (
+    DefaultMethod,
+    Movement,
+    MovementModel,
+    calibration,
+    evaluate,
+    reference,
+    resample,
+    synth,
+    training,
+)
 from promp_predictor.core.methods.posterior import GoalTerm, NearTerm, PathTerm, Readout, combine
-from promp_predictor.core.model import MovementModel
 from promp_predictor.core.plots import plot_reliability
 
 COUNTS = dict.fromkeys(synth.TABLE_LABELS, 12)  # 3 movements per person and class

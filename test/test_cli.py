@@ -15,10 +15,7 @@ import pytest
 from test_model import assert_same_model, at_rate
 
 from promp_predictor.cli import build_parser, main
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import load_dataset, write_dataset
-from promp_predictor.core.model import MovementModel
-from promp_predictor.core.model_loading import demo_model_path
+from promp_predictor.core import MovementModel, demo_model_path, load_dataset, synth, write_dataset
 
 SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 1000,
              "five_test": 200}

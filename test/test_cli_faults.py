@@ -16,9 +16,7 @@ import pytest
 from rosbags.rosbag2 import Writer
 
 from promp_predictor.cli import main
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import write_dataset
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, synth, write_dataset
 from promp_predictor.recordings import bagfile
 
 REPO = Path(__file__).resolve().parents[1]

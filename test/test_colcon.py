@@ -25,8 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from ros_helpers import node_env, stop
 from std_msgs.msg import String
 
-from promp_predictor.core import synth
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, synth
 
 PY = f"python{sys.version_info.major}.{sys.version_info.minor}"
 

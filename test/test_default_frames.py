@@ -5,10 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import resample
-from promp_predictor.core.methods import DefaultMethod
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import DefaultMethod, MovementModel, resample, synth
 
 
 @pytest.fixture(scope="module")

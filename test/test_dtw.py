@@ -15,9 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from promp_predictor.core.dataset import interpolate
+from promp_predictor.core import MovementModel, interpolate
 from promp_predictor.core.dtw import fastdtw_align, fastdtw_backend, jump_rescale
-from promp_predictor.core.model import MovementModel
 
 STEPS = ((1, 0), (0, 1), (1, 1))
 FINITE = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)

@@ -10,12 +10,17 @@ import warnings
 import numpy as np
 import pytest
 
-from promp_predictor.core.methods import DefaultMethod, EuclideanMethod, PaperMethod
+from promp_predictor.core import (
+    DefaultMethod,
+    EuclideanMethod,
+    ModelError,
+    MovementModel,
+    PaperMethod,
+    demo_model_path,
+    table_set,
+)
 from promp_predictor.core.methods.base import NotFittedError
-from promp_predictor.core.model import ModelError, MovementModel
-from promp_predictor.core.model_loading import demo_model_path
 from promp_predictor.core.paths import MAX_ROWS
-from promp_predictor.core.synth import table_set
 
 METHODS = (DefaultMethod, PaperMethod, EuclideanMethod)
 

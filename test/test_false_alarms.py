@@ -7,8 +7,8 @@ import json
 
 import pytest
 
+from promp_predictor.online import format_online_report, online_report
 from promp_predictor.online.false_alarms import TAIL_S, false_alarms, gaps_of
-from promp_predictor.online.report import format_online_report, online_report
 
 S = 1_000_000_000  # ns
 SEGMENTS = [(1 * S, 2 * S, "a"), (4 * S, 5 * S, "b"), (7 * S, 8 * S, "a")]

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from promp_predictor.core.methods.default import DefaultMethod
+from promp_predictor.core import DefaultMethod, paper_sets
 from promp_predictor.core.methods.gain_table import GainTable, TabledBank
 from promp_predictor.core.methods.kalman import FilterBank
 from promp_predictor.core.promp import N_DOF, basis
-from promp_predictor.core.synth import paper_sets
 
 N_BASIS = 6
 SPANS = np.array([5.0, 11.5, 23.0, 40.0])  # samples until the phase reaches 1, per duration

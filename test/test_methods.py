@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 from scipy.special import softmax
 
-from promp_predictor.core import evaluate
-from promp_predictor.core.dataset import Movement, resample
+from promp_predictor.core import Movement, MovementModel, cut_length, evaluate, resample
 from promp_predictor.core.dtw import fastdtw_align, jump_rescale
-from promp_predictor.core.fractions import cut_length
 from promp_predictor.core.methods import (
     METHODS,
     DefaultMethod,
@@ -22,7 +20,6 @@ from promp_predictor.core.methods import (
     Prediction,
     make_method,
 )
-from promp_predictor.core.model import MovementModel
 from promp_predictor.core.promp import basis
 
 NAMES = ("default", "euclidean", "paper")

@@ -12,9 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import Movement, interpolate, resample
-from promp_predictor.core.methods import make_method
+from promp_predictor.core import Movement, ProMP, interpolate, make_method, resample, synth
 from promp_predictor.core.model import (
     FORMAT,
     READABLE_VERSIONS,
@@ -24,7 +22,6 @@ from promp_predictor.core.model import (
     median_rate,
     sensor_rate,
 )
-from promp_predictor.core.promp import ProMP
 
 FIELDS = (
     "format", "version", "classes", "rate_hz", "template_len", "end_points", "durations",

@@ -21,9 +21,8 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from test_node import FIVE, NODE, NS, STEP_NS, TABLE, Client, NodeProcess, movement
 
-from promp_predictor.core import synth
+from promp_predictor.core import MovementModel, synth
 from promp_predictor.core.dataset import atomic_write_bytes
-from promp_predictor.core.model import MovementModel
 from promp_predictor.online.segmenter import REJECTIONS
 from promp_predictor.ros.soak import Driver, vm_rss_mb
 

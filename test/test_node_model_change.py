@@ -15,8 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from promp_predictor.core import model_loading
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, model_loading
 from promp_predictor.ros.node import PredictorNode
 
 models = test_node_faults.models  # the table and five-trajectory model files
@@ -123,8 +122,8 @@ def test_a_prediction_of_a_swapped_out_model_is_not_published(
     as ``soak`` does every 10 s) is published."""
     import numpy as np
 
-    from promp_predictor.core.methods import make_method
-    from promp_predictor.online.handoff import Snapshot
+    from promp_predictor.core import make_method
+    from promp_predictor.online import Snapshot
 
     node, executor = running
     other = make_method("euclidean", MovementModel.load(models["five"]))

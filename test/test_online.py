@@ -10,22 +10,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, make_method, synth
 from promp_predictor.core.params import DEFAULT_PARAMS
-from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
-from promp_predictor.online.param_file import load_params
-from promp_predictor.online.pipeline import run_stream
-from promp_predictor.online.report import online_report
+from promp_predictor.online import (
+    LatestSlot,
+    Predictor,
+    Snapshot,
+    load_params,
+    online_report,
+    run_stream,
+)
 from promp_predictor.online.segmenter import (
     REJECTIONS,
     Segmenter,
     SegmenterConfig,
     segmenter_config,
 )
-from promp_predictor.recordings import bagfile
-from promp_predictor.recordings.bag_stream import stream_bag
+from promp_predictor.recordings import bagfile, stream_bag
 
 S0 = bagfile.STAMP0_NS
 DT = 10_000_000  # 100 Hz in ns

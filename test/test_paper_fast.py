@@ -12,12 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from paper_reference import factors, predict_one, window_score
 
+from promp_predictor.core import MovementModel, PaperMethod, cut_length
 from promp_predictor.core.dtw import fastdtw_align, fastdtw_path, jump_rescale
-from promp_predictor.core.fractions import cut_length
-from promp_predictor.core.methods import PaperMethod
 from promp_predictor.core.methods import paper as paper_module
 from promp_predictor.core.methods.paper_window import jump_indices, window_distances
-from promp_predictor.core.model import MovementModel
 
 FRACTIONS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from promp_predictor.constants import NODE_NAME
-from promp_predictor.core.methods import METHODS
+from promp_predictor.core import METHODS
 from promp_predictor.core.params import DEFAULT_PARAMS, PARAMS, check_params, check_value
-from promp_predictor.online.param_file import load_params
+from promp_predictor.online import load_params
 from promp_predictor.online.segmenter import SEGMENTER_PARAMS, SegmenterConfig
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,8 +5,7 @@ from __future__ import annotations
 import io
 
 from promp_predictor.cli import progress
-from promp_predictor.core import evaluate
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, evaluate
 
 
 class Terminal(io.StringIO):
@@ -45,7 +44,7 @@ def test_evaluate_reports_every_movement(table_model: MovementModel, table_test)
 def test_evaluate_quiet_prints_nothing_on_stderr(tmp_path, table_model: MovementModel,
                                                  table_test, capsys) -> None:
     from promp_predictor.cli import main
-    from promp_predictor.core.dataset import write_dataset
+    from promp_predictor.core import write_dataset
 
     write_dataset(tmp_path / "test", table_test)
     table_model.save(tmp_path / "model.npz")

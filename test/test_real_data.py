@@ -8,8 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from promp_predictor.core.dataset import load_dataset
-from promp_predictor.core.evaluate import leave_one_person_out
+from promp_predictor.core import leave_one_person_out, load_dataset
 
 ICUB = Path(__file__).resolve().parents[2] / "shared" / "data" / "icub_heights"
 FRACTIONS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)

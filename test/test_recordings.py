@@ -18,17 +18,12 @@ import pytest
 
 from promp_predictor.cli import main
 from promp_predictor.constants import NS, STAMP0_NS
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import load_dataset
-from promp_predictor.core.model import MovementModel
-from promp_predictor.online.segmenter import SegmenterConfig
+from promp_predictor.core import MovementModel, load_dataset, synth
+from promp_predictor.online import OnlineTrace, SegmenterConfig
 from promp_predictor.online.sweep import parse_sweep, sweep
-from promp_predictor.online.trace import OnlineTrace
-from promp_predictor.recordings import bagfile
-from promp_predictor.recordings.bag_stream import stream_bag
+from promp_predictor.recordings import Targets, bagfile, load_targets, stream_bag
 from promp_predictor.recordings.extraction import Labelling, extract_bags, frame_rate
 from promp_predictor.recordings.labelling import Cut, cut_poses, label_cuts
-from promp_predictor.recordings.targets import Targets, load_targets
 
 TOPIC = "/vrpn_mocap/wrist/pose"
 TRAIN = {"anna": 1, "ben": 2, "carla": 3}  # person: seed
@@ -382,8 +377,7 @@ def test_replay_trace_holds_the_published_probabilities(tmp_path: Path, domain_i
 
 
 def test_movements_in_another_frame_are_dropped() -> None:
-    from promp_predictor.recordings.bagfile import BagData, PoseRecord
-    from promp_predictor.recordings.extraction import Labelling, label_recording
+    from promp_predictor.recordings import BagData, Labelling, PoseRecord, label_recording
 
     world = synth.continuous_stream(6, 3, person="anna")
     other = synth.continuous_stream(7, 1, person="anna")

@@ -12,8 +12,8 @@ import weakref
 import numpy as np
 import pytest
 
-from promp_predictor.core.methods import make_method
-from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.core import make_method
+from promp_predictor.online import LatestSlot, Predictor, Snapshot
 from promp_predictor.ros.fault_log import FaultLog
 from promp_predictor.ros.model_swap import BackgroundBuilder, pin_mmap_threshold
 

@@ -10,10 +10,9 @@ from pathlib import Path
 import pytest
 
 from promp_predictor.constants import NONE_LABEL
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model_loading import load_model
+from promp_predictor.core import load_model, make_method
+from promp_predictor.online import OnlineTrace, SegmenterConfig, online_report, run_stream
 from promp_predictor.online.passes import pass_span
-from promp_predictor.online.pipeline import run_stream
 from promp_predictor.online.replay_scoring import (
     ReplayCapture,
     format_replay_summary,
@@ -24,9 +23,6 @@ from promp_predictor.online.replay_scoring import (
     traced,
     unrolled_segments,
 )
-from promp_predictor.online.report import online_report
-from promp_predictor.online.segmenter import SegmenterConfig
-from promp_predictor.online.trace import OnlineTrace
 from promp_predictor.recordings import bagfile
 
 MS = 1_000_000  # ns

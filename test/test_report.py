@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from promp_predictor.online.report import format_online_report, online_report
+from promp_predictor.online import format_online_report, online_report
 
 SEGMENTS = [(0, 100, "a"), (200, 300, "b"), (400, 500, "a"), (600, 700, "b")]
 PREDICTIONS = [

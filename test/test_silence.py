@@ -9,13 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import resample
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, make_method, resample, synth, train_model
 from promp_predictor.core.silence import RETURN, UNDECIDED, UNKNOWN, Silence
-from promp_predictor.core.training import train_model
-from promp_predictor.recordings.bag_stream import stream_bag
+from promp_predictor.recordings import stream_bag
 
 DEMO_BAG = Path(__file__).resolve().parents[1] / "bags" / "demo"
 KNOWN = ("traj1", "traj2", "traj5")  # traj3 and traj4 go where none of these does

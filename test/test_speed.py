@@ -9,12 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model import MovementModel
-from promp_predictor.core.model_loading import demo_model_path
+from promp_predictor.core import MovementModel, demo_model_path, make_method, synth
 from promp_predictor.core.paths import PathRecorder, _class_distances
-from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.online import LatestSlot, Predictor, Snapshot
 from promp_predictor.ros.fault_log import Throttle
 
 

@@ -10,10 +10,8 @@ import pytest
 
 from promp_predictor.cli import main
 from promp_predictor.cli.demo import REPO, demo_bag_path, demo_model_path
-from promp_predictor.online import sweep
-from promp_predictor.online.param_file import load_params
-from promp_predictor.online.trace import OnlineTrace
-from promp_predictor.recordings.bag_stream import stream_bag
+from promp_predictor.online import OnlineTrace, load_params, sweep
+from promp_predictor.recordings import stream_bag
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 THRESHOLDS = (0.5, 0.7, 0.85, 0.95)

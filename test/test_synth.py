@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from promp_predictor.core import synth
-from promp_predictor.core.dataset import Movement, load_dataset, write_dataset
+from promp_predictor.core import Movement, load_dataset, synth, write_dataset
 
 PHASE = np.linspace(0.0, 1.0, 101)
 

@@ -15,10 +15,8 @@ from rosbags.rosbag2 import Writer
 
 from promp_predictor.cli import main
 from promp_predictor.constants import NS
-from promp_predictor.core import synth
-from promp_predictor.core.methods import make_method
-from promp_predictor.core.model_loading import load_model
-from promp_predictor.online.pipeline import run_stream
+from promp_predictor.core import load_model, make_method, synth
+from promp_predictor.online import run_stream
 from promp_predictor.online.segmenter import REJECTIONS, Segmenter, SegmenterConfig
 from promp_predictor.recordings import bagfile
 
