@@ -16,14 +16,16 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-ruamel.yaml</exec_depend>
-  <!-- numba, fastdtw and rosbags have no rosdep key that resolves on Ubuntu 24.04 (Jazzy):
-       rosdistro's python3-numba lists bionic and focal only, and there is no key for fastdtw or
-       rosbags. README.md ("The ROS 2 node") gives the pip line that installs them;
-       test/test_packaging.py keeps that line and this file in step with the imports. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- fastdtw has no rosdep key that installs it: rosdistro's python-fastdtw-pip installs the
+       PyPI package python-fastdtw, another project, and fastdtw's own C++ extension builds only
+       from its .pyx with Cython and numpy present. docs/ros.md gives the pip line;
+       test/test_packaging.py checks every key here against rosdistro's rosdep files. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -36,14 +36,19 @@ ROSDEP_KEYS = {
     "geometry_msgs": "geometry_msgs",
     "nav_msgs": "nav_msgs",
     "diagnostic_msgs": "diagnostic_msgs",
+    "visualization_msgs": "visualization_msgs",
+    "numba": "python3-numba",
+    "rosbags": "python3-rosbags-pip",  # rosdep installs it with pip
 }
-# Import name -> PyPI distribution, for imports with no rosdep key resolving on Ubuntu 24.04
-# (rosdistro's python3-numba lists bionic and focal only; fastdtw and rosbags have none): the
-# README's ROS section installs them with pip.
-PIP_ONLY = {"numba": "numba", "fastdtw": "fastdtw", "rosbags": "rosbags"}
+# Import name -> PyPI distribution, for imports with no rosdep key that installs them on Ubuntu
+# 24.04 (rosdistro's python-fastdtw-pip installs another package, python-fastdtw; and fastdtw's
+# C++ extension needs Cython and numpy at hand): the README's ROS section installs them with pip.
+# test_rosdep.py checks the keys against rosdistro's rosdep files.
+PIP_ONLY = {"fastdtw": "fastdtw"}
 # Import name -> PyPI distribution of everything the pure core needs (setup.py install_requires).
 DISTRIBUTIONS = {"numpy": "numpy", "scipy": "scipy", "yaml": "PyYAML",
-                 "matplotlib": "matplotlib", "tqdm": "tqdm", "ruamel": "ruamel.yaml", **PIP_ONLY}
+                 "matplotlib": "matplotlib", "tqdm": "tqdm", "ruamel": "ruamel.yaml",
+                 "numba": "numba", "rosbags": "rosbags", **PIP_ONLY}
 ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-")}
 # Optional imports (inside a function), pinned in their own requirements file instead, with
 # their distributions: aeon for the benchmark's reference methods (a one-line error when
@@ -165,6 +170,23 @@ def test_install_requires_covers_the_imports_with_ranges_holding_the_pins() -> N
         assert str(req.specifier), f"{dist} has no version range"
         assert req.specifier.contains(pinned[dist]), f"{req} excludes the pin {pinned[dist]}"
         assert "==" not in str(req.specifier), f"{req}: pins belong in requirements.txt"
+
+
+def test_the_lower_bounds_are_the_oldest_tested_versions() -> None:
+    """requirements-oldest.txt (.ci/oldest's venv) pins each install_requires distribution at
+    its lower bound, and .ci/run runs .ci/oldest."""
+    oldest = {}
+    for line in (REPO / "requirements-oldest.txt").read_text().splitlines():
+        name, _, version = line.split("#")[0].strip().partition("==")
+        if version:
+            oldest[name.lower()] = version
+    for req in install_requires():
+        (low,) = [s.version for s in req.specifier if s.operator == ">="]
+        assert oldest.get(req.name.lower()) == low, f"{req}: requirements-oldest.txt pins " \
+            f"{oldest.get(req.name.lower())}"
+    ros = [r for r in pins() if r.startswith("ros-jazzy-")]
+    assert ros and all(oldest[r] == pins()[r] for r in ros)  # the same ROS 2 from PyPI
+    assert "bash .ci/oldest" in (REPO / ".ci" / "run").read_text()
 
 
 # ----- installing into a fresh venv
