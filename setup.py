@@ -35,19 +35,21 @@ def develop_options() -> dict:
     return {}
 
 
-# Run-time dependencies of the pure core, as compatible ranges (the tested pins are in
-# requirements.txt). ROS itself (rclpy and the message packages) comes from the ROS install, or
-# from PyPI with the ``ros`` extra. package.xml declares the same for rosdep.
+# Run-time dependencies of the pure core, as compatible ranges. Both ends are tested: the pins of
+# requirements.txt (.ci/setup) and the lower bounds, requirements-oldest.txt (.ci/oldest: Ubuntu
+# 24.04's apt numpy 1.26.4 and scipy 1.11.4, which a Jazzy machine has, are kept as they are).
+# ROS itself (rclpy and the message packages) comes from the ROS install, or from PyPI with the
+# ``ros`` extra. package.xml declares the same for rosdep.
 INSTALL_REQUIRES = [
-    "numpy>=2.0,<3",
-    "scipy>=1.13,<2",
-    "numba>=0.60,<1",
+    "numpy>=1.26.4,<3",
+    "scipy>=1.11.4,<2",
+    "numba>=0.59.0,<1",
     "fastdtw>=0.3.4,<0.4",
-    "rosbags>=0.10,<0.12",
-    "matplotlib>=3.8,<4",
-    "PyYAML>=6,<7",
-    "ruamel.yaml>=0.17,<0.20",
-    "tqdm>=4.60,<5",
+    "rosbags>=0.11.9,<0.12",
+    "matplotlib>=3.8.4,<4",
+    "PyYAML>=6.0.1,<7",
+    "ruamel.yaml>=0.17.21,<0.20",
+    "tqdm>=4.66.2,<5",
 ]
 ROS_FROM_PYPI = [
     "ros-jazzy-rclpy>=7.1,<8",

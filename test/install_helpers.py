@@ -12,8 +12,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 COLCON = BIN / "colcon"
-COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "install", "log", "out",
-                                     "*.egg-info", "__pycache__", ".pytest_cache",
+COPY_IGNORE = shutil.ignore_patterns(".git", ".venv", ".venv-*", "build", "install", "log",
+                                     "out", "*.egg-info", "__pycache__", ".pytest_cache",
                                      ".hypothesis", ".ruff_cache")
 
 
