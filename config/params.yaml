@@ -16,6 +16,10 @@ promp_predictor:
     # label is "None". Higher: later but fewer wrong decisions. In [0, 1]; takes effect at the
     # next prediction.
     threshold: 0.8
+    # Publish ~/markers (visualization_msgs/MarkerArray) for RViz and Foxglove: per class a
+    # sphere at its mean end point (alpha: the class's probability) with its name and
+    # probability, and the predicted path; the published label's are larger. false: none.
+    markers: true
     # --- segmentation: a change restarts the segmenter (the movement under way is dropped) ---
     # A movement ends (and the next one starts at the rest position) once the wrist has stayed
     # within reset_distance (m) for reset_time (s, >= 0.05).

@@ -25,6 +25,7 @@ PATH_TOPIC = "~/predicted_path"
 PROBABILITIES_TOPIC = "~/probabilities"
 LABEL_TOPIC = "~/label"
 CLASSES_TOPIC = "~/classes"
+MARKERS_TOPIC = "~/markers"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 NONE_LABEL = "None"

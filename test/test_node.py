@@ -471,17 +471,94 @@ def test_bad_startup_exits_nonzero_with_one_line(case: str, start_node,
     assert word in errors[0]
 
 
-@pytest.mark.parametrize("after_s", [0.05, 0.3, 0.8])
-def test_ctrl_c_while_the_node_starts_is_quiet(after_s: float, start_node) -> None:
-    """SIGINT at any moment of the start-up of the ``node`` command (``node_entry``, what
-    ``ros2 run`` runs): during the imports it exits 130 (or, where the signal comes inside
-    one of the compiled libraries' start-up, by the signal itself), after them 0; never with
-    a traceback."""
+def sigint_blocked(pid: int) -> bool | None:
+    """Whether process ``pid`` holds SIGINT back (its main thread's mask, /proc/PID/status
+    SigBlk), as ``node_entry`` does while the node's modules import; None once it is gone."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    (mask,) = [line.split()[1] for line in status.splitlines() if line.startswith("SigBlk:")]
+    return bool(int(mask, 16) >> (signal.SIGINT - 1) & 1)
+
+
+def wait_for(cond: Callable[[], bool], node: NodeProcess, what: str) -> None:
+    """Poll ``cond`` every millisecond while the node runs (two minutes at most)."""
+    deadline = time.monotonic() + 120.0
+    while not cond():
+        assert node.alive(), f"exited ({node.proc.returncode}) before {what}:\n{node.stderr()}"
+        assert time.monotonic() < deadline, f"timed out waiting for {what}:\n{node.stderr()}"
+        time.sleep(0.001)
+
+
+@pytest.mark.skipif(sigint_blocked(os.getpid()) is None, reason="no /proc/PID/status SigBlk")
+@pytest.mark.parametrize("moment", ["imports+0.05s", "imports done", "listening"])
+def test_ctrl_c_while_the_node_starts_is_quiet(moment: str, start_node) -> None:
+    """SIGINT at a moment of the start-up of the ``node`` command (``node_entry``, what ``ros2
+    run`` runs), each found by an event, not a delay from the spawn (on a loaded machine the
+    interpreter alone can take longer than any fixed delay): 50 ms after its code runs and
+    holds SIGINT back for the imports (seen in /proc: SigBlk), the moment the imports are done
+    (SIGINT let through again: rclpy.init, the model), and once it logs that it listens. What
+    the user sees: during the imports nothing at all and exit code 130; after them exit code
+    0 (130 where the signal beats node_entry's last lines); never a traceback or an
+    interpreter error. (Before node_entry runs, the interpreter itself starts: a SIGINT there,
+    e.g. before ``site`` is imported, gets CPython's own "Fatal Python error", whatever this
+    package does; the old 50 ms after the spawn landed there on a loaded machine.)"""
     node = start_node(cmd=[sys.executable, "-m", "promp_predictor.ros.node_entry"])
-    time.sleep(after_s)
-    code = node.stop(signal.SIGINT)
+    pid = node.proc.pid
+    wait_for(lambda: sigint_blocked(pid), node, "its imports")
+    if moment == "imports+0.05s":
+        time.sleep(0.05)
+    elif moment == "imports done":
+        wait_for(lambda: not sigint_blocked(pid), node, "the end of its imports")
+    else:
+        wait_for(lambda: "listening on" in node.stderr(), node, "'listening on'")
+    before = sigint_blocked(pid)
+    node.proc.send_signal(signal.SIGINT)
+    during_imports = before and sigint_blocked(pid)  # pending, still held back
+    try:
+        code = node.proc.wait(60)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"the node did not stop on SIGINT:\n{node.stderr()}") from None
     log = node.stderr()
-    assert code in (0, 130, -signal.SIGINT) and "Traceback" not in log, (code, log)
+    for seen in ("Traceback", "Fatal Python error", "Exception ignored", "ERROR", "FATAL"):
+        assert seen not in log, (code, log)
+    if during_imports:
+        assert (code, log) == (130, ""), (code, log)
+    else:
+        assert code in ((0,) if moment == "listening" else (0, 130)), (code, log)
+
+
+@pytest.mark.parametrize("cls", ["QuietExecutor", "SingleThreadedExecutor"])
+def test_an_executor_cut_short_by_ctrl_c_is_quiet(cls: str, monkeypatch) -> None:
+    """What the "listening" moment above caught now and then: a KeyboardInterrupt inside
+    rclpy's Executor.__init__ left an object whose __del__ raised (printed as "Exception
+    ignored"). The node's executor is quiet; rclpy's own is the control."""
+    import gc
+
+    import rclpy
+    import rclpy.executors
+    from rclpy.context import Context
+
+    from promp_predictor.ros.node import QuietExecutor
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    make = {"QuietExecutor": QuietExecutor,
+            "SingleThreadedExecutor": rclpy.executors.SingleThreadedExecutor}[cls]
+    unraisable: list = []
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        monkeypatch.setattr(rclpy.executors, "SignalHandlerGuardCondition", interrupted)
+        monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+        with pytest.raises(KeyboardInterrupt):
+            make(context=context)
+        gc.collect()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert bool(unraisable) == (cls == "SingleThreadedExecutor"), unraisable
 
 
 @pytest.mark.skipif(not (REPO / "promp_predictor" / "data" / "demo_model.npz").exists(),
@@ -611,3 +688,81 @@ def test_descriptors_come_from_the_schema() -> None:
             (r,) = ranges
             assert (r.from_value, r.to_value) == (spec.low, spec.high)
     assert "euclidean" in descriptor(PARAMS["method"]).additional_constraints
+
+
+# ----- markers -----
+def test_markers_follow_the_predictions_and_the_model(client: Client, start_node,
+                                                      models: dict[str, Path]) -> None:
+    """~/markers over DDS: per prediction the probabilities as sphere alphas and texts at the
+    classes' end points, the label's larger, the path, stamped and framed as ~/goal; a model
+    swap sends a DELETEALL first; markers:=false clears them and sends no more. (Poses are
+    best effort: the waits count what the node published, whatever it received.)"""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from promp_predictor.ros.markers import CLASS_NS, LABEL_SPHERE_M, PATH_NS, SPHERE_M, TEXT_NS
+
+    arrays: list[list[Marker]] = []
+    sub = client.node.create_subscription(
+        MarkerArray, f"{NODE}/markers", lambda m: arrays.append(list(m.markers)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+
+    def caught_up(shown: Callable[[], int]) -> bool:
+        """The node has stopped predicting (two diagnostics with the same count), and each
+        of its predictions has come on each topic."""
+        counts = {int(d["predictions"]) for d in client.diagnostics[-2:]}
+        return len(client.diagnostics) >= 2 and len(counts) == 1 \
+            and counts == {len(client.goals), len(client.labels), shown()}
+
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "threshold:=0.5")
+    client.wait_ready(node)
+    client.spin_until(lambda: sub.get_publisher_count() > 0, 30.0, "~/markers", node)
+    client.feed(movement(11, "LT"))
+    client.spin_until(lambda: caught_up(lambda: sum(len(a) > 1 for a in arrays)), 60.0,
+                      "a marker array per prediction", node)
+    shown = [a for a in arrays if len(a) > 1]
+    ends = MovementModel.load(models["table"]).end_points
+    for markers, stamp, (proba, _), label, n_path in zip(
+            shown, client.goals, client.probas, client.labels, client.paths, strict=True):
+        spheres = [m for m in markers if m.ns == CLASS_NS]
+        texts = [m.text for m in markers if m.ns == TEXT_NS]
+        (line,) = [m for m in markers if m.ns == PATH_NS]
+        assert [m.type for m in spheres] == [Marker.SPHERE] * 4 and line.type == Marker.LINE_STRIP
+        assert np.allclose([[s.pose.position.x, s.pose.position.y, s.pose.position.z]
+                            for s in spheres], ends)
+        assert np.allclose([s.color.a for s in spheres], proba, atol=1e-6)
+        assert texts == [f"{c} {p:.2f}" for c, p in zip(TABLE, proba)]
+        assert [s.scale.x for s in spheres] == [LABEL_SPHERE_M if c == label else SPHERE_M
+                                                 for c in TABLE]
+        assert len(line.points) == n_path
+        for m in markers:
+            assert m.header.stamp.sec * NS + m.header.stamp.nanosec == stamp
+            assert m.header.frame_id == "world"  # the poses', as ~/goal's
+    assert any(label in TABLE for label in client.labels)  # some marker stood out
+
+    n = len(arrays)
+    (result,) = client.set_params(model_path=str(models["five"]))
+    assert result.successful, result.reason
+    client.spin_until(lambda: client.classes[-1] == FIVE, 30.0, "the new classes", node)
+    five = synth.five_set(1, 1)[0].xyz
+    five = np.concatenate([np.repeat(five[:1], 60, axis=0), five])
+    labels = len(client.labels)
+    client.feed(five)
+    client.spin_until(lambda: caught_up(lambda: len(client.goals)), 60.0, "the predictions",
+                      node)
+    assert len(client.labels) > labels
+    names = [[m.text.split()[0] for m in a if m.ns == TEXT_NS] for a in arrays[n:]]
+    first = names.index([])  # the DELETEALL: before it the old classes, after it the new
+    assert [m.action for m in arrays[n + first]] == [Marker.DELETEALL]
+    assert all(c == TABLE for c in names[:first]) and names[first + 1:], names
+    assert all(c == FIVE for c in names[first + 1:]), names
+
+    (result,) = client.set_params(markers=False)
+    assert result.successful, result.reason
+    client.spin_until(lambda: [m.action for m in arrays[-1]] == [Marker.DELETEALL], 30.0,
+                      "the markers cleared", node)
+    n, labels = len(arrays), len(client.labels)
+    client.feed(five)
+    client.spin_until(lambda: caught_up(lambda: len(client.goals)), 60.0, "the predictions",
+                      node)
+    assert len(client.labels) > labels and len(arrays) == n  # predictions, no markers
+    assert node.stop() == 0, node.stderr()

@@ -39,6 +39,9 @@ class ParamSpec:
 
     def check(self, value: object) -> str | None:
         """Why ``value`` is unusable for this parameter, or None."""
+        if isinstance(self.default, bool):
+            return None if isinstance(value, bool) else \
+                f"{self.name} must be true or false, got {value!r}"
         if isinstance(self.default, str):
             if not isinstance(value, str):
                 return f"{self.name} must be a string, got {value!r}"
@@ -71,6 +74,9 @@ _SPECS = (
               choices=_method_names),
     ParamSpec("threshold", 0.8, "minimum class probability to publish a label, else 'None'",
               0.0, 1.0),
+    ParamSpec("markers", True, "publish ~/markers (visualization_msgs/MarkerArray) for RViz: "
+              "per class a sphere at its end point (alpha: its probability) and its text, and "
+              "the predicted path; the node only"),
     ParamSpec("reset_time", 0.3, "s of stillness (within reset_distance) that end a movement",
               MIN_WINDOW_S, 60.0),
     ParamSpec("reset_distance", 0.05, "m: radius of stillness for reset_time", 0.0, 10.0,

@@ -13,7 +13,10 @@ classification, and nothing queues without bound. The worker runs
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement;
 - ``~/probabilities`` (``std_msgs/msg/Float64MultiArray``): per class, in class order;
   ``layout.dim[0].label`` is the comma-joined class list;
-- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``.
+- ``~/label`` (``std_msgs/msg/String``): the class, or ``"None"`` below ``threshold``;
+- ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false): per class
+  a sphere at its mean end point (alpha: its probability) and its text, and the predicted path,
+  for RViz (``markers.py``).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -48,7 +51,7 @@ import warnings
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -321,6 +324,14 @@ def rejections(counts: dict[str, int]) -> str:
     return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
 
 
+class QuietExecutor(SingleThreadedExecutor):
+    """rclpy's executor, safe to cut short: SIGINT inside ``Executor.__init__`` (Ctrl-C as the
+    node starts) left an object without ``_sigint_gc`` whose ``__del__`` printed a traceback
+    ("Exception ignored ... AttributeError: ... '_sigint_gc'"); here it finds None."""
+
+    _sigint_gc = None
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
     code = 0
@@ -328,6 +339,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
         rclpy.init(args=args)
+        executor = QuietExecutor()  # not rclpy.spin's global one, made as SIGINT may come
         try:
             node = PredictorNode()
             # The package's warnings (a model calibrated for other parameters) go to the log.
@@ -338,7 +350,7 @@ def main(args: list[str] | None = None) -> int:
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.
             gc.freeze()
-            rclpy.spin(node)
+            rclpy.spin(node, executor)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
             code = 1

@@ -1,5 +1,5 @@
-"""The node's output topics and their messages: goal, predicted path, probabilities and label of
-each prediction (reliable), the latched class list, and /diagnostics."""
+"""The node's output topics and their messages: goal, predicted path, probabilities, label and
+markers of each prediction (reliable), the latched class list, and /diagnostics."""
 
 from __future__ import annotations
 
@@ -17,12 +17,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_msgs.msg import Header as HeaderMsg
+from visualization_msgs.msg import MarkerArray
 
 from promp_predictor.constants import (
     CLASSES_TOPIC,
     DIAGNOSTICS_TOPIC,
     GOAL_TOPIC,
     LABEL_TOPIC,
+    MARKERS_TOPIC,
     NONE_LABEL,
     NS,
     PATH_TOPIC,
@@ -30,6 +32,7 @@ from promp_predictor.constants import (
 )
 from promp_predictor.core.methods import Prediction
 from promp_predictor.online.handoff import Snapshot
+from promp_predictor.ros.markers import Markers, delete_all
 from promp_predictor.ros.stats import StatsWindow
 
 if TYPE_CHECKING:
@@ -85,7 +88,8 @@ class Outputs:
 
 class Publishers:
     """The node's publishers. ``prediction`` is called by the worker only, the others by the
-    executor thread."""
+    executor thread. Predictions go to ``~/markers`` too while the node's (declared) parameter
+    ``markers`` is true; set false, the markers are cleared (none goes out after that)."""
 
     def __init__(self, node: Node) -> None:
         self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
@@ -94,7 +98,13 @@ class Publishers:
         self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
         self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
         self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._markers = node.create_publisher(MarkerArray, MARKERS_TOPIC, RELIABLE)
         self._messages = Outputs()
+        self._marker_messages = Markers(self._messages.header)
+        self._clock = node.get_clock()
+        self._markers_lock = threading.Lock()  # orders a DELETEALL with the worker's markers
+        self._markers_on = bool(node.get_parameter("markers").value)
+        node.add_post_set_parameters_callback(self._on_parameters)
 
     def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
         """Goal, probabilities, label, then the path, all stamped with the snapshot's pose."""
@@ -105,9 +115,28 @@ class Publishers:
         self._label.publish(out.label)
         # The path last: it is the largest message, and the label should not wait for it.
         self._path.publish(out.path)
+        with self._markers_lock:
+            if self._markers_on:
+                model = snap.method.model_
+                self._markers.publish(self._marker_messages.fill(model.classes, model.end_points,
+                                                                 prediction))
 
     def classes(self, classes: Sequence[str]) -> None:
+        """Latch a new class list; the markers of the old ones go."""
         self._classes.publish(String(data=json.dumps(list(classes))))
+        self.clear_markers()
+
+    def clear_markers(self) -> None:
+        """One DELETEALL on ``~/markers``."""
+        self._markers.publish(delete_all(HeaderMsg(stamp=self._clock.now().to_msg())))
+
+    def _on_parameters(self, params: list) -> None:  # accepted changes, executor thread
+        for param in params:
+            if param.name == "markers" and param.value != self._markers_on:
+                with self._markers_lock:
+                    self._markers_on = bool(param.value)
+                    if not self._markers_on:
+                        self.clear_markers()
 
     def diagnostics(self, array: DiagnosticArray) -> None:
         self._diagnostics.publish(array)
