@@ -158,6 +158,22 @@ def test_readme_pip_line_installs_what_rosdep_cannot() -> None:
     assert "--no-build-isolation" in fastdtw_line and "CYTHON_FORCE_REGEN=1" in fastdtw_line
 
 
+def test_docs_give_the_rosdep_line_and_pip_only_for_fastdtw() -> None:
+    """docs/ros.md's lines for the README: the rosdep install that does the work, and pip lines
+    for fastdtw (and Cython, to build it) only, at the pinned versions."""
+    text = (REPO / "docs" / "ros.md").read_text()
+    section = text.split("\n## For the README", 1)[1].split("\n## ", 1)[0]
+    assert "rosdep install --from-paths src --ignore-src -y" in section
+    lines = [line.strip() for line in section.splitlines() if " pip install " in line]
+    words = {w for line in lines for w in line.split() if "==" in w}
+    pinned = {**pins(), "cython": next(
+        line.split("==")[1] for line in (REPO / "requirements-dev.txt").read_text().splitlines()
+        if line.startswith("cython=="))}
+    assert words == {f"fastdtw=={pinned['fastdtw']}", f"cython=={pinned['cython']}"}, words
+    fastdtw_line = next(line for line in lines if "fastdtw==" in line)
+    assert "--no-build-isolation" in fastdtw_line and "CYTHON_FORCE_REGEN=1" in fastdtw_line
+
+
 def test_install_requires_covers_the_imports_with_ranges_holding_the_pins() -> None:
     requires = {r.name.lower(): r for r in install_requires()}
     pinned = pins()
