@@ -36,6 +36,7 @@ ROSDEP_KEYS = {
     "geometry_msgs": "geometry_msgs",
     "nav_msgs": "nav_msgs",
     "diagnostic_msgs": "diagnostic_msgs",
+    "std_srvs": "std_srvs",
     "visualization_msgs": "visualization_msgs",
     "numba": "python3-numba",
     "rosbags": "python3-rosbags-pip",  # rosdep installs it with pip
