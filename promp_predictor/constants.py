@@ -30,6 +30,7 @@ LABEL_TOPIC = "~/label"
 REASON_TOPIC = "~/reason"  # why the label is None (core.silence.REASONS), or KNOWN_REACH
 KNOWN_REACH = "reach"  # the reason published with a class label: a known reach under way
 CLASSES_TOPIC = "~/classes"
+MARKERS_TOPIC = "~/markers"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 NONE_LABEL = "None"

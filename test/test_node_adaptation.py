@@ -39,8 +39,9 @@ def test_the_node_adapts_to_a_person_and_a_reset_starts_the_next(
     client.wait_ready(node)
     for i, label in enumerate(LABELS):  # at the sensor's pace (a loaded machine drops none)
         client.send(client.stamped(reach_and_back(10 + i, label, "dmitri")), period_s=0.01)
-    counts = counts_reach(client, node, "4 movements adapted on",
-                          lambda d: int(d["adapt_movements"]) == 4)
+    counts = counts_reach(client, node, "4 movements adapted on, 4 returns refused",
+                          lambda d: int(d["adapt_movements"]) == 4
+                          and int(d["adapt_refused"]) >= 4)  # the last return is taken last
     assert int(counts["adapt_adapted"]) == 4 and int(counts["adapt_self"]) == 4
     assert int(counts["adapt_return"]) == 4 and int(counts["adapt_refused"]) == 4
     assert counts["adapt"] == "True"

@@ -18,8 +18,8 @@ import threading
 from collections.abc import Callable
 
 SWAP_POLL_S = 0.05
-"""A model built off the executor thread is swapped in this soon after (s): the executor
-(rclpy's EventsExecutor) takes no guard condition, so a timer polls for it."""
+"""A model built off the executor thread is swapped in this soon after (s): a timer polls
+for it (rclpy's EventsExecutor, measured for the node, takes no guard condition)."""
 
 
 class BackgroundBuilder[Job, Built]:

@@ -20,7 +20,10 @@ worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in t
   topic then keeps its last value). Each reason is counted in ``/diagnostics``
   (``none_<reason>``);
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement, only while
-  the topic has a subscriber (the largest message to fill and send).
+  the topic has a subscriber (the largest message to fill and send);
+- ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false): per class
+  a sphere at its mean end point (alpha: its probability) and its text, and the predicted path,
+  for RViz (``markers.py``).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -55,8 +58,7 @@ import warnings
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -127,9 +129,7 @@ class PredictorNode(Node):
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
         self._reverting = False  # True while the node sets its parameters back itself
-        # Built off this thread; taken in by a timer (rclpy's EventsExecutor takes no guard
-        # condition, the way another thread would wake this one).
-        self._swap = ModelSwap(lambda: None)
+        self._swap = ModelSwap(lambda: None)  # built off this thread; a timer takes it in
         self._diag_time = time.monotonic()
         self._adaptation: NodeAdaptation | None = None
         self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
@@ -346,6 +346,16 @@ def rejections(counts: dict[str, int]) -> str:
     return ", ".join(f"{k}={counts[k]}" for k in REJECTIONS if counts[k]) or "none"
 
 
+class QuietExecutor(SingleThreadedExecutor):
+    """rclpy's executor, safe to cut short: SIGINT inside ``Executor.__init__`` (Ctrl-C as the
+    node starts) left an object without ``_sigint_gc`` whose ``__del__`` printed a traceback
+    ("Exception ignored ... AttributeError: ... '_sigint_gc'"); here it finds None. (rclpy's
+    ``EventsExecutor`` is faster, but the node crashed with it on 1 SIGINT in about 12, SIGSEGV
+    or SIGABRT: docs/performance.md.)"""
+
+    _sigint_gc = None
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
     code = 0
@@ -353,6 +363,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
         rclpy.init(args=args)
+        executor = QuietExecutor()  # not rclpy.spin's global one, made as SIGINT may come
         try:
             node = PredictorNode()
             # The package's warnings (a model calibrated for other parameters) go to the log.
@@ -363,7 +374,7 @@ def main(args: list[str] | None = None) -> int:
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.
             gc.freeze()
-            spin(node)
+            rclpy.spin(node, executor)
         except StartupError as exc:
             (node.get_logger() if node else get_logger(NODE_NAME)).fatal(str(exc))
             code = 1
@@ -376,19 +387,6 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         _finish(node)
     return code
-
-
-def spin(node: Node) -> None:
-    """Spin ``node`` until the context shuts down, in rclpy's ``EventsExecutor`` (C++: the
-    executor's wait and dispatch cost a fraction of the ``SingleThreadedExecutor``'s Python).
-    One ``spin_once`` after the other: its ``spin()`` (rclpy 7.1.5) dispatches nothing."""
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        while node.context.ok():
-            executor.spin_once(timeout_sec=0.5)
-    finally:
-        executor.shutdown()
 
 
 def _finish(node: PredictorNode | None) -> None:

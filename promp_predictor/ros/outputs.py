@@ -1,5 +1,5 @@
 """The node's output topics and their messages: goal, predicted path, probabilities, label and
-reason of each prediction (reliable), the latched class list, and /diagnostics."""
+reason and markers of each prediction (reliable), the latched class list, and /diagnostics."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from std_msgs.msg import Header as HeaderMsg
+from visualization_msgs.msg import MarkerArray
 
 from promp_predictor.constants import (
     CLASSES_TOPIC,
@@ -24,6 +25,7 @@ from promp_predictor.constants import (
     GOAL_TOPIC,
     KNOWN_REACH,
     LABEL_TOPIC,
+    MARKERS_TOPIC,
     NONE_LABEL,
     NS,
     PATH_TOPIC,
@@ -33,6 +35,7 @@ from promp_predictor.constants import (
 from promp_predictor.core.methods import Prediction
 from promp_predictor.core.silence import REASONS, REST
 from promp_predictor.online.handoff import RestWatch, Snapshot
+from promp_predictor.ros.markers import Markers, delete_all
 from promp_predictor.ros.stats import NodeStats, StatsWindow
 
 if TYPE_CHECKING:
@@ -99,7 +102,10 @@ class Outputs:
 
 class Publishers:
     """The node's publishers. ``prediction`` is called by the worker only, the others by the
-    executor thread. The reasons published are counted in ``stats`` (``reason_counter``)."""
+    executor thread. The reasons published are counted in ``stats`` (``reason_counter``).
+    Predictions go to ``~/markers`` too while the node's (declared) parameter ``markers`` is
+    true and the topic has a subscriber; set false, the markers are cleared (none goes out
+    after that)."""
 
     def __init__(self, node: Node, stats: NodeStats | None = None) -> None:
         self._stats = stats
@@ -111,7 +117,13 @@ class Publishers:
         self._reason = node.create_publisher(String, REASON_TOPIC, RELIABLE)
         self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
         self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._markers = node.create_publisher(MarkerArray, MARKERS_TOPIC, RELIABLE)
         self._messages = Outputs()
+        self._marker_messages = Markers(self._messages.header)
+        self._clock = node.get_clock()
+        self._markers_lock = threading.Lock()  # orders a DELETEALL with the worker's markers
+        self._markers_on = bool(node.get_parameter("markers").value)
+        node.add_post_set_parameters_callback(self._on_parameters)
 
     def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
         """Goal, probabilities, label, then the path, all stamped with the snapshot's pose. The
@@ -132,6 +144,11 @@ class Publishers:
         if path:
             out.fill_path(prediction)
             self._path.publish(out.path)
+        with self._markers_lock:  # as the path: filled only while someone listens (RViz)
+            if self._markers_on and self._markers.get_subscription_count() > 0:
+                model = snap.method.model_
+                self._markers.publish(self._marker_messages.fill(model.classes, model.end_points,
+                                                                 prediction))
 
     def reason(self, reason: str) -> None:
         """Why the label is None (``silence.REASONS``), or ``KNOWN_REACH`` with a class label;
@@ -148,7 +165,21 @@ class Publishers:
         return ready
 
     def classes(self, classes: Sequence[str]) -> None:
+        """Latch a new class list; the markers of the old ones go."""
         self._classes.publish(String(data=json.dumps(list(classes))))
+        self.clear_markers()
+
+    def clear_markers(self) -> None:
+        """One DELETEALL on ``~/markers``."""
+        self._markers.publish(delete_all(HeaderMsg(stamp=self._clock.now().to_msg())))
+
+    def _on_parameters(self, params: list) -> None:  # accepted changes, executor thread
+        for param in params:
+            if param.name == "markers" and param.value != self._markers_on:
+                with self._markers_lock:
+                    self._markers_on = bool(param.value)
+                    if not self._markers_on:
+                        self.clear_markers()
 
     def diagnostics(self, array: DiagnosticArray) -> None:
         self._diagnostics.publish(array)
