@@ -6,7 +6,7 @@ import numpy as np
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 
-from promp_predictor.core.methods import Prediction
+from promp_predictor.core import Prediction
 from promp_predictor.ros.markers import (
     CLASS_NS,
     LABEL_SPHERE_M,

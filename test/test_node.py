@@ -33,8 +33,7 @@ from ros_helpers import REPO, node_env, stop
 from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor.constants import NS
-from promp_predictor.core import synth
-from promp_predictor.core.model import MovementModel
+from promp_predictor.core import MovementModel, synth
 from promp_predictor.online.segmenter import REJECTIONS
 from promp_predictor.recordings import bagfile
 from promp_predictor.ros.replay import ReplayError, format_replay_summary, replay_bag
@@ -574,7 +573,7 @@ def test_default_is_the_demo_model(client: Client, start_node) -> None:
 def test_defaults_agree_everywhere() -> None:
     """The node's parameter defaults, config/params.yaml and the stream path's defaults."""
     from promp_predictor.core.params import DEFAULT_PARAMS
-    from promp_predictor.online.param_file import load_params
+    from promp_predictor.online import load_params
 
     assert load_params(REPO / "config" / "params.yaml") == DEFAULT_PARAMS
 
@@ -621,7 +620,7 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
 
 def test_output_messages_are_refilled_not_rebuilt() -> None:
     """The worker's reused messages carry each prediction whole, whatever the path length."""
-    from promp_predictor.core.methods import Prediction
+    from promp_predictor.core import Prediction
     from promp_predictor.ros.outputs import Outputs
 
     out = Outputs()
