@@ -356,13 +356,18 @@ class QuietExecutor(SingleThreadedExecutor):
     _sigint_gc = None
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error."""
+def main(args: list[str] | None = None, interrupted: list | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error, 130 if
+    ``interrupted`` (``node_entry``'s note of a SIGINT before rclpy took it over) is not empty
+    once rclpy's handler is in place."""
     code = 0
     node: PredictorNode | None = None
     try:
         pin_mmap_threshold()  # a swapped-out model goes back to the system (model_swap)
         rclpy.init(args=args)
+        if interrupted:  # Ctrl-C before rclpy's handler took over: stop as if it came now
+            rclpy.try_shutdown()
+            return 130
         executor = QuietExecutor()  # not rclpy.spin's global one, made as SIGINT may come
         try:
             node = PredictorNode()

@@ -11,22 +11,27 @@ INTERRUPTED = 130  # the shell's code for a command stopped by SIGINT
 
 
 def main(args: list[str] | None = None) -> int:
-    """Import and run ``node.main``; ``INTERRUPTED`` if SIGINT comes during the imports. SIGINT
-    is held back while they run and delivered right after (where the signal mask exists, as on
-    Linux), so that it never lands inside an import's own machinery (an interpreter message
-    "Exception ignored ... KeyboardInterrupt" from a module lock)."""
+    """Import and run ``node.main``; ``INTERRUPTED`` if SIGINT comes before rclpy takes it over.
+    SIGINT is held back while the imports run (where the signal mask exists, as on Linux) and
+    then only noted, not raised, until ``rclpy.init`` installs rclpy's handler: raised as a
+    KeyboardInterrupt it could land inside an import's own machinery, where the interpreter
+    prints "Exception ignored ... KeyboardInterrupt" and drops it (the node then ran on)."""
+    interrupted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
     hold = hasattr(signal, "pthread_sigmask")
+    if hold:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        if hold:
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        try:
-            from promp_predictor.ros.node import main as run_node
-        finally:
-            if hold:  # a SIGINT that came meanwhile is raised here, as KeyboardInterrupt
-                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    except KeyboardInterrupt:
+        from promp_predictor.ros.node import main as run_node
+    finally:
+        if hold:  # a SIGINT that came meanwhile is noted here
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    if interrupted:
         return INTERRUPTED
-    return run_node(args)
+    try:
+        return run_node(args, interrupted)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 if __name__ == "__main__":
