@@ -44,9 +44,10 @@ def test_the_node_slot_answers_the_newest_when_behind() -> None:
     assert [slot.take(timeout=0).stamp_ns for _ in range(5)] == [0, 1, 2, 3, 4]
     for s in snaps[5:]:
         slot.put(s)
-    time.sleep(3 * SNAPSHOT_MAX_WAIT_S)  # the worker was away: only the newest is worth it
-    assert slot.take(timeout=0).stamp_ns == 19 and slot.overwritten == 14
-    assert slot.take(timeout=0) is None
+    time.sleep(3 * SNAPSHOT_MAX_WAIT_S)  # the worker was away: only the newest are worth it
+    assert [slot.take(timeout=0).stamp_ns for _ in range(PENDING_SNAPSHOTS)] == [18, 19][
+        -PENDING_SNAPSHOTS:]
+    assert slot.overwritten == 15 - PENDING_SNAPSHOTS and slot.take(timeout=0) is None
 
 
 def test_throttle_decides_before_the_line_is_made() -> None:

@@ -98,15 +98,14 @@ LOG_THROTTLE_S = 2.0
 POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
-# When the worker is behind, it answers the newest pose: a snapshot is worth answering while it
-# is younger than SNAPSHOT_MAX_WAIT_S (a burst of poses queued in DDS while the process was
-# stalled on a busy machine still gets a prediction each, and at 500 Hz a late prediction or two
-# is caught up), and beyond that only the newest of those waiting is (the others are skipped,
-# counted in /diagnostics as slot_overwrites), so that an answer is never older than that plus
-# one prediction: at 1000 Hz, or with a method slower than the input, the node answers as fresh
-# as it can instead of queueing.
-PENDING_SNAPSHOTS = 1
-SNAPSHOT_MAX_WAIT_S = 0.01
+# When the worker is behind: a burst of poses queued in DDS while the process was stalled on a
+# busy machine (up to SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S) still gets a
+# prediction each; a worker behind for good (1000 Hz, a slow method) is latest-wins, the newest
+# PENDING_SNAPSHOTS kept (the others skipped, counted in /diagnostics as slot_overwrites).
+# (10 ms instead of 0.5 s answered fresher at 1000 Hz but lost predictions in the soak on a
+# machine with one core busy: docs/performance.md.)
+PENDING_SNAPSHOTS = 2
+SNAPSHOT_MAX_WAIT_S = 0.5
 SNAPSHOT_CAPACITY = 256
 
 
