@@ -49,3 +49,37 @@ def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
             monkeypatch.setenv(key, value)
         monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
         yield d
+
+
+# The longest tests (seconds on an idle CI machine, from --durations), started first: with
+# ``--dist load --maxschedchunk 1`` each worker takes the next longest free test, so that no
+# long test starts late and keeps one worker busy after the others have finished.
+LONGEST_S = {
+    "test_node_faults.py::test_memory_after_100_reloads": 134,
+    "test_soak.py::test_soak_two_minutes": 130,
+    "test_readme.py::test_the_readme_walk_through_runs": 70,
+    "test_packaging.py::test_wheel_installs_with_its_dependencies_and_runs": 58,
+    "test_recordings.py::test_label_and_stream_score_like_the_true_labels": 42,
+    "test_node_adaptation.py::test_the_node_adapts_to_a_person_and_a_reset_starts_the_next": 31,
+    "test_load.py::test_every_pose_of_a_movement_is_answered_at_100_hz": 29,
+    "test_silence_node.py::test_the_node_is_silent_between_movements_and_says_why": 27,
+    "test_load.py::test_at_500_hz_every_pose_is_answered_or_counted_as_skipped": 26,
+    "test_load.py::test_1000_hz_stays_up_and_reports_its_staleness": 23,
+    "test_readme.py::test_the_readme_real_data_line_runs": 23,
+    "test_node_faults.py::test_a_30_minute_movement_without_rest": 23,
+    "test_node.py::test_bag_replay_through_the_node": 20,
+    "test_recordings.py::test_bench_e2e_over_a_recording": 16,
+    "test_recordings.py::test_stream_of_a_user_topic_with_pictures": 15,
+    "test_colcon.py::test_colcon_build_installs_a_working_node": 14,
+    "test_packaging.py::test_editable_install_with_the_setuptools_pip_picks": 14,
+    "test_node.py::test_threshold_and_range_checks": 14,
+}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The ``LONGEST_S`` tests first, longest first; the others in their order."""
+    def expected_s(item: pytest.Item) -> float:
+        name = item.nodeid.split("[")[0].removeprefix("test/")
+        return LONGEST_S.get(name, 0.0)
+
+    items.sort(key=lambda item: -expected_s(item))  # stable: the rest keep their order

@@ -178,10 +178,11 @@ def test_output_on_a_full_disk(output: str, full_disk: Path, dataset: Path, mode
 
 @pytest.fixture(scope="module")
 def warm_env(dataset: Path, model: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """An environment whose numba cache is already written (by one unlimited run of each
-    command), so that under the file-size limit only the output itself is written."""
+    """An environment whose numba cache (the package's own, shared with every other test) is
+    already written, by one unlimited run of each command, so that under the file-size limit
+    only the output itself is written."""
     root = tmp_path_factory.mktemp("warm")
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", NUMBA_CACHE_DIR=str(root / "numba"))
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
     for argv in _outputs(dataset, model, root).values():
         done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
                               env=env, capture_output=True, text=True, timeout=300)

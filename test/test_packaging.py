@@ -231,7 +231,10 @@ def test_wheel_installs_with_its_dependencies_and_runs(package_index: None,
     wheel = build_wheel(tmp_path)
     python = fresh_venv(tmp_path / "venv")
     # The dependencies come from install_requires; requirements.txt only picks the tested versions.
-    run([python, "-m", "pip", "install", "-q", "-c", REPO / "requirements.txt", wheel],
+    # (--no-compile: no bytecode for the thousands of files of scipy and numba that nothing
+    # here imports; what is imported compiles as it is.)
+    run([python, "-m", "pip", "install", "-q", "--no-compile", "-c", REPO / "requirements.txt",
+         wheel],
         timeout=1200, env=clean_env())
     run([python, "-m", "pip", "check"], timeout=120, env=clean_env())
     work = tmp_path / "work"
@@ -263,7 +266,7 @@ def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp
     # with "command 'develop' has no such option 'script_dir'".
     src = copy_tree(tmp_path / "src")
     python = fresh_venv(tmp_path / "venv")
-    run([python, "-m", "pip", "install", "-q", "setuptools", "wheel"], timeout=600,
+    run([python, "-m", "pip", "install", "-q", "--no-compile", "setuptools", "wheel"], timeout=600,
         env=clean_env())
     version = run([python, "-c", "import setuptools; print(setuptools.__version__)"],
                   timeout=60, env=clean_env()).stdout.strip()

@@ -218,6 +218,24 @@ class PathIndex:
         recorder.distances_cache = (self, recorder.size, out)
         return out
 
+    def prefix_distances(self, x: np.ndarray, rate_hz: float, first: int
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """The reach and ``distances`` of every prefix of the movement ``x`` (n, 3) of at
+        least ``first`` samples: (n - first + 1,) and (n - first + 1, C), as a recorder fed
+        sample by sample gives them. The record of a prefix is the first rows of the whole
+        movement's (it only grows, and is the same in any chunking): one pass and one
+        compiled loop instead of a recorder and a call per sample."""
+        x = np.asarray(x, dtype=float).reshape(-1, 3)
+        recorder = PathRecorder(rate_hz)
+        recorder.extend(x)
+        rel = x - x[0]
+        reach = np.maximum.accumulate(np.sqrt((rel**2).sum(axis=1)))[first - 1:]
+        sizes = np.array([_record_top(r) + 1 for r in reach.tolist()], dtype=np.int64)
+        out = _prefix_class_distances(recorder.positions, recorder.log_speeds, sizes,
+                                      self.positions, self.log_speeds, self.reach, self.labels,
+                                      self.n_classes)
+        return reach, out
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {"path_positions": self.positions, "path_log_speeds": self.log_speeds,
                 "path_reach": self.reach, "path_labels": self.labels,
@@ -277,4 +295,22 @@ def _class_distances(q_pos, q_log_speed, positions, log_speeds, reach, labels, n
         each = shape / N_RADII + DIRECTION_WEIGHT * direction / (r * r + DIRECTION_FLOOR_M**2)
         if each < out[labels[j]]:
             out[labels[j]] = each
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _prefix_class_distances(q_pos, q_log_speed, sizes, positions, log_speeds, reach, labels,
+                            n_classes):
+    """``_class_distances`` of the records' first ``sizes[i]`` rows, for each i (zeros below two
+    rows, as ``PathIndex.distances``); a size repeated from the one before is not recomputed."""
+    out = np.zeros((len(sizes), n_classes))
+    for i in range(len(sizes)):
+        s = sizes[i]
+        if s < 2:
+            continue
+        if i > 0 and sizes[i - 1] == s:
+            out[i] = out[i - 1]
+        else:
+            out[i] = _class_distances(q_pos[:s], q_log_speed[:s], positions, log_speeds, reach,
+                                      labels, n_classes)
     return out

@@ -122,6 +122,17 @@ def novelty(model: MovementModel, recorder: PathRecorder) -> float:
     return float(np.min(model.paths.distances(recorder)))
 
 
+def prefix_novelty(model: MovementModel, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The reach and ``novelty`` of each prefix of ``x`` of at least ``MIN_PREFIX`` samples, as a
+    recorder fed sample by sample gives them (novelty 0 without paths)."""
+    if model.paths is None:
+        rel = np.asarray(x, dtype=float) - x[0]
+        reach = np.maximum.accumulate(np.sqrt((rel**2).sum(axis=1)))[MIN_PREFIX - 1:]
+        return reach, np.zeros(len(reach))
+    reach, distances = model.paths.prefix_distances(x, model.rate_hz, MIN_PREFIX)
+    return reach, distances.min(axis=1)
+
+
 class SilenceTracker:
     """One movement's silence, fed sample by sample (the same in any chunking): ``reason()`` is
     RETURN or UNKNOWN when the movement is no reach of a known class, else None. A stream that
@@ -187,12 +198,11 @@ def held_out_figures(model: MovementModel, trajs: list[np.ndarray], labels: np.n
     shares = []
     for i in test:
         shares.append(start_figures(fold, trajs[i][0], starts))
-        recorder = PathRecorder(fold.rate_hz)
-        recorder.extend(trajs[i][:MIN_PREFIX - 1])
-        for point in trajs[i][MIN_PREFIX - 1:]:
-            recorder.extend(point[None])
-            k = reach_bin(recorder.reach, reach_m)
-            worst[k] = max(worst[k], novelty(fold, recorder))
+        if len(trajs[i]) < MIN_PREFIX:
+            continue
+        reach, values = prefix_novelty(fold, trajs[i])
+        bins = np.minimum(REACH_BINS - 1, (reach / (REACH_BIN * reach_m)).astype(int))
+        np.maximum.at(worst, bins, values)
     return shares, worst
 
 

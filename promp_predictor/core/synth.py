@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from promp_predictor.core.dataset import Movement, write_dataset
 
@@ -305,6 +304,8 @@ def continuous_stream(seed: int, movements_per_class: int, rate_hz: float = 100.
             size += len(piece)
     xyz = np.concatenate(pieces)
     n = len(xyz)
+    from scipy.signal import butter, sosfiltfilt  # here: importing it takes about 1 s
+
     sos = butter(2, 6.0, fs=rate_hz, output="sos")
     tremor = sosfiltfilt(sos, rng.normal(size=(n, 3)), axis=0)
     xyz = xyz + tremor * (TREMOR_M / tremor.std(axis=0)) + rng.normal(scale=noise_m, size=(n, 3))
