@@ -316,6 +316,28 @@ def test_latest_slot_close_unblocks_take() -> None:
     assert slot.take(timeout=0.01) is None
 
 
+def test_a_put_with_handoff_returns_once_the_waiting_worker_has_taken_it() -> None:
+    """``handoff_s``: with a worker waiting in ``take``, ``put`` returns only once it has taken
+    the snapshot (nothing is left to take); with none waiting, ``put`` does not wait."""
+    slot = LatestSlot()
+    put = threading.Thread(target=slot.put, args=(snap(1), 600.0))
+    put.start()
+    put.join(timeout=60.0)
+    assert not put.is_alive()  # nobody waiting: no wait
+    assert slot.take(timeout=0).movement_id == 1
+    got: list = []
+    worker = threading.Thread(target=lambda: got.append(slot.take(timeout=600.0)))
+    worker.start()
+    deadline = time.monotonic() + 60.0
+    while not slot.worker_waiting:
+        assert time.monotonic() < deadline, "the worker never waited"
+        time.sleep(0.001)
+    slot.put(snap(2), 600.0)
+    assert slot.take(timeout=0) is None  # the worker took it before put returned
+    worker.join(timeout=60.0)
+    assert [s.movement_id for s in got] == [2] and not slot.worker_waiting
+
+
 # ----- prediction -----
 @pytest.mark.parametrize("name", ["default", "euclidean"])
 def test_predictor_matches_predict_one(model: MovementModel, name: str) -> None:

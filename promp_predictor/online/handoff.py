@@ -143,17 +143,29 @@ class LatestSlot:
         self._window = window_s
         self._caught_up = time.monotonic()  # the worker last found the slot empty
         self._closed = False
+        self._waiting = 0  # workers waiting in ``take``
         self.overwritten = 0
 
-    def put(self, snap: Snapshot) -> None:
+    def put(self, snap: Snapshot, handoff_s: float = 0.0) -> None:
         """Offer ``snap``; beyond ``depth`` untaken ones (``capacity`` with ``max_wait_s``) the
-        oldest is dropped (counted in ``overwritten``)."""
+        oldest is dropped (counted in ``overwritten``). With ``handoff_s``, when the worker is
+        waiting, wait (the GIL released) up to that long for it to take the snapshot: otherwise
+        the woken worker waits for the GIL until this thread next blocks (in rclpy, its
+        executor's bookkeeping after the callback: 0.8 ms p50 at 100 Hz, measured)."""
         with self._cond:
             self._pending.append((time.monotonic(), snap))
             if len(self._pending) > self._capacity:
                 self._pending.popleft()
                 self.overwritten += 1
             self._cond.notify()
+            if handoff_s > 0 and self._waiting:
+                self._cond.wait_for(lambda: not self._pending or self._closed, handoff_s)
+
+    @property
+    def worker_waiting(self) -> bool:
+        """A worker is waiting in ``take``."""
+        with self._cond:
+            return self._waiting > 0
 
     @property
     def saturated(self) -> bool:
@@ -166,9 +178,14 @@ class LatestSlot:
         with self._cond:
             if not self._pending:
                 self._caught_up = time.monotonic()
-            self._cond.wait_for(lambda: self._pending or self._closed, timeout)
+            self._waiting += 1
+            try:
+                self._cond.wait_for(lambda: self._pending or self._closed, timeout)
+            finally:
+                self._waiting -= 1
             if self._closed or not self._pending:
                 return None
+            self._cond.notify_all()  # a put waiting for the hand-off (``handoff_s``) goes on
             if self._max_wait is not None:
                 now = time.monotonic()
                 latest_wins = now - self._caught_up > self._window

@@ -107,6 +107,9 @@ POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 PENDING_SNAPSHOTS = 2
 SNAPSHOT_MAX_WAIT_S = 0.5
 SNAPSHOT_CAPACITY = 256
+# The pose callback waits up to this long for an idle worker to take the snapshot it put: the
+# worker then starts at once instead of after the executor's bookkeeping (docs/performance.md).
+HANDOFF_S = 0.001
 
 
 
@@ -202,7 +205,7 @@ class PredictorNode(Node):
         if self._publish.at_pose(seg.movement_id, seg.ready):  # at rest: ~/reason says so
             self._slot.put(Snapshot(seg.movement_id, seg.points(), stamp_ns,
                                     self._active.method, self._values["threshold"], frame_id,
-                                    received))
+                                    received), HANDOFF_S)
 
     # ----- worker thread -----
     def _work(self) -> None:
