@@ -4,8 +4,9 @@ Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that re
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
 ``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
 validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot: every snapshot younger than 10 ms is
-answered, and when the worker is further behind it answers the newest and skips the others
+the buffer to a worker thread through a latest-wins slot (waiting up to ``HANDOFF_S`` for an idle
+worker to take it, so that the worker starts at once): a burst of snapshots younger than 0.5 s
+is answered whole, and a worker behind for good answers the newest and skips the others
 (counted as ``slot_overwrites``): it never waits for a classification, and nothing queues. The
 worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in this order:
 
