@@ -165,6 +165,13 @@ class PathRecorder:
         return self._log_speeds[: self.size]
 
 
+def prefix_reach(x: np.ndarray, first: int = 1) -> np.ndarray:
+    """The reach (largest distance from the first sample, m) of every prefix of ``x`` (n, 3) of
+    at least ``first`` samples, as ``PathRecorder.reach`` gives it sample by sample."""
+    rel = np.asarray(x, dtype=float).reshape(-1, 3) - x[0]
+    return np.maximum.accumulate(np.sqrt((rel**2).sum(axis=1)))[first - 1:]
+
+
 def log_speed(speed: np.ndarray) -> np.ndarray:
     """``log(speed + SPEED_FLOOR_M_S)``, speed in m/s: what the records keep."""
     return np.log(np.asarray(speed) + SPEED_FLOOR_M_S)
@@ -228,8 +235,7 @@ class PathIndex:
         x = np.asarray(x, dtype=float).reshape(-1, 3)
         recorder = PathRecorder(rate_hz)
         recorder.extend(x)
-        rel = x - x[0]
-        reach = np.maximum.accumulate(np.sqrt((rel**2).sum(axis=1)))[first - 1:]
+        reach = prefix_reach(x, first)
         sizes = np.array([_record_top(r) + 1 for r in reach.tolist()], dtype=np.int64)
         out = _prefix_class_distances(recorder.positions, recorder.log_speeds, sizes,
                                       self.positions, self.log_speeds, self.reach, self.labels,

@@ -36,7 +36,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from promp_predictor.core.model import MIN_CLASS_MOVEMENTS, MovementModel
-from promp_predictor.core.paths import PathRecorder
+from promp_predictor.core.paths import PathRecorder, prefix_reach
 
 RETURN, UNKNOWN, UNDECIDED, REST = "return", "unknown target", "undecided", "rest"
 REASONS = (REST, RETURN, UNKNOWN, UNDECIDED)  # why a label is None
@@ -90,9 +90,12 @@ def _number(entry: dict, key: str) -> float | None:
     return None if entry.get(key) is None else float(entry[key])
 
 
-def reach_bin(travelled: float, reach_m: float) -> int:
-    """The ``REACH_BINS`` bin of a hand ``travelled`` m from the start."""
-    return min(REACH_BINS - 1, int(travelled / (REACH_BIN * reach_m)))
+def reach_bin(travelled: float | np.ndarray, reach_m: float) -> int | np.ndarray:
+    """The ``REACH_BINS`` bin of a hand ``travelled`` m from the start (an array of bins for an
+    array: training bins the held-out prefixes as the online path bins a movement)."""
+    bins = np.minimum(REACH_BINS - 1,
+                      (np.asarray(travelled, dtype=float) / (REACH_BIN * reach_m)).astype(int))
+    return int(bins) if bins.ndim == 0 else bins
 
 
 def median_reach(trajectories: Sequence[np.ndarray]) -> float:
@@ -126,8 +129,7 @@ def prefix_novelty(model: MovementModel, x: np.ndarray) -> tuple[np.ndarray, np.
     """The reach and ``novelty`` of each prefix of ``x`` of at least ``MIN_PREFIX`` samples, as a
     recorder fed sample by sample gives them (novelty 0 without paths)."""
     if model.paths is None:
-        rel = np.asarray(x, dtype=float) - x[0]
-        reach = np.maximum.accumulate(np.sqrt((rel**2).sum(axis=1)))[MIN_PREFIX - 1:]
+        reach = prefix_reach(x, MIN_PREFIX)
         return reach, np.zeros(len(reach))
     reach, distances = model.paths.prefix_distances(x, model.rate_hz, MIN_PREFIX)
     return reach, distances.min(axis=1)
@@ -201,8 +203,7 @@ def held_out_figures(model: MovementModel, trajs: list[np.ndarray], labels: np.n
         if len(trajs[i]) < MIN_PREFIX:
             continue
         reach, values = prefix_novelty(fold, trajs[i])
-        bins = np.minimum(REACH_BINS - 1, (reach / (REACH_BIN * reach_m)).astype(int))
-        np.maximum.at(worst, bins, values)
+        np.maximum.at(worst, reach_bin(reach, reach_m), values)
     return shares, worst
 
 
