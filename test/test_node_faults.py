@@ -190,6 +190,8 @@ def test_a_burst_of_1000_poses_in_a_tenth_of_a_second(client: Client, node: Node
     # what the burst cost is counted: poses lost in DDS (received < sent) and snapshots the
     # worker's latest-wins slot replaced before it could classify them
     assert 0 < int(counts["received"]) <= client.sent
+    # 10 kHz is beyond one executor round per pose: the callback takes the queued ones itself
+    assert int(counts["queued_taken"]) > 0, counts
     no_errors(counts)
     if int(counts["slot_overwrites"]):
         assert 1 <= lines(node, "left unclassified") <= max_throttled(elapsed, 10.0), (
@@ -276,8 +278,10 @@ def test_a_30_minute_movement_without_rest(client: Client, node: NodeProcess) ->
 
 def _stream_in_background(client: Client, stop: threading.Event, label: str = "Box") -> (
         threading.Thread):
-    """Publish movements at 100 Hz from a thread until ``stop``; the main thread spins."""
-    moves = [movement(30 + k, label) for k in range(4)]
+    """Publish movements at 100 Hz from a thread until ``stop``; the main thread spins. Rests
+    and holds of 0.35 s: just over the 0.3 s that ends a movement, so that the node is rarely
+    without one to predict."""
+    moves = [movement(30 + k, label, rest=35) for k in range(4)]
 
     def run() -> None:
         k = 0

@@ -2,9 +2,10 @@
 
 Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that reliable publishers
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
-``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only
-validates and appends the pose (``segmenter.Segmenter``) and, while a movement is under way, hands
-the buffer to a worker thread through a latest-wins slot (waiting up to ``HANDOFF_S`` for an idle
+``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only validates and appends
+the pose (``segmenter.Segmenter``), and the poses queued behind it (``queued``: one executor
+round per pose cannot keep up with 1000 Hz), and, while a movement is under way, hands the
+buffer to a worker thread through a latest-wins slot (waiting up to ``HANDOFF_S`` for an idle
 worker to take it, so that the worker starts at once): a burst of snapshots younger than 0.5 s
 is answered whole, and a worker behind for good answers the newest and skips the others
 (counted as ``slot_overwrites``): it never waits for a classification, and nothing queues. The
@@ -55,6 +56,7 @@ import sys
 import threading
 import time
 import warnings
+from itertools import chain
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -90,6 +92,7 @@ from promp_predictor.ros.outputs import (
     model_rates,
 )
 from promp_predictor.ros.parameters import declare_parameters, prepare_change, proposed
+from promp_predictor.ros.queued import queued
 from promp_predictor.ros.stats import NodeStats
 
 LOG_THROTTLE_S = 2.0
@@ -177,16 +180,13 @@ class PredictorNode(Node):
 
     # ----- input (executor thread) -----
     def _on_pose(self, msg: PoseStamped) -> None:
-        received = time.monotonic()
-        self._stats.add("received")
-        try:
-            self._take_pose(msg, received)
-        except Exception as exc:  # bad input must never stop the node
-            self._stats.add("callback_errors")
-            if self._throttle.due("callback", received):
-                self.get_logger().error(
-                    f"pose callback failed ({self._stats.total('callback_errors')} so far): "
-                    f"{type(exc).__name__}: {exc}")
+        """A pose from the executor, then the ones queued behind it (``queued``), in order."""
+        for pose in chain((msg,), queued(self._sub, self._stats.add)):
+            self._stats.add("received")
+            try:
+                self._take_pose(pose, time.monotonic())
+            except Exception as exc:  # bad input must never stop the node
+                self._error("pose callback", exc)
 
     def _take_pose(self, msg: PoseStamped, received: float) -> None:
         stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
@@ -218,7 +218,7 @@ class PredictorNode(Node):
             try:
                 prediction = self._predictor.predict(snap)
             except Exception as exc:
-                self._worker_error("prediction", exc)
+                self._error("prediction", exc)
                 continue
             try:
                 if not self._latched.publish_if_current(snap.method.model_.classes,
@@ -228,14 +228,15 @@ class PredictorNode(Node):
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return
-                self._worker_error("publish", exc)
+                self._error("publish", exc)
                 continue
             self._stats.add("predictions")
             if snap.received_s is not None:
                 self._stats.latency((time.monotonic() - snap.received_s) * 1e3)
 
-    def _worker_error(self, what: str, exc: Exception) -> None:
-        self._stats.add(f"{what}_errors")
+    def _error(self, what: str, exc: Exception) -> None:
+        """Count ``<what>_errors`` (its last word) and log it, throttled."""
+        self._stats.add(f"{what.split()[-1]}_errors")
         if self._throttle.due(what, time.monotonic()):
             self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}")
 
@@ -278,7 +279,7 @@ class PredictorNode(Node):
     def _swap_in(self) -> None:  # executor thread, once a model change is built
         change, built = self._swap.take() or (None, None)
         if isinstance(built, Exception):  # counted as model_errors; the old model stays
-            self._worker_error("model", built)
+            self._error("model", built)
             if change is self._target:  # not when a newer change is on its way
                 revert_model_parameters(self)
         elif built is not None:  # the next snapshot uses it; the old model is let go

@@ -268,6 +268,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
         "latency_max_ms": max(lat) if lat else 0.0,
         "received": stats.totals.get("received", 0),
+        "queued_taken": stats.totals.get("queued_taken", 0),
         **segmenter.counts,
         "slot_overwrites": slot_overwrites,
         **{k: stats.totals.get(k, 0)
