@@ -1,9 +1,10 @@
 """Load held (issues 10 and 24): the node over DDS at 100 Hz input classifies every pose of a
 movement, as the deterministic ``stream`` does on the same input; at 500 Hz every pose is
 answered or counted as skipped; at 1000 Hz it stays
-up and its staleness is reported. Short runs of ``bench --e2e`` (each beside the bare rclpy echo
-under the same driver); the figures of the full runs are in docs/performance.md. Nothing here
-asserts on timing: only counts."""
+up and its staleness is reported. Short runs of ``bench --e2e``: the node alone at 100 and 500 Hz,
+beside the bare rclpy echo under the same driver at 1000 Hz (the floor's own run, as ``bench
+--e2e`` makes it); the figures of the full runs are in docs/performance.md. Nothing here asserts
+on timing: only counts."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ from promp_predictor.ros.bench_e2e import run_e2e
 
 
 def run_node(rate_hz: float, domain_id: int) -> dict:
-    r = run_e2e(10.0, rates_hz=(rate_hz,), domain_id=domain_id)["runs"][f"{rate_hz:g}"]
-    node, echo = r["node"], r["echo"]
-    assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
+    r = run_e2e(10.0, rates_hz=(rate_hz,), domain_id=domain_id, with_echo=False)
+    node = r["runs"][f"{rate_hz:g}"]["node"]
     assert node["received"] == node["poses"], node  # poses in = poses received
     assert node["stream_predictions"] > 0 and node["returncode"] == 0, node
     return node
@@ -35,7 +35,10 @@ def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) 
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    r = run_e2e(6.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]["node"]
+    run = run_e2e(6.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
+    echo, r = run["echo"], run["node"]
+    assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
+    assert run["p50_ratio"] > 0 and run["p99_ratio"] > 0, run
     assert 0 < r["received"] <= r["poses"]
     assert 0 < r["stream_predictions"] - r["missed"] <= r["stream_predictions"]
     assert r["returncode"] == 0  # stopped cleanly after the run

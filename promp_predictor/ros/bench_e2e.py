@@ -131,19 +131,24 @@ def compared(echo: dict, node: dict) -> dict:
 
 
 def _run_pair(bag: BagData, domain: int, model_path, method: str,
-              say: Callable[[str], None], what: str) -> dict:
+              say: Callable[[str], None], what: str, with_echo: bool = True) -> dict:
+    """The echo (unless not ``with_echo``: the node alone, no ratios) and then the node."""
     expected = stream_stamps(bag, method, model_path)
-    say(f"end to end: {what}: the bare rclpy echo")
-    echo = drive("echo", bag, domain, model_path, method)
+    out = {}
+    if with_echo:
+        say(f"end to end: {what}: the bare rclpy echo")
+        out["echo"] = drive("echo", bag, domain, model_path, method)
     say(f"end to end: {what}: the node ({method})")
-    node = drive("node", bag, domain, model_path, method, expected)
-    return {"echo": echo, "node": node, **compared(echo, node)}
+    out["node"] = drive("node", bag, domain, model_path, method, expected)
+    return out | (compared(out["echo"], out["node"]) if with_echo else {})
 
 
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
             method: str = "default", progress: Callable[[str], None] | None = None,
-            domain_id: int | None = None, model_path: str | Path | None = None) -> dict:
-    """At each input rate, the echo then the node under the same driver; the numbers of each."""
+            domain_id: int | None = None, model_path: str | Path | None = None,
+            with_echo: bool = True) -> dict:
+    """At each input rate, the echo then the node under the same driver; the numbers of each
+    (``with_echo`` False: the node's only)."""
     say = progress or (lambda _m: None)
     domain = default_domain_id() if domain_id is None else int(domain_id)
     out = {"duration_s": duration_s, "method": method, "model": str(model_path or "demo"),
@@ -154,7 +159,7 @@ def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000
             write_bag(path, stream_for(duration_s, rate_hz))
             out["runs"][f"{rate_hz:g}"] = _run_pair(
                 read_bag(path), domain, model_path, method, say,
-                f"{duration_s:g} s at {rate_hz:g} Hz")
+                f"{duration_s:g} s at {rate_hz:g} Hz", with_echo)
     out["load_after"] = os.getloadavg()
     return out
 
