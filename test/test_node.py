@@ -241,14 +241,16 @@ def client(domain_id: int):
     c.close()
 
 
-def movement(seed: int, label: str) -> np.ndarray:
-    """Rest, a table movement to ``label``, hold, the way back, rest: (n, 3) at 100 Hz. The
-    pieces meet within millimetres, far below a jump (max_speed 10 m/s: 0.1 m per sample)."""
+def movement(seed: int, label: str, rest: int = 60) -> np.ndarray:
+    """Rest, a table movement to ``label``, hold, the way back, rest (each rest and the hold
+    ``rest`` samples): (n, 3) at 100 Hz. The pieces meet within millimetres, far below a jump
+    (max_speed 10 m/s: 0.1 m per sample)."""
     rng = np.random.default_rng(seed)
     out = synth.table_movement(rng, label, "anna").xyz
     back = synth.table_movement(rng, label, "anna").xyz[::-1]
-    return np.concatenate([np.repeat(out[:1], 60, axis=0), out, np.repeat(out[-1:], 60, axis=0),
-                           back, np.repeat(back[-1:], 60, axis=0)])
+    return np.concatenate([np.repeat(out[:1], rest, axis=0), out,
+                           np.repeat(out[-1:], rest, axis=0), back,
+                           np.repeat(back[-1:], rest, axis=0)])
 
 
 # ----- bag replay -----
@@ -354,7 +356,7 @@ def test_bad_input_is_rejected_counted_and_survived(client: Client, start_node,
     else:  # pragma: no cover - a best-effort sample lost under load
         assert all(got[k] >= 1 for k in REJECTIONS), counts
     for key in ("input_rate_hz", "pose_rate_hz", "model_frame_rate_hz", "prediction_rate_hz",
-                "latency_mean_ms", "latency_max_ms",
+                "latency_mean_ms", "latency_max_ms", "queued_taken",
                 "slot_overwrites", "resets", "gaps_filled", "gap_resets", "overlong_resets",
                 "model_path", "method", "followed_frame"):
         assert key in counts
