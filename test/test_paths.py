@@ -66,6 +66,23 @@ def test_distances_are_time_free_and_name_the_class() -> None:
         np.testing.assert_allclose(d_fast, d_slow, rtol=0.5, atol=0.05)
 
 
+def test_prefix_distances_are_each_prefix_s_distances() -> None:
+    """The one pass over every prefix gives exactly what ``distances`` gives each prefix recorded
+    at once, for demonstrations shorter and longer than the movement (a distance that no
+    longer changes past a demonstration's reach, several of one reach)."""
+    demos = [reach_along(d, length, n) for d in ((1, 0, 1), (1, 0, 0.2), (0, 1, 0))
+             for length, n in ((0.03, 40), (0.06, 60), (0.06, 70), (0.12, 100))]
+    index = PathIndex.fit(demos, np.repeat([0, 1, 2], 4), 3, 100.0)
+    x = reach_along((1, 0.2, 0.8), 0.09, 90)
+    reach, got = index.prefix_distances(x, 100.0, 3)
+    assert got.shape == (88, 3) and np.all(got[-1] > 0.0)
+    for n in range(3, len(x) + 1):
+        rec = PathRecorder(100.0)
+        rec.extend(x[:n])
+        assert reach[n - 3] == rec.reach
+        np.testing.assert_array_equal(got[n - 3], index.distances(rec))
+
+
 def test_no_distance_before_the_hand_moves() -> None:
     index = PathIndex.fit([reach_along((1, 0, 0)), reach_along((0, 1, 0))], [0, 1], 2, 100.0)
     rec = PathRecorder(100.0)

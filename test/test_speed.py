@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from promp_predictor.core import MovementModel, demo_model_path, make_method, synth
-from promp_predictor.core.paths import PathRecorder, _class_distances
+from promp_predictor.core.paths import PathRecorder
 from promp_predictor.online import LatestSlot, Predictor, Snapshot
 from promp_predictor.ros.fault_log import Throttle
 
@@ -65,7 +65,6 @@ def test_path_distances_are_incremental_and_the_same(demo: MovementModel) -> Non
         got = index.distances(live)
         if live.size > 1:
             assert index.distances(live) is got  # the record has not grown: the same result
-            again = _class_distances(live.positions, live.log_speeds, index.positions,
-                                     index.log_speeds, index.reach, index.labels,
-                                     index.n_classes)
+            live.distances_cache = None  # computed again from the record
+            again = index.distances(live)
             assert np.array_equal(got, again) and not got.flags.writeable

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -219,8 +220,7 @@ class PathIndex:
         cached = recorder.distances_cache
         if cached is not None and cached[0] is self and cached[1] == recorder.size:
             return cached[2]
-        out = _class_distances(recorder.positions, recorder.log_speeds, self.positions,
-                               self.log_speeds, self.reach, self.labels, self.n_classes)
+        out = self._distances_of(recorder, np.array([recorder.size]))[0]
         out.flags.writeable = False
         recorder.distances_cache = (self, recorder.size, out)
         return out
@@ -237,10 +237,25 @@ class PathIndex:
         recorder.extend(x)
         reach = prefix_reach(x, first)
         sizes = np.array([_record_top(r) + 1 for r in reach.tolist()], dtype=np.int64)
-        out = _prefix_class_distances(recorder.positions, recorder.log_speeds, sizes,
-                                      self.positions, self.log_speeds, self.reach, self.labels,
-                                      self.n_classes)
-        return reach, out
+        return reach, self._distances_of(recorder, sizes)
+
+    def _distances_of(self, recorder: PathRecorder, sizes: np.ndarray) -> np.ndarray:
+        """``distances`` of the first ``sizes[i]`` rows of ``recorder``'s record, for each i
+        (non-decreasing): (len(sizes), C)."""
+        reach, labels, log_speeds, positions = self._by_reach
+        return _prefix_class_distances(recorder.positions, recorder.log_speeds, sizes,
+                                       positions, log_speeds, reach, labels, self.n_classes)
+
+    @cached_property
+    def _by_reach(self) -> tuple[np.ndarray, ...]:
+        """The records as the compiled loop reads them: the demonstrations by their reach,
+        furthest first, their reach (J,), labels (J,), log speeds (G, J) and positions
+        (G, 3, J) (the demonstrations last: one row holds all of them)."""
+        order = np.argsort(-self.reach, kind="stable")
+        return (np.ascontiguousarray(self.reach[order], dtype=np.int64),
+                np.ascontiguousarray(self.labels[order], dtype=np.int64),
+                np.ascontiguousarray(self.log_speeds[order].T),
+                np.ascontiguousarray(self.positions[order].transpose(1, 2, 0)))
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         return {"path_positions": self.positions, "path_log_speeds": self.log_speeds,
@@ -271,52 +286,84 @@ class PathIndex:
 
 
 @njit(cache=True, nogil=True)
-def _class_distances(q_pos, q_log_speed, positions, log_speeds, reach, labels, n_classes):
-    """``PathIndex.distances`` in one loop: for each demonstration j, N_RADII radii up to
-    min(g, reach_j) grid steps, the variance of the log speed ratios plus the weighted direction
-    error; the minimum per class."""
-    g_now = len(q_log_speed) - 1
-    out = np.full(n_classes, np.inf)
-    idx = np.empty(N_RADII, dtype=np.int64)
-    last_g = -1
-    for j in range(len(reach)):
-        g = min(g_now, reach[j])
-        if g != last_g:  # most demonstrations reach further than the movement: same radii
-            for k in range(N_RADII):
-                idx[k] = max(1, int(np.rint(g * (k + 1) / N_RADII)))
-            last_g = g
-        mean = 0.0
-        for k in range(N_RADII):
-            mean += q_log_speed[idx[k]] - log_speeds[j, idx[k]]
-        mean /= N_RADII
-        shape = 0.0
-        direction = 0.0
-        for k in range(N_RADII):
-            e = q_log_speed[idx[k]] - log_speeds[j, idx[k]] - mean
-            shape += e * e
-            for a in range(3):
-                d = q_pos[idx[k], a] - positions[j, idx[k], a]
-                direction += d * d
-        r = g * RADIUS_STEP_M
-        each = shape / N_RADII + DIRECTION_WEIGHT * direction / (r * r + DIRECTION_FLOOR_M**2)
-        if each < out[labels[j]]:
-            out[labels[j]] = each
-    return out
+def _radii(g, idx):  # pragma: no cover - compiled
+    """The ``N_RADII`` grid indices compared up to ``g`` grid steps, into ``idx``."""
+    for k in range(N_RADII):
+        idx[k] = max(1, int(np.rint(g * (k + 1) / N_RADII)))
+
+
+@njit(cache=True, nogil=True)
+def _distances_at(q_pos, q_log_speed, g, idx, positions, log_speeds, lo, hi, out
+                  ):  # pragma: no cover - compiled
+    """``D`` (module docstring) at ``g`` grid steps (radii ``idx``) of the record to each
+    demonstration j in lo..hi-1 (positions (G, 3, J), log speeds (G, J)), into ``out[j]``: the
+    variance of the log speed ratios plus the weighted direction error. All of them at once,
+    each in the same operations as alone."""
+    mean = np.zeros(hi)
+    shape = np.zeros(hi)
+    direction = np.zeros(hi)
+    for k in range(N_RADII):
+        q, row = q_log_speed[idx[k]], log_speeds[idx[k]]
+        for j in range(lo, hi):
+            mean[j] += q - row[j]
+    for j in range(lo, hi):
+        mean[j] /= N_RADII
+    for k in range(N_RADII):
+        q, row = q_log_speed[idx[k]], log_speeds[idx[k]]
+        for j in range(lo, hi):
+            e = q - row[j] - mean[j]
+            shape[j] += e * e
+        for a in range(3):
+            q, row = q_pos[idx[k], a], positions[idx[k], a]
+            for j in range(lo, hi):
+                d = q - row[j]
+                direction[j] += d * d
+    r = g * RADIUS_STEP_M
+    for j in range(lo, hi):
+        out[j] = shape[j] / N_RADII + DIRECTION_WEIGHT * direction[j] / (
+            r * r + DIRECTION_FLOOR_M**2)
+
+
+@njit(cache=True, nogil=True)
+def _class_minimum(values, labels, lo, hi, out):  # pragma: no cover - compiled
+    """``out[c]`` lowered to the smallest of ``values[j]`` of class c, j in lo..hi-1."""
+    for j in range(lo, hi):
+        if values[j] < out[labels[j]]:
+            out[labels[j]] = values[j]
 
 
 @njit(cache=True, nogil=True)
 def _prefix_class_distances(q_pos, q_log_speed, sizes, positions, log_speeds, reach, labels,
-                            n_classes):
-    """``_class_distances`` of the records' first ``sizes[i]`` rows, for each i (zeros below two
-    rows, as ``PathIndex.distances``); a size repeated from the one before is not recomputed."""
+                            n_classes):  # pragma: no cover - compiled
+    """The class distances of the record's first ``sizes[i]`` rows, for each i (``sizes``
+    non-decreasing; zeros below two rows, as ``PathIndex.distances``): for each demonstration
+    j, ``D`` at min(g, reach_j) grid steps (g = sizes[i] - 1), the minimum per class. The
+    demonstrations come furthest first (``PathIndex._by_reach``): those reaching g at least
+    share the radii of g; past the others' reach their ``D`` no longer changes, and each is
+    computed once. A size repeated from the one before is not recomputed."""
     out = np.zeros((len(sizes), n_classes))
+    each = np.empty(len(reach))
+    idx = np.empty(N_RADII, dtype=np.int64)
+    passed = np.full(n_classes, np.inf)  # the class minimum over the demonstrations passed
+    hi = len(reach)  # demonstrations 0..hi-1 reach g at least
     for i in range(len(sizes)):
-        s = sizes[i]
-        if s < 2:
+        if sizes[i] < 2:
             continue
-        if i > 0 and sizes[i - 1] == s:
+        if i > 0 and sizes[i - 1] == sizes[i]:
             out[i] = out[i - 1]
-        else:
-            out[i] = _class_distances(q_pos[:s], q_log_speed[:s], positions, log_speeds, reach,
-                                      labels, n_classes)
+            continue
+        g = sizes[i] - 1
+        while hi > 0 and reach[hi - 1] < g:  # the next reach passed: all that end there
+            lo = hi - 1
+            while lo > 0 and reach[lo - 1] == reach[hi - 1]:
+                lo -= 1
+            _radii(reach[lo], idx)
+            _distances_at(q_pos, q_log_speed, reach[lo], idx, positions, log_speeds, lo, hi,
+                          each)
+            _class_minimum(each, labels, lo, hi, passed)
+            hi = lo
+        _radii(g, idx)
+        _distances_at(q_pos, q_log_speed, g, idx, positions, log_speeds, 0, hi, each)
+        out[i] = passed
+        _class_minimum(each, labels, 0, hi, out[i])
     return out
