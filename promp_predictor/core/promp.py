@@ -8,6 +8,7 @@ full covariance across all DOFs, and i.i.d. noise ``ε ~ N(0, diag(σ²))``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -26,6 +27,16 @@ def basis(z: np.ndarray, n_basis: int) -> np.ndarray:
     return g / g.sum(axis=1, keepdims=True)
 
 
+@lru_cache(maxsize=256)
+def _design(n: int, n_basis: int, ridge: float) -> tuple[np.ndarray, np.ndarray]:
+    """The basis at ``n`` phases spread evenly over 0..1 (n, B) and its ridge Gram matrix (B, B),
+    read-only: the same for every demonstration of ``n`` samples."""
+    phi = basis(np.linspace(0.0, 1.0, n), n_basis)
+    gram = phi.T @ phi + ridge * np.eye(n_basis)
+    phi.flags.writeable = gram.flags.writeable = False
+    return phi, gram
+
+
 def fit_weights(
     y: np.ndarray, n_basis: int, ridge: float = 1e-6
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -34,8 +45,7 @@ def fit_weights(
     Returns the stacked weight vector (D*B,), ordered DOF-major, and the mean squared residual
     of each DOF (D,).
     """
-    phi = basis(np.linspace(0.0, 1.0, len(y)), n_basis)
-    gram = phi.T @ phi + ridge * np.eye(n_basis)
+    phi, gram = _design(len(y), n_basis, ridge)
     w = np.linalg.solve(gram, phi.T @ y)  # (B, D)
     residual = y - phi @ w
     return w.T.reshape(-1), np.mean(residual**2, axis=0)
