@@ -64,8 +64,9 @@ def test_the_held_out_person_never_reaches_what_train_chooses(
     monkeypatch.setattr(MovementModel, "fit", classmethod(spy_fit))
     monkeypatch.setattr(evaluate, "evaluate", spy_evaluate)
     results = evaluate.leave_one_person_out(movements, ["default"], fractions=(1.0, 0.5))
-    # 4 folds, each: the model, 3 inner calibration folds and the silence's 3 (core.silence).
-    assert fits["count"] == 4 * (1 + 3 + 3)
+    # 4 folds, each: the model and its 3 inner folds' (the calibration's and the silence's,
+    # calibration.held_out_models).
+    assert fits["count"] == 4 * (1 + 3)
     assert results["default"]["1.0"]["accuracy"] > 0.9
 
 

@@ -86,21 +86,39 @@ def held_out_folds(labels: Sequence[str], groups: Sequence[str] | None) -> list[
     return [np.flatnonzero(rank % ONE_PERSON_FOLDS == f) for f in range(ONE_PERSON_FOLDS)]
 
 
+Fold = tuple[np.ndarray, MovementModel | None]  # held-out indices, the model of the rest
+
+
+def held_out_models(model: MovementModel, trajs: Sequence[np.ndarray], labels: Sequence[str],
+                    groups: Sequence[str] | None) -> list[Fold]:
+    """Each of the ``held_out_folds`` and the model learnt from the rest (as ``model`` was, its
+    rate, basis and sensor rate), None where the rest cannot learn every class. The calibration
+    and the silence (``silence.learn_silence``) both read them."""
+    labels = np.asarray(labels)
+    out: list[Fold] = []
+    for test in held_out_folds(labels, groups):
+        train = np.setdiff1d(np.arange(len(trajs)), test)
+        fold = None
+        if all((labels[train] == c).sum() >= MIN_CLASS_MOVEMENTS for c in model.classes):
+            fold = MovementModel.fit([trajs[i] for i in train], list(labels[train]),
+                                     rate_hz=model.rate_hz, n_basis=model.n_basis,
+                                     sensor_rate_hz=model.sensor_rate_hz)
+        out.append((test, fold))
+    return out
+
+
 def _fold_readouts(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
-                   test: np.ndarray, method_type: type, params: dict, evidence: dict
+                   fold: Fold, method_type: type, params: dict, evidence: dict
                    ) -> tuple[list[Readout], list[int]]:
     """The readouts (``DefaultMethod.prefix_readouts``) of one fold's held-out movements at every
-    fraction, from a model of the rest weighing its samples as ``evidence`` says, and the index
-    of their true class."""
-    train = np.setdiff1d(np.arange(len(trajs)), test)
-    train_labels = labels[train]
-    if any((train_labels == c).sum() < MIN_CLASS_MOVEMENTS for c in model.classes):
-        return [], []  # a class this fold cannot learn: it would only add noise
-    fold_model = dataclasses.replace(
-        MovementModel.fit([trajs[i] for i in train], list(train_labels), rate_hz=model.rate_hz,
-                          n_basis=model.n_basis, sensor_rate_hz=model.sensor_rate_hz),
-        calibration=evidence)
-    method = method_type(**params).use_model(fold_model)
+    fraction, from its model of the rest weighing its samples as ``evidence`` says, and the index
+    of their true class; nothing for a fold whose rest cannot learn every class (it would only
+    add noise)."""
+    test, fold_model = fold
+    if fold_model is None:
+        return [], []
+    method = method_type(**params).use_model(
+        dataclasses.replace(fold_model, calibration=evidence))
     out, truth = [], []
     for i in test:
         lengths = [cut_length(len(trajs[i]), f) for f in FRACTIONS]
@@ -291,27 +309,29 @@ def calibration_mismatch(calibration: dict, params: dict) -> str | None:
 
 
 def calibrate(model: MovementModel, trajectories: Sequence[np.ndarray], labels: Sequence[str],
-              groups: Sequence[str] | None, params: dict | None, method_type: type
-              ) -> MovementModel:
+              groups: Sequence[str] | None, params: dict | None, method_type: type,
+              folds: list[Fold] | None = None) -> MovementModel:
     """``model`` (learned from exactly these movements) with its calibration learned from them.
 
     ``method_type`` is the method calibrated (``DefaultMethod``: it reads out the held-out
     folds with ``prefix_readouts``); ``params`` are its parameters the calibration is for (its
-    defaults when None); ``calibrated`` is forced off inside the folds. With no usable fold the
-    model is returned without calibration.
+    defaults when None); ``calibrated`` is forced off inside the folds. ``folds``: the
+    ``held_out_models`` of these movements, if already learnt. With no usable fold the model
+    is returned without calibration.
     """
     params = {k: v for k, v in (params or {}).items() if k != "threshold"} | {"calibrated": False}
     trajs = [np.asarray(x, dtype=float) for x in trajectories]
     labels = np.asarray(labels)
-    folds = held_out_folds(labels, groups)
+    if folds is None:
+        folds = held_out_models(model, trajs, labels, groups)
     scheme = ("leave-one-person-out" if groups is not None and len(set(groups)) >= 2
               else f"{ONE_PERSON_FOLDS}-fold")
     one_person = scheme != "leave-one-person-out"
     evidence = {"samples_per_frame": model.samples_per_frame if one_person else 1.0}
     readouts: list[Readout] = []
     truth: list[int] = []
-    for test in folds:
-        fold_out, fold_truth = _fold_readouts(model, trajs, labels, test, method_type, params,
+    for fold in folds:
+        fold_out, fold_truth = _fold_readouts(model, trajs, labels, fold, method_type, params,
                                               evidence)
         readouts += fold_out
         truth += fold_truth

@@ -32,11 +32,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from promp_predictor.core.model import MIN_CLASS_MOVEMENTS, MovementModel
+from promp_predictor.core.model import MovementModel
 from promp_predictor.core.paths import PathRecorder, prefix_reach
+
+if TYPE_CHECKING:  # calibration imports the methods, which import this
+    from promp_predictor.core.calibration import Fold
 
 RETURN, UNKNOWN, UNDECIDED, REST = "return", "unknown target", "undecided", "rest"
 REASONS = (REST, RETURN, UNKNOWN, UNDECIDED)  # why a label is None
@@ -184,18 +188,14 @@ def silenced(prediction, reason: str | None):
     return dataclasses.replace(prediction, label=None, reason=reason)
 
 
-def held_out_figures(model: MovementModel, trajs: list[np.ndarray], labels: np.ndarray,
-                     test: np.ndarray, reach_m: float
-                     ) -> tuple[list[tuple[float, float]], np.ndarray]:
-    """The ``start_figures`` of one fold's held-out movements under a model of the rest, and the
-    largest novelty of their prefixes in each reach bin (-inf where none is); nothing if the
-    rest cannot learn every class."""
+def held_out_figures(fold: MovementModel | None, trajs: list[np.ndarray], test: np.ndarray,
+                     reach_m: float) -> tuple[list[tuple[float, float]], np.ndarray]:
+    """The ``start_figures`` of one fold's held-out movements (``test``) under its model of the
+    rest (``fold``), and the largest novelty of their prefixes in each reach bin (-inf where
+    none is); nothing if the rest cannot learn every class (``fold`` None)."""
     worst = np.full(REACH_BINS, -np.inf)
-    train = np.setdiff1d(np.arange(len(trajs)), test)
-    if any((labels[train] == c).sum() < MIN_CLASS_MOVEMENTS for c in model.classes):
+    if fold is None:
         return [], worst
-    fold = MovementModel.fit([trajs[i] for i in train], list(labels[train]),
-                             rate_hz=model.rate_hz, n_basis=model.n_basis)
     starts = start_points(fold)
     shares = []
     for i in test:
@@ -216,18 +216,22 @@ def novelty_bounds(worst: np.ndarray, margin: float = NOVELTY_MARGIN,
 
 
 def learn_silence(model: MovementModel, trajectories: Sequence[np.ndarray],
-                  labels: Sequence[str], groups: Sequence[str] | None) -> MovementModel:
+                  labels: Sequence[str], groups: Sequence[str] | None,
+                  folds: list[Fold] | None = None) -> MovementModel:
     """``model`` (learned from these movements) with the silence's bounds learned on held-out
-    folds of them in its calibration (``"silence"``); as it is when no fold is usable."""
-    from promp_predictor.core.calibration import held_out_folds
+    folds of them in its calibration (``"silence"``); as it is when no fold is usable.
+    ``folds``: the ``calibration.held_out_models`` of these movements, if already learnt."""
+    from promp_predictor.core.calibration import held_out_models
 
     trajs = [np.asarray(x, dtype=float) for x in trajectories]
     labels = np.asarray(labels)
     reach_m = median_reach(trajs)
     shares: list[tuple[float, float]] = []
     worst = np.full(REACH_BINS, -np.inf)
-    for test in held_out_folds(labels, groups):
-        fold_shares, fold_worst = held_out_figures(model, trajs, labels, test, reach_m)
+    if folds is None:
+        folds = held_out_models(model, trajs, labels, groups)
+    for test, fold in folds:
+        fold_shares, fold_worst = held_out_figures(fold, trajs, test, reach_m)
         shares += fold_shares
         worst = np.maximum(worst, fold_worst)
     if not shares:

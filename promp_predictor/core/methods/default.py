@@ -177,12 +177,13 @@ class DefaultMethod(Method):
             groups=None) -> DefaultMethod:
         """Learn the model and its calibration from ``X``, ``y``; ``groups`` names the person of
         each movement (leave-one-person-out calibration), else it is k-fold."""
-        from promp_predictor.core.calibration import UNCALIBRATED, calibrate
+        from promp_predictor.core.calibration import UNCALIBRATED, calibrate, held_out_models
 
         check_groups(groups, y)
         model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
-        model = calibrate(model, X, y, groups, self.get_params(), type(self))
-        model = learn_silence(model, X, y, groups)
+        folds = held_out_models(model, X, y, groups)
+        model = calibrate(model, X, y, groups, self.get_params(), type(self), folds)
+        model = learn_silence(model, X, y, groups, folds)
         if self.calibrated and not model.calibration:
             warnings.warn(UNCALIBRATED, LibraryWarning, stacklevel=2)
         return self.use_model(model)
