@@ -37,8 +37,11 @@ DIRECTION_FLOOR_M = 0.01  # R0: direction errors count less while the hand is th
 DIRECTION_WEIGHT = 0.3
 
 
-def _record_top(reach: float) -> int:
-    """The last row of a record that has come ``reach`` from its start: at most ``MAX_ROWS``."""
+def _record_top(reach: float | np.ndarray) -> int | np.ndarray:
+    """The last row of a record that has come ``reach`` from its start: at most ``MAX_ROWS``
+    (of each, for an array)."""
+    if isinstance(reach, np.ndarray):
+        return (np.minimum(reach, MAX_REACH_M) / RADIUS_STEP_M + 1e-9).astype(np.int64)
     return int(min(reach, MAX_REACH_M) / RADIUS_STEP_M + 1e-9)
 
 
@@ -114,10 +117,11 @@ class PathRecorder:
 
     def _append(self, positions: np.ndarray, log_speeds: np.ndarray) -> None:
         end = self.size + len(positions)
-        if end > len(self._positions):
+        if end > len(self._positions):  # the rows past ``size`` are never read
             capacity = max(end, 2 * len(self._positions))
-            self._positions = np.resize(self._positions, (capacity, 3))
-            self._log_speeds = np.resize(self._log_speeds, capacity)
+            grown, grown_speeds = np.empty((capacity, 3)), np.empty(capacity)
+            grown[:self.size], grown_speeds[:self.size] = self.positions, self.log_speeds
+            self._positions, self._log_speeds = grown, grown_speeds
         self._positions[self.size:end] = positions
         self._log_speeds[self.size:end] = log_speeds
         self.size = end
@@ -236,7 +240,7 @@ class PathIndex:
         recorder = PathRecorder(rate_hz)
         recorder.extend(x)
         reach = prefix_reach(x, first)
-        sizes = np.array([_record_top(r) + 1 for r in reach.tolist()], dtype=np.int64)
+        sizes = _record_top(reach) + 1
         return reach, self._distances_of(recorder, sizes)
 
     def _distances_of(self, recorder: PathRecorder, sizes: np.ndarray) -> np.ndarray:
