@@ -34,7 +34,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -203,9 +203,23 @@ def nll_each(log_post: np.ndarray, temperatures: tuple[float, float], progress: 
     (``posterior.progress_temperature``; ``progress`` (n, 1))."""
     from promp_predictor.core.methods.posterior import progress_temperature
 
-    z = log_post / progress_temperature(*temperatures, progress)
-    z = z - z.max(axis=1, keepdims=True)
-    return np.log(np.exp(z).sum(axis=1)) - z[np.arange(len(truth)), truth]
+    return _nll_at(log_post, truth)(progress_temperature(*temperatures, progress))
+
+
+def _nll_at(log_proba: np.ndarray, truth: np.ndarray
+            ) -> Callable[[float | np.ndarray], np.ndarray]:
+    """The NLL of each readout's true class under ``softmax(log_proba / T)`` (n,) as a function
+    of ``T`` (a number, or (n, 1)), for the optimisers: the row maxima and the true classes'
+    entries taken once (``max(a / T) = max(a) / T`` for ``T > 0``, to the bit)."""
+    top = log_proba.max(axis=1, keepdims=True)
+    true = log_proba[np.arange(len(truth)), truth][:, None]
+
+    def nll(temperature: float | np.ndarray) -> np.ndarray:
+        shift = top / temperature
+        z = log_proba / temperature - shift
+        return np.log(np.exp(z).sum(axis=1)) - (true / temperature - shift)[:, 0]
+
+    return nll
 
 
 def standard_errors(gain: np.ndarray, movement: np.ndarray | None) -> float:
@@ -244,11 +258,10 @@ def log_posteriors(readouts: list[Readout], goal, path=None) -> np.ndarray:
 def fit_temperature(log_proba: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     """The ``T`` minimising the mean NLL of ``softmax(log_proba / T)`` at the true classes, and
     that NLL."""
+    nll_at = _nll_at(log_proba, truth)
+
     def nll(log_t: float) -> float:
-        z = log_proba / math.exp(log_t)
-        z = z - z.max(axis=1, keepdims=True)
-        log_norm = np.log(np.exp(z).sum(axis=1))
-        return float(np.mean(log_norm - z[np.arange(len(truth)), truth]))
+        return float(np.mean(nll_at(math.exp(log_t))))
 
     lo, hi = (math.log(b) for b in TEMPERATURE_BOUNDS)
     result = minimize_scalar(nll, bounds=(lo, hi), method="bounded")
@@ -261,10 +274,13 @@ def fit_progress_temperature(log_proba: np.ndarray, progress: np.ndarray, truth:
     classes, ``T(g) = T_0^(1-g) T_1^g`` (``posterior.temperature_at``; ``progress`` (n, 1) the
     spatial progress ``g``), both within ``TEMPERATURE_BOUNDS`` and at least ``floor``; and that
     NLL."""
+    from promp_predictor.core.methods.posterior import progress_temperature
+
     progress = np.asarray(progress).reshape(len(truth), 1)
+    nll_at = _nll_at(log_proba, truth)
 
     def nll(log_t: np.ndarray) -> float:
-        return float(np.mean(nll_each(log_proba, tuple(np.exp(log_t)), progress, truth)))
+        return float(np.mean(nll_at(progress_temperature(*np.exp(log_t), progress))))
 
     lo, hi = (math.log(max(b, floor)) for b in TEMPERATURE_BOUNDS)
     x0 = float(np.clip(0.0, lo, hi))
