@@ -10,6 +10,7 @@ import pytest
 from ros_helpers import leased_domain
 
 from promp_predictor.core import Movement, MovementModel, resample, synth
+from promp_predictor.core.compiled import compile_all
 from promp_predictor.ros.ros_env import ros_env
 
 TRAIN_SEED, TEST_SEED = 1, 2
@@ -74,6 +75,15 @@ LONGEST_S = {
     "test_packaging.py::test_editable_install_with_the_setuptools_pip_picks": 14,
     "test_node.py::test_threshold_and_range_checks": 14,
 }
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Before the workers start (xdist's own hook runs last): numba's cache filled once
+    (``core.compiled``), so that the nodes and commands the tests start side by side load the
+    compiled loops instead of each compiling them (in a fresh clone: 9 s of CPU and tens of MB
+    in every process started before the cache is written)."""
+    if not hasattr(session.config, "workerinput"):
+        compile_all()
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

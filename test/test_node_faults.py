@@ -367,11 +367,17 @@ def model_64(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+WARM_RELOADS = 3
+
+
 @pytest.mark.parametrize("which", ["demo", "64_classes"])
 def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_path: Path,
                                   request: pytest.FixtureRequest) -> None:
     """100 reloads of the model file while poses flow (so every model predicts): node RSS
-    afterwards within 5% of RSS before the first (only the active model stays in memory)."""
+    afterwards within 5% of RSS before them (only the active model stays in memory). Before is
+    measured after ``WARM_RELOADS`` reloads: the first ones give the builder thread its malloc
+    arena, once (on a busy machine up to 20 MB, 7% of the demo node; a leak grows with every
+    reload)."""
     path = tmp_path / "model.npz"
     if which == "demo":
         shutil.copyfile(REPO / "promp_predictor" / "data" / "demo_model.npz", path)
@@ -384,8 +390,10 @@ def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_pa
     try:
         client.spin_for(3.0)  # first predictions: every lazy allocation done
         assert client.labels, node.stderr()
-        before = vm_rss_mb(node.proc.pid)
-        for i in range(100):
+        rss = []
+        for i in range(WARM_RELOADS + 100):
+            if i in (0, WARM_RELOADS, WARM_RELOADS + 50):
+                rss.append(vm_rss_mb(node.proc.pid))
             swaps = len(client.classes)
             (result,) = client.set_params(model_path=str(path))
             assert result.successful, result.reason
@@ -400,9 +408,11 @@ def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_pa
         poses.join(10)
     counts = settle(client, node)
     after = vm_rss_mb(node.proc.pid)
-    print(f"node RSS, {which}: {before:.1f} MB before the first reload, {after:.1f} MB after "
-          f"100 ({100 * (after / before - 1):+.1f}%)")
-    assert int(counts["model_swaps"]) == 100, counts
+    first, before, half = rss
+    print(f"node RSS, {which}: {first:.1f} MB before the first reload, {before:.1f} MB after "
+          f"{WARM_RELOADS}, {half:.1f} MB 50 later, {after:.1f} MB 100 later "
+          f"({100 * (after / before - 1):+.1f}%)")
+    assert int(counts["model_swaps"]) == WARM_RELOADS + 100, counts
     no_errors(counts)
     assert after <= 1.05 * before, (before, after)
     assert node.stop() == 0, node.stderr()
