@@ -375,9 +375,9 @@ def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_pa
                                   request: pytest.FixtureRequest) -> None:
     """100 reloads of the model file while poses flow (so every model predicts): node RSS
     afterwards within 5% of RSS before them (only the active model stays in memory). Before is
-    measured after ``WARM_RELOADS`` reloads: the first ones give the builder thread its malloc
-    arena, once (on a busy machine up to 20 MB, 7% of the demo node; a leak grows with every
-    reload)."""
+    measured after ``WARM_RELOADS`` reloads: what the first ones allocate once (the builder
+    thread's first model) is no leak; a leak grows with every reload. RSS before the first
+    reload and 50 reloads in are printed too."""
     path = tmp_path / "model.npz"
     if which == "demo":
         shutil.copyfile(REPO / "promp_predictor" / "data" / "demo_model.npz", path)
