@@ -17,9 +17,19 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 
-SWAP_POLL_S = 0.05
-"""A model built off the executor thread is swapped in this soon after (s): a timer polls
-for it (rclpy's EventsExecutor, measured for the node, takes no guard condition)."""
+
+def waker(guard) -> Callable[[], None]:
+    """``guard.trigger`` (an rclpy guard condition: its callback runs on the executor thread),
+    for another thread to call; a no-op once the guard is destroyed at shutdown."""
+    from rclpy.exceptions import InvalidHandle
+
+    def wake() -> None:
+        try:
+            guard.trigger()
+        except InvalidHandle:  # the node is going down: nothing to swap in
+            pass
+
+    return wake
 
 
 class BackgroundBuilder[Job, Built]:

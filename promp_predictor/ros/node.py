@@ -81,7 +81,7 @@ from promp_predictor.online.segmenter import (
     segmenter_config,
 )
 from promp_predictor.ros.fault_log import FaultLog, Throttle
-from promp_predictor.ros.model_swap import SWAP_POLL_S, ModelSwap, pin_mmap_threshold
+from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold, waker
 from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import (
     LatchedClasses,
@@ -135,7 +135,8 @@ class PredictorNode(Node):
         self._predictor = Predictor(max_methods=1)  # only the active model's stream
         self._prepared: ModelChange | None = None
         self._reverting = False  # True while the node sets its parameters back itself
-        self._swap = ModelSwap(lambda: None)  # built off this thread; a timer takes it in
+        # built off this thread; a guard condition brings it to the executor as soon as built
+        self._swap = ModelSwap(waker(self.create_guard_condition(self._swap_in)))
         self._diag_time = time.monotonic()
         self._adaptation: NodeAdaptation | None = None
         self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
@@ -156,7 +157,6 @@ class PredictorNode(Node):
         self._publish = Publishers(self, self._stats)
         self._adaptation = NodeAdaptation(self, self._values, self._active)
         self._log_model("using")
-        self.create_timer(SWAP_POLL_S, self._swap_in)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)

@@ -2,12 +2,12 @@
 
 The pose callback tells ``pose`` about every accepted pose; when the segmenter starts a new
 movement, the one that ended goes to ``online.adapting.AdaptationWorker``'s thread, which labels
-it, adapts the model and builds its method off the executor thread. A timer (SWAP_POLL_S) brings
-the result back to the executor, which swaps it in as the active model for the next pose
-(``model_swap`` does the same for a reload): no prediction waits for it. ``~/adapt_reset``
-(``std_srvs/srv/Trigger``) goes back to the base model (a new person); so does a new model, a
-new method, or a change of an ``adapt*`` parameter or ``targets_path``. ``/diagnostics`` shows
-``adapt_*`` counts: movements adapted on, refused (and why), resets.
+it, adapts the model and builds its method off the executor thread. A guard condition brings
+the result back to the executor as soon as it is built, which swaps it in as the active model
+for the next pose (``model_swap`` does the same for a reload): no prediction waits for it.
+``~/adapt_reset`` (``std_srvs/srv/Trigger``) goes back to the base model (a new person); so
+does a new model, a new method, or a change of an ``adapt*`` parameter or ``targets_path``.
+``/diagnostics`` shows ``adapt_*`` counts: movements adapted on, refused (and why), resets.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 
 from promp_predictor.core.model_loading import ActiveModel
 from promp_predictor.online.adapting import AdaptationWorker, OnlineAdaptation
-from promp_predictor.ros.model_swap import SWAP_POLL_S
+from promp_predictor.ros.model_swap import waker
 
 ADAPT_PARAMS = ("adapt", "adapt_min_probability", "targets_path", "onset_distance")
 
@@ -33,7 +33,7 @@ class NodeAdaptation:
         self._result: tuple | None = None
         self._last: tuple[int, object] | None = None  # newest movement id and its points
         self._worker = AdaptationWorker(self._built)
-        self._timer = node.create_timer(SWAP_POLL_S, self._swap_in)  # no guard: EventsExecutor
+        self._wake = waker(node.create_guard_condition(self._swap_in))
         self._service = node.create_service(Trigger, "~/adapt_reset", self._on_reset)
         self._values = values
         self.rebase(base)
@@ -77,6 +77,7 @@ class NodeAdaptation:
     def _built(self, tag, method) -> None:  # the worker's thread
         with self._lock:
             self._result = (tag, method)
+        self._wake()
 
     def _swap_in(self) -> None:  # the executor thread
         with self._lock:
