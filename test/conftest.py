@@ -80,8 +80,8 @@ LONGEST_S = {
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Before the workers start (xdist's own hook runs last): numba's cache filled once
     (``core.compiled``), so that the nodes and commands the tests start side by side load the
-    compiled loops instead of each compiling them (in a fresh clone: 9 s of CPU and tens of MB
-    in every process started before the cache is written)."""
+    compiled loops instead of each compiling them (in a fresh clone: 12 to 17 s of CPU and tens
+    of MB in every process started before the cache is written)."""
     if not hasattr(session.config, "workerinput"):
         compile_all()
 
