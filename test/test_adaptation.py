@@ -77,15 +77,43 @@ def test_each_class_moves_to_the_person_and_the_base_model_is_not_changed(
     assert len(model.paths.labels) == len(base.paths.labels) + 12
 
 
+def test_the_prior_weighs_the_base_model_against_the_person(base: MovementModel,
+                                                            person: list[Movement]) -> None:
+    """A heavier base (``k``) keeps each class mean nearer the base's; ``v`` the covariance;
+    ``max_paths=0`` adds no path records; the defaults are ``DEFAULT_PRIOR``."""
+    adapt, _ = split_person(person, 2, seed=0)
+
+    def with_prior(prior: adaptation.AdaptationPrior) -> MovementModel:
+        adapter = Adapter(base, PERSON, prior)
+        for m, x in zip(adapt, trajs(adapt, base)):
+            adapter.add(x, m.label)
+        return adapter.model()
+
+    light, heavy = (with_prior(adaptation.AdaptationPrior(k=k, v=v)) for k, v in
+                    ((0.3, 3.0), (30.0, 300.0)))
+    for c in range(len(base.classes)):
+        shift = [np.linalg.norm(m.relative[c].mu_w - base.relative[c].mu_w) for m in (light, heavy)]
+        assert shift[1] < 0.2 * shift[0]
+        spread = [np.linalg.norm(m.relative[c].cov_w - base.relative[c].cov_w)
+                  for m in (light, heavy)]
+        assert spread[1] < spread[0]
+    assert len(with_prior(adaptation.AdaptationPrior(max_paths=0)).paths.labels) == len(
+        base.paths.labels)
+    assert with_prior(adaptation.DEFAULT_PRIOR).to_bytes() == adapted(base, person, 2).to_bytes()
+    for bad in ({"k": 0.0}, {"v": -1.0}, {"duration_spread": 0.0}, {"max_paths": -1}):
+        with pytest.raises(ValueError, match="must be"):
+            adaptation.AdaptationPrior(**bad)
+
+
 def test_memory_is_bounded_however_many_movements(base: MovementModel,
                                                   person: list[Movement]) -> None:
     adapter = Adapter(base, PERSON)
     x = trajs(person[:1], base)[0]
-    for _ in range(3 * adaptation.MAX_PATHS_PER_CLASS):
+    for _ in range(3 * adaptation.DEFAULT_PRIOR.max_paths):
         adapter.add(x, person[0].label)
     model = adapter.model()
-    assert model.metadata["adapted"]["movements"] == 3 * adaptation.MAX_PATHS_PER_CLASS
-    assert len(model.paths.labels) == len(base.paths.labels) + adaptation.MAX_PATHS_PER_CLASS
+    assert model.metadata["adapted"]["movements"] == 3 * adaptation.DEFAULT_PRIOR.max_paths
+    assert len(model.paths.labels) == len(base.paths.labels) + adaptation.DEFAULT_PRIOR.max_paths
     assert model.paths.positions.shape[1] <= max(base.paths.positions.shape[1], len(x))
     for frame in ("relative", "absolute"):
         for a, b in zip(getattr(model, frame), getattr(base, frame)):

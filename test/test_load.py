@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from promp_predictor.ros.bench_e2e import run_e2e
 
+STREAM_S = 6.0  # two reaches, each with its rest, hold and return
+
 
 def run_node(rate_hz: float, domain_id: int) -> dict:
-    r = run_e2e(10.0, rates_hz=(rate_hz,), domain_id=domain_id, with_echo=False)
+    r = run_e2e(STREAM_S, rates_hz=(rate_hz,), domain_id=domain_id, with_echo=False)
     node = r["runs"][f"{rate_hz:g}"]["node"]
     assert node["received"] == node["poses"], node  # poses in = poses received
     assert node["stream_predictions"] > 0 and node["returncode"] == 0, node
@@ -35,7 +37,7 @@ def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) 
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    run = run_e2e(6.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
+    run = run_e2e(4.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
     echo, r = run["echo"], run["node"]
     assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
     assert run["p50_ratio"] > 0 and run["p99_ratio"] > 0, run

@@ -103,9 +103,11 @@ def start_node(domain_id: int):
 
 
 class Client(OwnContext):
-    """The test side: a node in its own context listening to every output of the node."""
+    """The test side: a node in its own context listening to every output of the node;
+    ``~/predicted_path`` only with ``paths`` (the node fills it only while someone listens, and
+    it is the largest message: the tests that do not look at it leave both sides that work)."""
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, paths: bool = False) -> None:
         super().__init__(domain, f"test_client_{os.getpid()}")
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.goals: list[int] = []
@@ -121,10 +123,11 @@ class Client(OwnContext):
                               .append((list(m.data), m.layout.dim[0].label)), reliable)
         self.label_sub = n.create_subscription(String, f"{NODE}/label",
                                                lambda m: self.labels.append(m.data), reliable)
-        from nav_msgs.msg import Path as PathMsg
+        if paths:
+            from nav_msgs.msg import Path as PathMsg
 
-        n.create_subscription(PathMsg, f"{NODE}/predicted_path",
-                              lambda m: self.paths.append(len(m.poses)), reliable)
+            n.create_subscription(PathMsg, f"{NODE}/predicted_path",
+                                  lambda m: self.paths.append(len(m.poses)), reliable)
         self.classes_sub = self.subscribe_classes(self.classes)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, reliable)
         self.pose_pub = n.create_publisher(
@@ -237,6 +240,14 @@ def _named(name: str, value_msg):
 @pytest.fixture
 def client(domain_id: int):
     c = Client(domain_id)
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def path_client(domain_id: int):
+    """A ``Client`` that also listens to ``~/predicted_path``."""
+    c = Client(domain_id, paths=True)
     yield c
     c.close()
 
@@ -692,13 +703,15 @@ def test_descriptors_come_from_the_schema() -> None:
 
 
 # ----- markers -----
-def test_markers_follow_the_predictions_and_the_model(client: Client, start_node,
+def test_markers_follow_the_predictions_and_the_model(path_client: Client, start_node,
                                                       models: dict[str, Path]) -> None:
     """~/markers over DDS: per prediction the probabilities as sphere alphas and texts at the
     classes' end points, the label's larger, the path, stamped and framed as ~/goal; a model
     swap sends a DELETEALL first; markers:=false clears them and sends no more. (Poses are
     best effort: the waits count what the node published, whatever it received.)"""
     from visualization_msgs.msg import Marker, MarkerArray
+
+    client = path_client
 
     from promp_predictor.ros.markers import CLASS_NS, LABEL_SPHERE_M, PATH_NS, SPHERE_M, TEXT_NS
 

@@ -9,18 +9,18 @@ stops). ``Adapter`` folds in that person's movements one at a time and gives the
   to the person's, ``mu = (k mu_0 + n w_bar) / (k + n)``, and the covariance
   ``(v S_0 + S + k n / (k + n) (w_bar - mu_0)(w_bar - mu_0)^T) / (v + n)`` keeps the base
   one's weight ``v`` (a few movements cannot estimate a covariance of 3 x basis weights);
-  ``k = PRIOR_MOVEMENTS``, ``v = PRIOR_COVARIANCE_MOVEMENTS``;
+  ``k`` and ``v`` of ``AdaptationPrior``;
 - each class's duration prior is the person's: the log durations' posterior mean (the base
-  class's mean weighted as ``PRIOR_MOVEMENTS`` movements) and a spread from the pooled
-  within-person scatter, ``ADAPTED_DURATION_SPREAD`` times wider (``model.duration_prior``);
+  class's mean weighted as ``k`` movements) and a spread from the pooled
+  within-person scatter, ``duration_spread`` times wider (``model.duration_prior``);
 - each class's end point moves to the person's in the same way as the mean weights;
-- the person's last ``MAX_PATHS_PER_CLASS`` movements of each class join the path records
+- the person's last ``max_paths`` movements of each class join the path records
   (``paths.py``): the path term compares with the nearest demonstration of a class.
 
 The calibration (temperature, goal, path and near terms) is the base model's, learned on held-out
 *persons*: the adapted model is scored with it, and ``evaluate --adapt-per-class`` reports the ECE
 it then has. Memory is bounded whatever the number of movements: per class and frame a count, a
-weight sum and a scatter matrix, the durations' sums, and at most ``MAX_PATHS_PER_CLASS`` path
+weight sum and a scatter matrix, the durations' sums, and at most ``max_paths`` path
 records. The base model is never changed (models are frozen; the adapted one is a new model).
 
 ``labelled`` decides, as the node does, which label a finished movement gets: the given one
@@ -28,8 +28,9 @@ records. The base model is never changed (models are frozen; the adapted one is 
 ``min_probability``; either way a label the model itself finds implausible at the end (below
 ``MIN_LABEL_PROBABILITY``) is refused: a wrong label must not teach a class another's shape.
 
-The constants are fixed a priori and checked on synthetic persons (``synth``), never on
-``icub_heights`` (docs/adaptation.md).
+The constants (``AdaptationPrior``) are fixed a priori and checked on synthetic persons
+(``synth``), never chosen on ``icub_heights``; ``docs/adaptation_ceiling.py`` measures how far other
+values would go there (docs/adaptation.md).
 """
 
 from __future__ import annotations
@@ -44,13 +45,26 @@ from promp_predictor.core.model import MovementModel, onset_shifted
 from promp_predictor.core.paths import PathIndex, record
 from promp_predictor.core.promp import ProMP, fit_weights
 
-PRIOR_MOVEMENTS = 1.0  # k: the base mean (weights, end point, log duration) counts as this many
-PRIOR_COVARIANCE_MOVEMENTS = 10.0  # v: the base covariance counts as this many movements
-ADAPTED_DURATION_SPREAD = 3.0  # the adapted duration prior's width over the person's scatter
 MIN_LOG_DURATION_STD = 0.05
-MAX_PATHS_PER_CLASS = 10
 MIN_PROBABILITY = 0.95  # a self-label needs the model this sure at the movement's end
 MIN_LABEL_PROBABILITY = 0.05  # a given label the model finds less likely at the end is refused
+
+
+@dataclasses.dataclass(frozen=True)
+class AdaptationPrior:
+    """How much the base model weighs against the person's movements."""
+
+    k: float = 1.0  # the base mean (weights, end point, log duration) counts as k movements
+    v: float = 10.0  # the base covariance counts as v movements
+    duration_spread: float = 3.0  # the adapted duration prior's width over the person's scatter
+    max_paths: int = 10  # the person's last path records kept per class
+
+    def __post_init__(self) -> None:
+        if self.k <= 0 or self.v <= 0 or self.duration_spread <= 0 or self.max_paths < 0:
+            raise ValueError(f"k, v and duration_spread must be > 0 and max_paths >= 0: {self}")
+
+
+DEFAULT_PRIOR = AdaptationPrior()
 
 
 class _Moments:
@@ -67,10 +81,10 @@ class _Moments:
             self.s1 += each * w
             self.s2 += each * np.outer(w, w)
 
-    def posterior(self, base: ProMP) -> ProMP:
+    def posterior(self, base: ProMP, prior: AdaptationPrior) -> ProMP:
         if self.n == 0.0:
             return base
-        k, v, n = PRIOR_MOVEMENTS, PRIOR_COVARIANCE_MOVEMENTS, self.n
+        k, v, n = prior.k, prior.v, self.n
         mean = self.s1 / n
         scatter = self.s2 - n * np.outer(mean, mean)
         shift = mean - base.mu_w
@@ -93,12 +107,13 @@ class Adapter:
     """Adapts ``base`` to ``person``, one labelled movement at a time (``add``); ``model()`` is
     the adapted model (the base model itself before any movement)."""
 
-    def __init__(self, base: MovementModel, person: str = "") -> None:
-        self.base, self.person = base, str(person)
+    def __init__(self, base: MovementModel, person: str = "",
+                 prior: AdaptationPrior = DEFAULT_PRIOR) -> None:
+        self.base, self.person, self.prior = base, str(person), prior
         dim = len(base.relative[0].mu_w)
         self._state = [
             _ClassState(_Moments(dim), _Moments(dim), [0.0, 0.0, 0.0], np.zeros(3),
-                        deque(maxlen=MAX_PATHS_PER_CLASS))
+                        deque(maxlen=prior.max_paths))
             for _ in base.classes]
         self.refused = 0
 
@@ -134,9 +149,11 @@ class Adapter:
         """The adapted model (a new one; ``base`` is not changed)."""
         if self.movements == 0:
             return self.base
-        base, k = self.base, PRIOR_MOVEMENTS
-        relative = tuple(s.relative.posterior(p) for s, p in zip(self._state, base.relative))
-        absolute = tuple(s.absolute.posterior(p) for s, p in zip(self._state, base.absolute))
+        base, k = self.base, self.prior.k
+        relative = tuple(s.relative.posterior(p, self.prior)
+                         for s, p in zip(self._state, base.relative))
+        absolute = tuple(s.absolute.posterior(p, self.prior)
+                         for s, p in zip(self._state, base.absolute))
         ends = np.array([(k * e + s.end_sum) / (k + s.log_durations[0])
                          for s, e in zip(self._state, base.end_points)])
         metadata = dict(base.metadata) | {"adapted": {
@@ -154,14 +171,14 @@ class Adapter:
         squares = np.array([s.log_durations[2] for s in states])
         base_mean = np.array([np.log(d).mean() for d in self.base.durations])
         base_std = np.array([np.log(d).std() for d in self.base.durations])
-        k = PRIOR_MOVEMENTS
+        k = self.prior.k
         mean = (k * base_mean + sums) / (k + n)
         # the person's scatter, pooled over classes (a class with one movement has none), with
         # the base spread as one more movement's worth
         within = squares - np.divide(sums**2, n, out=np.zeros_like(sums), where=n > 0)
         pooled = (within.sum() + k * np.mean(base_std**2)) / (max(n.sum() - len(n), 0) + k)
         std = np.sqrt(pooled + base_std**2 / (k + n))  # + the uncertainty of the mean
-        std = np.maximum(std, MIN_LOG_DURATION_STD) * ADAPTED_DURATION_SPREAD
+        std = np.maximum(std, MIN_LOG_DURATION_STD) * self.prior.duration_spread
         flat = max(self.base.calibration.get("method_params", {}).get("duration_spread", 20.0),
                    1.0)
         base_prior = np.maximum(base_std, 0.1) * flat

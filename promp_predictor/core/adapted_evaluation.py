@@ -18,7 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from promp_predictor.core.adaptation import MIN_PROBABILITY, Adapter, labelled
+from promp_predictor.core.adaptation import (
+    DEFAULT_PRIOR,
+    MIN_PROBABILITY,
+    AdaptationPrior,
+    Adapter,
+    labelled,
+)
 from promp_predictor.core.dataset import Movement, resample
 from promp_predictor.core.methods import make_method
 from promp_predictor.core.model import MovementModel
@@ -30,13 +36,14 @@ LABEL_SOURCES = ("self", "true")
 class AdaptSpec:
     """How a test person's movements adapt the model: ``per_class`` movements of each class,
     labelled by ``labels`` (``LABEL_SOURCES``), a share ``wrong`` of them replaced by another
-    class, in the order drawn with ``seed``."""
+    class, in the order drawn with ``seed``; ``prior`` weighs the base model against them."""
 
     per_class: int
     labels: str = "self"
     wrong: float = 0.0
     seed: int = 0
     min_probability: float = MIN_PROBABILITY
+    prior: AdaptationPrior = DEFAULT_PRIOR
 
     def __post_init__(self) -> None:
         if self.labels not in LABEL_SOURCES:
@@ -63,7 +70,7 @@ def adapt_model(model: MovementModel, movements: Sequence[Movement], spec: Adapt
                 person: str = "") -> tuple[MovementModel, list[Movement], dict]:
     """``model`` adapted with ``movements`` in order, as ``spec`` says; the movements used (with
     the labels they were used with) and a record of the labels (used, refused and why)."""
-    adapter = Adapter(model, person)
+    adapter = Adapter(model, person, spec.prior)
     rng = np.random.default_rng([spec.seed, 1])
     n_wrong = round(spec.wrong * len(movements))
     wrong = set(rng.choice(len(movements), n_wrong, replace=False).tolist()) if n_wrong else set()
