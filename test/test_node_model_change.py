@@ -73,10 +73,24 @@ def test_a_model_whose_method_cannot_be_built_is_set_back(
         return real(name, model)
 
     monkeypatch.setattr(model_loading, "make_method", make)
+    logged: list[str] = []
+    real_logger = node.get_logger()
+
+    class Logger:  # the node's logger, its error lines kept
+        def error(self, text: str) -> None:
+            logged.append(text)
+            real_logger.error(text)
+
+        def __getattr__(self, name: str):
+            return getattr(real_logger, name)
+
+    monkeypatch.setattr(node, "get_logger", Logger)
     table, param = node._active.path, node.get_parameter("model_path").value
     (result,) = node.set_parameters([Parameter("method", value="paper")])
     assert result.successful  # the file reads; the build fails off the executor thread
     spin_until(executor, lambda: node._stats.total("model_errors") == 1, "the error")
+    assert logged == ["model failed (1 so far): ModelError: the paper method cannot be built "
+                      "with this model: ZeroDivisionError: division by zero"]
     assert node._active.path == table and node._active.method_name == "default"
     assert node.get_parameter("method").value == "default"
     assert node.get_parameter("model_path").value == param  # as set: "" stays ""

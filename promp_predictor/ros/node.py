@@ -186,7 +186,7 @@ class PredictorNode(Node):
             try:
                 self._take_pose(pose, time.monotonic())
             except Exception as exc:  # bad input must never stop the node
-                self._error("pose callback", exc)
+                self._error("pose callback", "callback_errors", exc)
 
     def _take_pose(self, msg: PoseStamped, received: float) -> None:
         stamp_ns = int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
@@ -218,7 +218,7 @@ class PredictorNode(Node):
             try:
                 prediction = self._predictor.predict(snap)
             except Exception as exc:
-                self._error("prediction", exc)
+                self._error("prediction", "prediction_errors", exc)
                 continue
             try:
                 if not self._latched.publish_if_current(snap.method.model_.classes,
@@ -228,17 +228,19 @@ class PredictorNode(Node):
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return
-                self._error("publish", exc)
+                self._error("publish", "publish_errors", exc)
                 continue
             self._stats.add("predictions")
             if snap.received_s is not None:
                 self._stats.latency((time.monotonic() - snap.received_s) * 1e3)
 
-    def _error(self, what: str, exc: Exception) -> None:
-        """Count ``<what>_errors`` (its last word) and log it, throttled."""
-        self._stats.add(f"{what.split()[-1]}_errors")
+    def _error(self, what: str, counter: str, exc: Exception) -> None:
+        """Count ``counter`` (a ``/diagnostics`` key) and log ``what`` failed, throttled, with
+        the count so far."""
+        self._stats.add(counter)
         if self._throttle.due(what, time.monotonic()):
-            self.get_logger().error(f"{what} failed: {type(exc).__name__}: {exc}")
+            self.get_logger().error(f"{what} failed ({self._stats.total(counter)} so far): "
+                                    f"{type(exc).__name__}: {exc}")
 
     # ----- parameters (executor thread) -----
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -279,7 +281,7 @@ class PredictorNode(Node):
     def _swap_in(self) -> None:  # executor thread, once a model change is built
         change, built = self._swap.take() or (None, None)
         if isinstance(built, Exception):  # counted as model_errors; the old model stays
-            self._error("model", built)
+            self._error("model", "model_errors", built)
             if change is self._target:  # not when a newer change is on its way
                 revert_model_parameters(self)
         elif built is not None:  # the next snapshot uses it; the old model is let go

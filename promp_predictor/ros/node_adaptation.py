@@ -86,7 +86,7 @@ class NodeAdaptation:
             return  # a model or parameters changed since
         built = result[1]
         if isinstance(built, Exception):
-            self._node._error("adaptation", built)
+            self._node._error("adaptation", "adaptation_errors", built)
             return
         b = self.base
         self._node._active = b if built is None else ActiveModel(
