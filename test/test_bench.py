@@ -72,3 +72,29 @@ def test_per_pose_parts_add_up() -> None:
     assert set(r["parts"]) == set(bench.POSE_PARTS)
     assert abs(sum(v["share"] for v in r["parts"].values()) - 1.0) < 1e-9
     assert "path term" in bench.format_per_pose({"demo": r})
+
+
+def test_the_node_setup_of_an_end_to_end_run(tmp_path) -> None:
+    """``bench --e2e --params F``: the node gets the file, the deterministic stream it is
+    checked against predicts with the same parameters (here: adapting after each reach), and a
+    ``--model`` or ``--method`` given still wins over the file's."""
+    from promp_predictor.core import demo_model_path
+    from promp_predictor.recordings import read_bag, write_bag
+    from promp_predictor.ros.bench_e2e import NodeSetup, stream_stamps
+
+    params = tmp_path / "adapt.yaml"
+    params.write_text("promp_predictor:\n  ros__parameters:\n    adapt: true\n"
+                      "    method: euclidean\n")
+    plain, adapting = NodeSetup(), NodeSetup(params_path=params)
+    assert plain.params()["model_path"] == str(demo_model_path())
+    assert plain.params()["method"] == "default" and not plain.params()["adapt"]
+    assert adapting.params()["adapt"] and adapting.params()["method"] == "euclidean"
+    assert NodeSetup(method="default", params_path=params).params()["method"] == "default"
+    cmd = adapting.command()
+    assert cmd[cmd.index("--params-file") + 1] == str(params.resolve())
+    assert f"model_path:={demo_model_path()}" in cmd and "method:=euclidean" in cmd
+    assert "--params-file" not in plain.command()
+    write_bag(tmp_path / "bag", stream_for(8.0, 100.0))
+    bag = read_bag(tmp_path / "bag")
+    adapted = NodeSetup(params_path=params, method="default")
+    assert stream_stamps(bag, adapted) == stream_stamps(bag)  # the same poses are answered

@@ -413,6 +413,7 @@ def test_stream_warns_of_labels_the_model_does_not_know(
     (["bench", "--e2e", "--bag", "b", "--duration", "5"],
      "bench: --duration only go with --e2e without --bag"),
     (["bench", "--e2e", "--topic", "/t"], "bench: --topic only go with --e2e --bag"),
+    (["bench", "--quick", "--params", "p.yaml"], "bench: --params only go with --e2e"),
     (["bench", "--e2e", "--bag", "b", "--quick"],
      "bench: --quick only go with --e2e without --bag"),
     (["label", str(Path(__file__).resolve().parents[1] / "bags" / "demo"), "-o", "out",

@@ -401,7 +401,8 @@ def _bench_options(args) -> None:
     """Refuse the options a bench of this kind would ignore."""
     given = {o: on for o, on in (
         ("--method", args.method), ("--bag", args.bag), ("--model", args.model),
-        ("--topic", args.topic), ("--rate-hz", args.rate_hz is not None),
+        ("--topic", args.topic), ("--params", args.params),
+        ("--rate-hz", args.rate_hz is not None),
         ("--duration", args.duration is not None), ("--domain-id", args.domain_id is not None),
         ("--quick", args.quick)) if on}
     kinds = ((not args.e2e, [o for o in given if o != "--quick"], "--e2e"),
@@ -422,13 +423,14 @@ def cmd_bench(args) -> None:
 
         if args.bag:
             results = run_e2e_bag(args.bag, args.model, pose_topic=args.topic,
-                                  method=args.method or "default", progress=progress,
-                                  domain_id=args.domain_id)
+                                  method=args.method, progress=progress,
+                                  domain_id=args.domain_id, params_path=args.params)
         else:
             duration = args.duration or (15.0 if args.quick else 60.0)  # > 0 if given
             results = run_e2e(duration, rates_hz=tuple(args.rate_hz or (100.0, 1000.0)),
-                              method=args.method or "default", progress=progress,
-                              domain_id=args.domain_id, model_path=args.model)
+                              method=args.method, progress=progress,
+                              domain_id=args.domain_id, model_path=args.model,
+                              params_path=args.params)
         print(format_e2e(results))
     else:
         results = bench.run(quick=args.quick, progress=progress)
@@ -555,9 +557,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--e2e", action="store_true",
                    help="end to end: the node over DDS on loopback, 60 s at 100 and 1000 Hz, "
                    "beside a bare rclpy echo node under the same driver")
-    s.add_argument("--method", help="method for --e2e (default: default)")
+    s.add_argument("--method", help="method for --e2e (default: the parameter file's, else "
+                   "default)")
     s.add_argument("--bag", help="--e2e: replay this recording instead of the synthetic streams")
-    s.add_argument("--model", help="--e2e: the node's model (default: the demo model)")
+    s.add_argument("--model", help="--e2e: the node's model (default: the parameter file's, "
+                   "else the demo model)")
+    s.add_argument("--params", help="--e2e: the node's ROS parameter file (e.g. with adapt: "
+                   "true); stream predicts with it too")
     rec.add_topic(s)
     s.add_argument("--rate-hz", type=rate_list,
                    help="input rates for --e2e, comma-separated (default 100,1000)")

@@ -24,7 +24,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,30 @@ SEED = 11
 TARGETS = ("echo", "node")
 
 
+@dataclass(frozen=True)
+class NodeSetup:
+    """What the node runs with: ``model_path`` (None: the parameter file's, else the demo
+    model), ``method`` (None: the parameter file's) and ``params_path`` (a ROS parameter file,
+    e.g. with ``adapt: true``; None: the defaults)."""
+
+    model_path: str | Path | None = None
+    method: str | None = None
+    params_path: str | Path | None = None
+
+    def params(self) -> dict:
+        """The node's parameters (the file's over the defaults), the model and method set."""
+        from promp_predictor.online.param_file import load_params
+
+        params = load_params(self.params_path)
+        model = self.model_path or params["model_path"] or demo_model_path()
+        return params | {"model_path": str(model), "method": self.method or params["method"]}
+
+    def command(self) -> list[str]:
+        params = self.params()
+        return node_command(None, None if self.params_path is None else str(self.params_path),
+                            params["model_path"], params["method"])
+
+
 def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
     """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops)."""
     per_class = max(1, int(np.ceil(duration_s / 4.0 / len(synth.TABLE_LABELS))) + 1)
@@ -56,20 +80,21 @@ def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
     return synth.Recording(t=t, xyz=xyz, segments=segments, person=base.person)
 
 
-def stream_stamps(bag: BagData, method: str, model_path: str | Path | None = None) -> list[int]:
-    """The stamps of the poses the deterministic online path predicts after (node defaults, the
-    demo model unless ``model_path``): what the node should answer."""
+def stream_stamps(bag: BagData, setup: NodeSetup = NodeSetup()) -> list[int]:
+    """The stamps of the poses the deterministic online path predicts after, with the node's
+    ``setup`` (its adaptation too): what the node should answer."""
     from promp_predictor.core.methods import make_method
     from promp_predictor.core.model_loading import load_model
-    from promp_predictor.core.params import DEFAULT_PARAMS
     from promp_predictor.online.pipeline import run_stream
     from promp_predictor.online.segmenter import segmenter_config
+    from promp_predictor.recordings.bag_stream import online_adaptation
 
-    _, model = load_model(str(model_path or ""))
+    params = setup.params()
+    _, model = load_model(params["model_path"])
     out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses),
-                        make_method(method, model), segmenter_config(DEFAULT_PARAMS,
-                                                                     model.rate_hz),
-                        DEFAULT_PARAMS["threshold"])
+                        make_method(params["method"], model),
+                        segmenter_config(params, model.rate_hz), params["threshold"],
+                        adaptation=online_adaptation(params, model))
     return [o.stamp_ns for o in out]
 
 
@@ -88,17 +113,17 @@ def restamped(bag: BagData, base_ns: int) -> BagData:
     return replace(bag, poses=poses)
 
 
-def drive(target: str, bag: BagData, domain: int, model_path: str | Path | None,
-          method: str, expected: list[int] | None = None) -> dict:
-    """Publish ``bag`` (restamped to now) to ``target`` ("echo" or "node") and time its answers;
-    ``expected``: the stamps the node should answer (of ``bag`` before restamping)."""
+def drive(target: str, bag: BagData, domain: int, setup: NodeSetup = NodeSetup(),
+          expected: list[int] | None = None) -> dict:
+    """Publish ``bag`` (restamped to now) to ``target`` ("echo", or "node" run with ``setup``)
+    and time its answers; ``expected``: the stamps the node should answer (of ``bag`` before
+    restamping)."""
     from promp_predictor.ros.replay_client import EchoClient, GoalClient
 
     if target not in TARGETS:
         raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
     echo = target == "echo"
-    cmd = ([sys.executable, "-m", "promp_predictor.ros.echo"] if echo else
-           node_command(None, None, str(model_path or demo_model_path()), method))
+    cmd = [sys.executable, "-m", "promp_predictor.ros.echo"] if echo else setup.command()
     sent = restamped(bag, time.time_ns())
     shift = sent.poses[0].stamp_ns - bag.poses[0].stamp_ns
     capture, usage, returncode, stderr = drive_process(
@@ -119,7 +144,8 @@ def drive(target: str, bag: BagData, domain: int, model_path: str | Path | None,
         want = {s + shift for s in expected or []}
         row.update(stream_predictions=len(want), missed=len(want - answered),
                    received=int(counts.get("received", -1)),
-                   skipped=int(counts.get("slot_overwrites", -1)))
+                   skipped=int(counts.get("slot_overwrites", -1)),
+                   adapted=int(counts.get("adapt_adapted", 0)))
     return row
 
 
@@ -130,57 +156,69 @@ def compared(echo: dict, node: dict) -> dict:
             for k in ("p50", "p99")}
 
 
-def _run_pair(bag: BagData, domain: int, model_path, method: str,
-              say: Callable[[str], None], what: str, with_echo: bool = True) -> dict:
+def _run_pair(bag: BagData, domain: int, setup: NodeSetup, say: Callable[[str], None],
+              what: str, with_echo: bool = True) -> dict:
     """The echo (unless not ``with_echo``: the node alone, no ratios) and then the node."""
-    expected = stream_stamps(bag, method, model_path)
+    expected = stream_stamps(bag, setup)
     out = {}
     if with_echo:
         say(f"end to end: {what}: the bare rclpy echo")
-        out["echo"] = drive("echo", bag, domain, model_path, method)
-    say(f"end to end: {what}: the node ({method})")
-    out["node"] = drive("node", bag, domain, model_path, method, expected)
+        out["echo"] = drive("echo", bag, domain)
+    say(f"end to end: {what}: the node ({setup.params()['method']})")
+    out["node"] = drive("node", bag, domain, setup, expected)
     return out | (compared(out["echo"], out["node"]) if with_echo else {})
 
 
 def run_e2e(duration_s: float = 60.0, rates_hz: tuple[float, ...] = (100.0, 1000.0),
-            method: str = "default", progress: Callable[[str], None] | None = None,
+            method: str | None = None, progress: Callable[[str], None] | None = None,
             domain_id: int | None = None, model_path: str | Path | None = None,
-            with_echo: bool = True) -> dict:
+            with_echo: bool = True, params_path: str | Path | None = None) -> dict:
     """At each input rate, the echo then the node under the same driver; the numbers of each
-    (``with_echo`` False: the node's only)."""
+    (``with_echo`` False: the node's only). ``method``, ``model_path`` and ``params_path``: as
+    ``NodeSetup``."""
     say = progress or (lambda _m: None)
     domain = default_domain_id() if domain_id is None else int(domain_id)
-    out = {"duration_s": duration_s, "method": method, "model": str(model_path or "demo"),
-           "load_before": os.getloadavg(), "runs": {}}
+    setup = NodeSetup(model_path, method, params_path)
+    out = {"duration_s": duration_s, **_described(setup), "load_before": os.getloadavg(),
+           "runs": {}}
     with tempfile.TemporaryDirectory(prefix="promp_e2e_") as tmp:
         for rate_hz in rates_hz:
             path = Path(tmp) / f"stream_{int(rate_hz)}hz"
             write_bag(path, stream_for(duration_s, rate_hz))
             out["runs"][f"{rate_hz:g}"] = _run_pair(
-                read_bag(path), domain, model_path, method, say,
-                f"{duration_s:g} s at {rate_hz:g} Hz", with_echo)
+                read_bag(path), domain, setup, say, f"{duration_s:g} s at {rate_hz:g} Hz",
+                with_echo)
     out["load_after"] = os.getloadavg()
     return out
 
 
 def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
-                pose_topic: str | None = None, method: str = "default",
+                pose_topic: str | None = None, method: str | None = None,
                 progress: Callable[[str], None] | None = None,
-                domain_id: int | None = None) -> dict:
+                domain_id: int | None = None, params_path: str | Path | None = None) -> dict:
     """A recorded bag (its own rate and length) through the echo and the node."""
     domain = default_domain_id() if domain_id is None else int(domain_id)
     recorded = read_bag(bag, pose_topic)
     stamps = recorded.stamps_ns
     duration = (stamps[-1] - stamps[0]) / 1e9 if len(stamps) > 1 else 0.0
     rate_hz = (len(stamps) - 1) / duration if duration > 0 else 0.0
-    out = {"duration_s": duration, "method": method, "bag": str(bag),
-           "model": str(model_path or "demo"), "load_before": os.getloadavg()}
-    out["runs"] = {f"{rate_hz:.0f}": _run_pair(recorded, domain, model_path, method,
+    setup = NodeSetup(model_path, method, params_path)
+    out = {"duration_s": duration, **_described(setup), "bag": str(bag),
+           "load_before": os.getloadavg()}
+    out["runs"] = {f"{rate_hz:.0f}": _run_pair(recorded, domain, setup,
                                                progress or (lambda _m: None),
                                                f"{bag} ({duration:.0f} s, {rate_hz:.0f} Hz)")}
     out["load_after"] = os.getloadavg()
     return out
+
+
+def _described(setup: NodeSetup) -> dict:
+    """The method, model ("demo" for the shipped one) and parameter file of a run."""
+    params = setup.params()
+    model = params["model_path"]
+    return {"method": params["method"],
+            "model": "demo" if Path(model) == Path(demo_model_path()) else model,
+            "params": None if setup.params_path is None else str(setup.params_path)}
 
 
 def _ms(lat: dict) -> str:
@@ -210,6 +248,8 @@ def format_e2e(results: dict) -> str:
                      str(n["received"]), str(n["skipped"])])
     source = f", {results['bag']}" if results.get("bag") else ""
     load = " -> ".join(f"{v[0]:.2f}" for v in (results["load_before"], results["load_after"]))
+    if results.get("params"):
+        source += f", parameters {results['params']}"
     return (f"end to end over DDS, {results['method']}, model {results['model']}{source}, "
             f"{results['duration_s']:g} s per run; echo and node under one driver\n"
             + format_rows(rows) + f"\nload average (1 min) before -> after: {load}")
