@@ -9,7 +9,10 @@ person's other movements are scored at every fraction:
    records kept);
 2. with the default constants, plus a same-person template term: the squared distance of the
    movement so far (start moved to the origin) to each adaptation movement over the same elapsed
-   samples, the nearest of each class, weighed as ``-w d / (2 sigma^2)`` in the log posterior.
+   samples, the nearest of each class, weighed as ``-w d / (2 sigma^2)`` in the log posterior;
+3. with the default constants, over a grid of the calibration's term weights, which were
+   learned for the base model (the path term's scaled, the goal and near terms' set) and of the
+   weight of the shape evidence (``samples_per_frame`` scaled).
 
     python docs/adaptation_ceiling.py ../shared/data/icub_heights --per-class 2
 """
@@ -17,6 +20,7 @@ person's other movements are scored at every fraction:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 
 import numpy as np
@@ -26,6 +30,7 @@ from promp_predictor.core.adapted_evaluation import AdaptSpec, adapt_model, spli
 from promp_predictor.core.dataset import load_dataset, resample
 from promp_predictor.core.evaluate import (
     add_pooled,
+    evaluate,
     evaluate_adapted,
     finish_pooled,
     predict_fractions,
@@ -36,10 +41,12 @@ from promp_predictor.core.training import train_model
 PRIORS = [AdaptationPrior(k, v, s, paths) for k, v, s, paths in itertools.product(
     (0.3, 1.0, 3.0), (3.0, 10.0, 30.0), (1.5, 3.0, 6.0), (0, 10))]
 TEMPLATE_TERMS = list(itertools.product((0.01, 0.02, 0.04, 0.08), (0.25, 1.0, 4.0)))
+TERM_WEIGHTS = list(itertools.product((0.0, 0.5, 1.0, 2.0, 4.0), (0.0, 1.0, 3.0), (0.0, 1.0, 3.0),
+                                      (0.5, 1.0, 2.0)))
 
 
 def row(name: str, acc: np.ndarray, base: np.ndarray | None = None) -> str:
-    text = f"{name:<34}" + " ".join(f"{a:5.1f}" for a in acc)
+    text = f"{name:<44}" + " ".join(f"{a:5.1f}" for a in acc)
     return text + ("" if base is None else f"   min vs unadapted {np.min(acc - base):+.1f}")
 
 
@@ -90,6 +97,25 @@ def template_term(models: dict, movements: list, per_class: int) -> None:
         print(row(f"template sigma={sigma} m, w={w}", accuracy(w, sigma)), flush=True)
 
 
+def term_weights(models: dict, movements: list, per_class: int) -> None:
+    folds = []
+    for person, model in models.items():
+        adapt, scored = split_person([m for m in movements if m.person == person], per_class, 0)
+        folds.append((adapt_model(model, adapt, AdaptSpec(per_class))[0], scored))
+    for path_scale, goal, near, evidence_scale in TERM_WEIGHTS:
+        pooled: dict = {}
+        for adapted, scored in folds:
+            cal = adapted.calibration
+            cal = cal | {"path_weight": cal["path_weight"] * path_scale, "goal_weight": goal,
+                         "near_weight": near,
+                         "samples_per_frame": cal.get("samples_per_frame", 1.0) * evidence_scale}
+            add_pooled(pooled, evaluate(dataclasses.replace(adapted, calibration=cal), scored,
+                                        ["default"], PAPER_FRACTIONS))
+        acc = [100 * r["accuracy"] for r in finish_pooled(pooled)["default"].values()]
+        print(row(f"path x{path_scale} goal {goal} near {near} evidence x{evidence_scale}",
+                  np.array(acc)), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("dataset")
@@ -98,9 +124,10 @@ def main() -> None:
     movements = load_dataset(args.dataset)
     persons = sorted({m.person for m in movements})
     models = {p: train_model([m for m in movements if m.person != p]) for p in persons}
-    print(f"{'accuracy (%) at':<34}" + " ".join(f"{f:5.0%}" for f in PAPER_FRACTIONS))
+    print(f"{'accuracy (%) at':<44}" + " ".join(f"{f:5.0%}" for f in PAPER_FRACTIONS))
     prior_grid(models, movements, args.per_class)
     template_term(models, movements, args.per_class)
+    term_weights(models, movements, args.per_class)
 
 
 if __name__ == "__main__":
