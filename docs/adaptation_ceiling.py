@@ -7,12 +7,12 @@ person's other movements are scored at every fraction:
 
 1. over a grid of the adaptation's constants (``AdaptationPrior``: k, v, duration spread, path
    records kept);
-2. with the default constants, plus a same-person template term: the squared distance of the
+2. with the default constants, plus a same-person template term: the mean squared distance of the
    movement so far (start moved to the origin) to each adaptation movement over the same elapsed
    samples, the nearest of each class, weighed as ``-w d / (2 sigma^2)`` in the log posterior;
 3. with the default constants, over a grid of the calibration's term weights, which were
-   learned for the base model (the path term's scaled, the goal and near terms' set) and of the
-   weight of the shape evidence (``samples_per_frame`` scaled).
+   learned for the base model (the path term's scaled, the goal and near terms' set) and of
+   ``samples_per_frame`` (scaled; it divides the weight of the shape evidence).
 
     python docs/adaptation_ceiling.py ../shared/data/icub_heights --per-class 2
 """
@@ -102,17 +102,17 @@ def term_weights(models: dict, movements: list, per_class: int) -> None:
     for person, model in models.items():
         adapt, scored = split_person([m for m in movements if m.person == person], per_class, 0)
         folds.append((adapt_model(model, adapt, AdaptSpec(per_class))[0], scored))
-    for path_scale, goal, near, evidence_scale in TERM_WEIGHTS:
+    for path_scale, goal, near, spf_scale in TERM_WEIGHTS:
         pooled: dict = {}
         for adapted, scored in folds:
             cal = adapted.calibration
             cal = cal | {"path_weight": cal["path_weight"] * path_scale, "goal_weight": goal,
                          "near_weight": near,
-                         "samples_per_frame": cal.get("samples_per_frame", 1.0) * evidence_scale}
+                         "samples_per_frame": cal.get("samples_per_frame", 1.0) * spf_scale}
             add_pooled(pooled, evaluate(dataclasses.replace(adapted, calibration=cal), scored,
                                         ["default"], PAPER_FRACTIONS))
         acc = [100 * r["accuracy"] for r in finish_pooled(pooled)["default"].values()]
-        print(row(f"path x{path_scale} goal {goal} near {near} evidence x{evidence_scale}",
+        print(row(f"path x{path_scale} goal {goal} near {near} samples/frame x{spf_scale}",
                   np.array(acc)), flush=True)
 
 

@@ -89,18 +89,22 @@ def test_the_prior_weighs_the_base_model_against_the_person(base: MovementModel,
             adapter.add(x, m.label)
         return adapter.model()
 
-    light, heavy = (with_prior(adaptation.AdaptationPrior(k=k, v=v)) for k, v in
-                    ((0.3, 3.0), (30.0, 300.0)))
+    light, heavy = (with_prior(adaptation.AdaptationPrior(k=k)) for k in (0.3, 30.0))
+    loose, firm = (with_prior(adaptation.AdaptationPrior(v=v)) for v in (3.0, 300.0))
     for c in range(len(base.classes)):
         shift = [np.linalg.norm(m.relative[c].mu_w - base.relative[c].mu_w) for m in (light, heavy)]
         assert shift[1] < 0.2 * shift[0]
+        assert np.array_equal(loose.relative[c].mu_w, firm.relative[c].mu_w)  # v: not the mean
         spread = [np.linalg.norm(m.relative[c].cov_w - base.relative[c].cov_w)
-                  for m in (light, heavy)]
-        assert spread[1] < spread[0]
+                  for m in (loose, firm)]
+        assert spread[1] < 0.2 * spread[0]
+    assert firm.metadata["adapted"]["prior"]["v"] == 300.0
     assert len(with_prior(adaptation.AdaptationPrior(max_paths=0)).paths.labels) == len(
         base.paths.labels)
     assert with_prior(adaptation.DEFAULT_PRIOR).to_bytes() == adapted(base, person, 2).to_bytes()
-    for bad in ({"k": 0.0}, {"v": -1.0}, {"duration_spread": 0.0}, {"max_paths": -1}):
+    assert "prior" not in adapted(base, person, 2).metadata["adapted"]
+    for bad in ({"k": 0.0}, {"v": -1.0}, {"duration_spread": 0.0}, {"max_paths": -1},
+                {"k": float("nan")}, {"v": float("inf")}, {"max_paths": 2.5}):
         with pytest.raises(ValueError, match="must be"):
             adaptation.AdaptationPrior(**bad)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from promp_predictor.core.dtw import fastdtw_backend, fastdtw_backends
@@ -44,7 +46,15 @@ def test_end_to_end_stream_is_sampled_at_the_asked_rate() -> None:
                        "load_before": (1.0, 1.0, 1.0), "load_after": (1.5, 1.0, 1.0),
                        "runs": {"100": {"echo": echo, "node": node, **compared(echo, node)}}})
     assert "2.0x / 2.5x" in text and "7/7" in text and "0.100 / 0.500" in text
-    assert "1.00 -> 1.50" in text
+    assert "1.00 -> 1.50" in text and "adapted" not in text
+    node["adapted"] = 3  # with a parameter file: the reaches the node adapted on
+    text = format_e2e({"method": "default", "model": "demo", "duration_s": 6.0,
+                       "params": "adapt.yaml", "load_before": (1.0, 1.0, 1.0),
+                       "load_after": (1.5, 1.0, 1.0),
+                       "runs": {"100": {"echo": echo, "node": node, **compared(echo, node)}}})
+    assert "parameters adapt.yaml" in text
+    header, _, row = text.splitlines()[1:4]
+    assert header.split()[-1] == "adapted" and row.split()[-1] == "3"
 
 
 def test_restamping_keeps_the_intervals_and_the_bytes_agree(tmp_path) -> None:
@@ -74,27 +84,42 @@ def test_per_pose_parts_add_up() -> None:
     assert "path term" in bench.format_per_pose({"demo": r})
 
 
-def test_the_node_setup_of_an_end_to_end_run(tmp_path) -> None:
+def test_the_node_setup_of_an_end_to_end_run(tmp_path, monkeypatch) -> None:
     """``bench --e2e --params F``: the node gets the file, the deterministic stream it is
     checked against predicts with the same parameters (here: adapting after each reach), and a
-    ``--model`` or ``--method`` given still wins over the file's."""
+    ``--model`` or ``--method`` given still wins over the file's; without a file the node's
+    command line is as it always was."""
     from promp_predictor.core import demo_model_path
-    from promp_predictor.recordings import read_bag, write_bag
+    from promp_predictor.recordings import bag_stream, read_bag, write_bag
     from promp_predictor.ros.bench_e2e import NodeSetup, stream_stamps
 
     params = tmp_path / "adapt.yaml"
     params.write_text("promp_predictor:\n  ros__parameters:\n    adapt: true\n"
                       "    method: euclidean\n")
     plain, adapting = NodeSetup(), NodeSetup(params_path=params)
-    assert plain.params()["model_path"] == str(demo_model_path())
-    assert plain.params()["method"] == "default" and not plain.params()["adapt"]
-    assert adapting.params()["adapt"] and adapting.params()["method"] == "euclidean"
-    assert NodeSetup(method="default", params_path=params).params()["method"] == "default"
-    cmd = adapting.command()
+    assert plain.params["model_path"] == str(demo_model_path())
+    assert plain.params["method"] == "default" and not plain.params["adapt"]
+    assert plain.command()[-4:] == ["-p", f"model_path:={demo_model_path()}",
+                                    "-p", "method:=default"]
+    assert adapting.params["adapt"] and adapting.params["method"] == "euclidean"
+    cmd = adapting.command()  # the file's method is the node's to read; no model named: demo
     assert cmd[cmd.index("--params-file") + 1] == str(params.resolve())
-    assert f"model_path:={demo_model_path()}" in cmd and "method:=euclidean" in cmd
-    assert "--params-file" not in plain.command()
+    assert f"model_path:={demo_model_path()}" in cmd and not any("method:=" in a for a in cmd)
+    assert "method:=default" in NodeSetup(method="default", params_path=params).command()
+    # a model named by the file is read by the node from it (a "~" in it is the node's to
+    # expand); one given here wins
+    named = tmp_path / "named.yaml"
+    named.write_text("promp_predictor:\n  ros__parameters:\n    model_path: ~/m.npz\n")
+    assert not any("model_path:=" in a for a in NodeSetup(params_path=named).command())
+    given = NodeSetup(model_path="~/other.npz", params_path=named).command()
+    assert f"model_path:={Path('~/other.npz').expanduser()}" in given
     write_bag(tmp_path / "bag", stream_for(8.0, 100.0))
     bag = read_bag(tmp_path / "bag")
-    adapted = NodeSetup(params_path=params, method="default")
-    assert stream_stamps(bag, adapted) == stream_stamps(bag)  # the same poses are answered
+    made = []
+    real = bag_stream.online_adaptation
+    monkeypatch.setattr(bag_stream, "online_adaptation",
+                        lambda p, m: made.append(real(p, m)) or made[-1])
+    setup = NodeSetup(params_path=params, method="default")
+    assert stream_stamps(bag, setup) == stream_stamps(bag)  # the same poses are answered
+    assert made[0] is not None and made[0].counts["adapted"] >= 1  # with the file: adapting
+    assert made[1] is None  # without: not

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from promp_predictor.ros.bench_e2e import run_e2e
 
-STREAM_S = 6.0  # two reaches, each with its rest, hold and return
+STREAM_S = 6.0  # two reaches (the second one's hold and return cut off)
 
 
 def run_node(rate_hz: float, domain_id: int) -> dict:

@@ -711,9 +711,9 @@ def test_markers_follow_the_predictions_and_the_model(path_client: Client, start
     best effort: the waits count what the node published, whatever it received.)"""
     from visualization_msgs.msg import Marker, MarkerArray
 
-    client = path_client
-
     from promp_predictor.ros.markers import CLASS_NS, LABEL_SPHERE_M, PATH_NS, SPHERE_M, TEXT_NS
+
+    client = path_client
 
     arrays: list[list[Marker]] = []
     sub = client.node.create_subscription(

@@ -24,11 +24,11 @@ from test_node import FIVE, NODE, NS, STEP_NS, TABLE, Client, NodeProcess, movem
 from promp_predictor.core import MovementModel, synth
 from promp_predictor.core.dataset import atomic_write_bytes
 from promp_predictor.online.segmenter import REJECTIONS
+from promp_predictor.ros.outputs import ERRORS
 from promp_predictor.ros.soak import Driver, vm_rss_mb
 
 start_node = test_node.start_node
 REPO = Path(__file__).resolve().parents[1]
-ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors")
 LOG_THROTTLE_S = 2.0  # node.LOG_THROTTLE_S: rejected poses
 
 

@@ -36,6 +36,7 @@ values would go there (docs/adaptation.md).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections import deque
 from collections.abc import Sequence
 
@@ -56,12 +57,17 @@ class AdaptationPrior:
 
     k: float = 1.0  # the base mean (weights, end point, log duration) counts as k movements
     v: float = 10.0  # the base covariance counts as v movements
-    duration_spread: float = 3.0  # the adapted duration prior's width over the person's scatter
+    # the adapted duration prior's width over the person's scatter (not the method parameter
+    # duration_spread, which widens the base model's prior)
+    duration_spread: float = 3.0
     max_paths: int = 10  # the person's last path records kept per class
 
     def __post_init__(self) -> None:
-        if self.k <= 0 or self.v <= 0 or self.duration_spread <= 0 or self.max_paths < 0:
-            raise ValueError(f"k, v and duration_spread must be > 0 and max_paths >= 0: {self}")
+        positive = (self.k, self.v, self.duration_spread)
+        if not all(math.isfinite(x) and x > 0 for x in positive) or not (
+                isinstance(self.max_paths, int) and self.max_paths >= 0):
+            raise ValueError("k, v and duration_spread must be finite and > 0 and max_paths an "
+                             f"int >= 0: {self}")
 
 
 DEFAULT_PRIOR = AdaptationPrior()
@@ -156,9 +162,11 @@ class Adapter:
                          for s, p in zip(self._state, base.absolute))
         ends = np.array([(k * e + s.end_sum) / (k + s.log_durations[0])
                          for s, e in zip(self._state, base.end_points)])
-        metadata = dict(base.metadata) | {"adapted": {
-            "person": self.person, "movements": self.movements, "per_class": self.counts(),
-            "refused": self.refused}}
+        adapted = {"person": self.person, "movements": self.movements,
+                   "per_class": self.counts(), "refused": self.refused}
+        if self.prior != DEFAULT_PRIOR:  # the defaults' files stay as they were
+            adapted["prior"] = dataclasses.asdict(self.prior)
+        metadata = dict(base.metadata) | {"adapted": adapted}
         return dataclasses.replace(
             base, relative=relative, absolute=absolute, end_points=ends, metadata=metadata,
             duration_prior=self._duration_prior(), paths=self._paths())

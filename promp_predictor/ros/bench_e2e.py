@@ -25,6 +25,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -53,18 +54,29 @@ class NodeSetup:
     method: str | None = None
     params_path: str | Path | None = None
 
-    def params(self) -> dict:
-        """The node's parameters (the file's over the defaults), the model and method set."""
+    @cached_property
+    def file_params(self) -> dict:
+        """The parameter file's values over the defaults (read once)."""
         from promp_predictor.online.param_file import load_params
 
-        params = load_params(self.params_path)
+        return load_params(self.params_path)
+
+    @cached_property
+    def params(self) -> dict:
+        """The node's parameters, with the model and the method it runs."""
+        params = self.file_params
         model = self.model_path or params["model_path"] or demo_model_path()
         return params | {"model_path": str(model), "method": self.method or params["method"]}
 
     def command(self) -> list[str]:
-        params = self.params()
-        return node_command(None, None if self.params_path is None else str(self.params_path),
-                            params["model_path"], params["method"])
+        """The node's command line: the parameter file, and ``-p`` for the model and the method
+        given here (and for the demo model when neither names a model), which win over the
+        file's; what only the file names the node reads from it."""
+        if self.params_path is None:  # no file: both given, the demo model by default
+            return node_command(None, None, self.params["model_path"], self.params["method"])
+        named_by_file = bool(self.file_params["model_path"]) and not self.model_path
+        return node_command(None, str(self.params_path),
+                            None if named_by_file else self.params["model_path"], self.method)
 
 
 def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
@@ -89,7 +101,7 @@ def stream_stamps(bag: BagData, setup: NodeSetup = NodeSetup()) -> list[int]:
     from promp_predictor.online.segmenter import segmenter_config
     from promp_predictor.recordings.bag_stream import online_adaptation
 
-    params = setup.params()
+    params = setup.params
     _, model = load_model(params["model_path"])
     out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses),
                         make_method(params["method"], model),
@@ -164,7 +176,7 @@ def _run_pair(bag: BagData, domain: int, setup: NodeSetup, say: Callable[[str], 
     if with_echo:
         say(f"end to end: {what}: the bare rclpy echo")
         out["echo"] = drive("echo", bag, domain)
-    say(f"end to end: {what}: the node ({setup.params()['method']})")
+    say(f"end to end: {what}: the node ({setup.params['method']})")
     out["node"] = drive("node", bag, domain, setup, expected)
     return out | (compared(out["echo"], out["node"]) if with_echo else {})
 
@@ -214,7 +226,7 @@ def run_e2e_bag(bag: str | Path, model_path: str | Path | None = None,
 
 def _described(setup: NodeSetup) -> dict:
     """The method, model ("demo" for the shipped one) and parameter file of a run."""
-    params = setup.params()
+    params = setup.params
     model = params["model_path"]
     return {"method": params["method"],
             "model": "demo" if Path(model) == Path(demo_model_path()) else model,
@@ -233,10 +245,12 @@ def _ratio(r: dict) -> str:
 
 def format_e2e(results: dict) -> str:
     """The table of ``run_e2e``: per rate, the echo's and the node's latency, their ratio, CPU
-    per pose, what the node answered and skipped; then the load average."""
+    per pose, what the node answered and skipped (with a parameter file, the reaches it adapted
+    on); then the load average."""
+    with_file = bool(results.get("params"))
     rows = [["input Hz", "poses", "echo p50 / p99 ms", "node p50 / p99 ms", "ratio p50 / p99",
              "node max ms", "CPU ms/pose echo / node", "echo answered/sent",
-             "node answered/stream", "received", "skipped"]]
+             "node answered/stream", "received", "skipped", *(["adapted"] if with_file else [])]]
     for rate, r in results["runs"].items():
         e, n = r["echo"], r["node"]
         rows.append([rate, str(n["poses"]), _ms(e["latency_ms"]), _ms(n["latency_ms"]),
@@ -245,10 +259,11 @@ def format_e2e(results: dict) -> str:
                      f"{e['cpu_ms_per_pose']:.3f} / {n['cpu_ms_per_pose']:.3f}",
                      f"{e['answered']}/{e['poses']}",
                      f"{n['stream_predictions'] - n['missed']}/{n['stream_predictions']}",
-                     str(n["received"]), str(n["skipped"])])
+                     str(n["received"]), str(n["skipped"]),
+                     *([str(n.get("adapted", 0))] if with_file else [])])
     source = f", {results['bag']}" if results.get("bag") else ""
     load = " -> ".join(f"{v[0]:.2f}" for v in (results["load_before"], results["load_after"]))
-    if results.get("params"):
+    if with_file:
         source += f", parameters {results['params']}"
     return (f"end to end over DDS, {results['method']}, model {results['model']}{source}, "
             f"{results['duration_s']:g} s per run; echo and node under one driver\n"

@@ -43,7 +43,8 @@ if TYPE_CHECKING:
 
 RATE_BAND = (0.5, 2.0)  # pose rate / the model's recordings' rate that counts as the same sensor
 
-ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors")
+ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors",
+          "adaptation_errors")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,

@@ -58,7 +58,7 @@ def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str |
     if params_path is not None:
         ros += ["--params-file", str(Path(params_path).resolve())]
     if model_path is not None:
-        ros += ["-p", f"model_path:={Path(model_path).resolve()}"]
+        ros += ["-p", f"model_path:={Path(model_path).expanduser().resolve()}"]
     if method is not None:
         ros += ["-p", f"method:={method}"]
     return [*cmd, "--ros-args", *ros] if ros else cmd
