@@ -11,9 +11,9 @@ from promp_predictor.core.methods import make_method
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
 from promp_predictor.online.adapting import OnlineAdaptation
-from promp_predictor.online.pipeline import laid_out_stamps, run_stream
+from promp_predictor.online.pipeline import OnlinePrediction, laid_out_stamps, run_stream
 from promp_predictor.online.report import online_report
-from promp_predictor.online.segmenter import segmenter_config
+from promp_predictor.online.segmenter import Segmenter, segmenter_config
 from promp_predictor.recordings.bagfile import labelled_segments, read_bag
 from promp_predictor.recordings.targets import load_targets
 
@@ -37,7 +37,6 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
     if not bag.poses:
         raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
     segments = labelled_segments(bag)
-    method = make_method(checked["method"], model)
     latencies: list[float] = []
 
     def poses() -> Iterable[tuple[int, str, Sequence[float]]]:
@@ -46,9 +45,7 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
             if advance is not None and (i % 500 == 0 or i == len(bag.poses)):
                 advance(i % 500 or 500)
 
-    adaptation = online_adaptation(checked, model)
-    predictions, segmenter = run_stream(poses(), method, segmenter_config(checked, model.rate_hz),
-                                        checked["threshold"], latencies, adaptation)
+    predictions, segmenter, adaptation = stream_poses(poses(), checked, model, latencies)
     laid = laid_out_stamps([p.stamp_ns for p in bag.poses], predictions,
                            round(checked["max_gap"] * NS), bag.counted(checked["frame_id"]))
     labelled_predictions = [(s, o.prediction.label) for s, o in zip(laid, predictions)]
@@ -62,6 +59,20 @@ def stream_bag(bag_path: str | Path, model_path: str | Path | None,
         extra["adaptation"] = dict(adaptation.counts)
     return {**report, "bag": str(bag_path), "model": path, "method": checked["method"],
             "threshold": checked["threshold"], "counts": dict(segmenter.counts), **extra}
+
+
+def stream_poses(poses: Iterable[tuple[int, str, Sequence[float]]], params: dict, model,
+                 latencies: list[float] | None = None
+                 ) -> tuple[list[OnlinePrediction], Segmenter, OnlineAdaptation | None]:
+    """(stamp ns, frame, xyz) poses through the online path as the node runs it with the checked
+    ``params``: ``model``'s method, the segmenter, the threshold and the adaptation they ask for
+    (``online_adaptation``). The predictions, the segmenter and the adaptation (None without
+    ``adapt``)."""
+    method = make_method(params["method"], model)
+    adaptation = online_adaptation(params, model)
+    predictions, segmenter = run_stream(poses, method, segmenter_config(params, model.rate_hz),
+                                        params["threshold"], latencies, adaptation)
+    return predictions, segmenter, adaptation
 
 
 def second_half(classes, segments, predictions) -> dict:

@@ -95,18 +95,12 @@ def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
 def stream_stamps(bag: BagData, setup: NodeSetup = NodeSetup()) -> list[int]:
     """The stamps of the poses the deterministic online path predicts after, with the node's
     ``setup`` (its adaptation too): what the node should answer."""
-    from promp_predictor.core.methods import make_method
     from promp_predictor.core.model_loading import load_model
-    from promp_predictor.online.pipeline import run_stream
-    from promp_predictor.online.segmenter import segmenter_config
-    from promp_predictor.recordings.bag_stream import online_adaptation
+    from promp_predictor.recordings.bag_stream import stream_poses
 
-    params = setup.params
-    _, model = load_model(params["model_path"])
-    out, _ = run_stream(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses),
-                        make_method(params["method"], model),
-                        segmenter_config(params, model.rate_hz), params["threshold"],
-                        adaptation=online_adaptation(params, model))
+    _, model = load_model(setup.params["model_path"])
+    out, _, _ = stream_poses(((p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses), setup.params,
+                             model)
     return [o.stamp_ns for o in out]
 
 
