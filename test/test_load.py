@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from promp_predictor.ros.bench_e2e import run_e2e
 
-STREAM_S = 6.0  # two reaches (the second one's hold and return cut off)
+STREAM_S = 4.0  # a reach, its hold and return, and the next one's start (195 predictions at
+# 100 Hz)
 
 
 def run_node(rate_hz: float, domain_id: int) -> dict:
@@ -37,7 +38,7 @@ def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) 
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    run = run_e2e(4.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
+    run = run_e2e(3.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
     echo, r = run["echo"], run["node"]
     assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
     assert run["p50_ratio"] > 0 and run["p99_ratio"] > 0, run

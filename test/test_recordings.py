@@ -166,41 +166,40 @@ def test_extract_by_targets(dataset: tuple[Path, str]) -> None:
 
 def test_label_and_stream_score_like_the_true_labels(
         recordings: Path, dataset: tuple[Path, str], capsys: pytest.CaptureFixture[str]) -> None:
-    """Train on three persons, label the fourth's recording, stream it: first and last correct
-    within 3 points of the same recording scored with its true labels."""
+    """Train on three persons, label the fourth's recording by the targets and by the model,
+    stream it: first and last correct within 3 points of the same recording scored with its
+    true labels, at every threshold (one pass at threshold 0 each, the sweep's rows; the
+    model's labelling through the ``stream`` command at its default threshold)."""
     model = recordings / "model.npz"
     assert run(["train", str(dataset[0]), "-o", str(model)], capsys)[0] == 0
     plain = recordings / f"{TEST_PERSON}.bag"
     before = tree_digest(plain)
-    reports = {}
     for how in (["--targets", str(recordings / "targets.yaml")], ["--model", str(model)]):
         labelled = recordings / f"labelled_{how[0][2:]}.bag"
         rc, out, err = run(["label", str(plain), *how, "-o", str(labelled)], capsys)
         assert rc == 0, err
         assert f"kept {4 * TEST_PER_CLASS} " in out
-        rc, _, err = run(["stream", str(labelled), "--model", str(model), "--json",
-                          str(recordings / f"{how[0][2:]}.json")], capsys)
-        assert rc == 0, err
-        reports[how[0]] = json.loads((recordings / f"{how[0][2:]}.json").read_text())
     assert tree_digest(plain) == before  # the input is never changed
-    assert run(["stream", str(recordings / "truth.bag"), "--model", str(model), "--json",
-                str(recordings / "truth.json")], capsys)[0] == 0
-    truth = json.loads((recordings / "truth.json").read_text())
-    assert truth["movements"] == 4 * TEST_PER_CLASS
-    for report in reports.values():
-        assert report["movements"] == truth["movements"]
-        for key in ("first_correct", "last_correct"):
-            assert abs(report[key]["all"] - truth[key]["all"]) <= 0.03, (key, report[key])
-    assert truth["last_correct"]["all"] >= 0.9
-    # and at every threshold, where the first correct ranges from about 50% to 100%
+    thresholds = parse_sweep("0.5:0.95:0.05")
     rows = {}
     for name in ("truth.bag", "labelled_targets.bag"):
         trace = OnlineTrace()
-        stream_bag(recordings / name, model, {"threshold": 0.0}, trace=trace)
-        rows[name] = sweep(trace, parse_sweep("0.5:0.95:0.05"))
+        report = stream_bag(recordings / name, model, {"threshold": 0.0}, trace=trace)
+        assert report["movements"] == 4 * TEST_PER_CLASS, (name, report["movements"])
+        rows[name] = sweep(trace, thresholds)
+    # at every threshold, where the first correct ranges from about 50% to 100%
     for truth_row, row in zip(rows["truth.bag"], rows["labelled_targets.bag"], strict=True):
         for key in ("first_correct", "last_correct"):
             assert abs(row[key] - truth_row[key]) <= 0.03, (row, truth_row)
+    rc, _, err = run(["stream", str(recordings / "labelled_model.bag"), "--model", str(model),
+                      "--json", str(recordings / "model.json")], capsys)
+    assert rc == 0, err
+    report = json.loads((recordings / "model.json").read_text())
+    (truth,) = [r for r in rows["truth.bag"] if np.isclose(r["threshold"], report["threshold"])]
+    assert report["movements"] == 4 * TEST_PER_CLASS
+    for key in ("first_correct", "last_correct"):
+        assert abs(report[key]["all"] - truth[key]) <= 0.03, (key, report[key], truth)
+    assert truth["last_correct"] >= 0.9
 
 
 def test_label_writes_a_copy_with_ground_truth(recordings: Path, tmp_path: Path,
