@@ -10,7 +10,18 @@ import numpy as np
 import pytest
 
 from promp_predictor.core import MovementModel, make_method, resample, synth, train_model
-from promp_predictor.core.silence import RETURN, UNDECIDED, UNKNOWN, Silence
+from promp_predictor.core.methods import Prediction
+from promp_predictor.core.silence import (
+    REACH_BIN,
+    REACH_BINS,
+    RETURN,
+    UNDECIDED,
+    UNKNOWN,
+    Silence,
+    reach_bin,
+    silence_outcome,
+    silenced,
+)
 from promp_predictor.recordings import stream_bag
 
 DEMO_BAG = Path(__file__).resolve().parents[1] / "bags" / "demo"
@@ -124,3 +135,26 @@ def test_unknown_targets_online_are_silent(five, tmp_path: Path) -> None:
     assert total > 0 and labelled <= 0.1 * total  # the issue's figure (0.7% here)
     assert all(report["last_correct"][c] == 1.0 for c in KNOWN)
     assert report["false_alarms"]["gaps_with_label"] <= 1
+
+
+def test_the_reach_bin_of_a_number_is_that_of_an_array() -> None:
+    """The online path bins one hand's reach in floats, training many at once in numpy: the
+    same bins, on the bins' edges too."""
+    reach_m = 0.37
+    edges = np.arange(REACH_BINS + 2) * (REACH_BIN * reach_m)
+    values = np.concatenate([np.random.default_rng(0).uniform(0.0, 2.0, 500), edges,
+                             np.nextafter(edges, 0.0), [0.0, 5.0]])
+    assert [reach_bin(float(v), reach_m) for v in values] == list(reach_bin(values, reach_m))
+
+
+@pytest.mark.parametrize(("label", "reason", "outcome"), [
+    ("Box", None, ("Box", None)),
+    (None, None, (None, UNDECIDED)),
+    ("Box", RETURN, (None, RETURN)),
+    (None, UNKNOWN, (None, UNKNOWN)),
+])
+def test_the_silence_outcome_is_what_silenced_gives(label, reason, outcome) -> None:
+    prediction = Prediction(np.ones(1), label, np.zeros(3), np.zeros((2, 3)))
+    assert silence_outcome(label, reason) == outcome
+    silent = silenced(prediction, reason)
+    assert (silent.label, silent.reason) == outcome

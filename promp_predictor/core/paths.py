@@ -170,6 +170,13 @@ class PathRecorder:
         return self._log_speeds[: self.size]
 
 
+def no_distances(n_classes: int) -> np.ndarray:
+    """Zeros (C,), read-only as ``PathIndex.distances`` gives them (one type for numba)."""
+    out = np.zeros(n_classes)
+    out.flags.writeable = False
+    return out
+
+
 def prefix_reach(x: np.ndarray, first: int = 1) -> np.ndarray:
     """The reach (largest distance from the first sample, m) of every prefix of ``x`` (n, 3) of
     at least ``first`` samples, as ``PathRecorder.reach`` gives it sample by sample."""
@@ -220,7 +227,7 @@ class PathIndex:
         not grown (the hand has not come another grid step further) the last result is it."""
         g_now = recorder.size - 1
         if g_now < 1:
-            return np.zeros(self.n_classes)
+            return no_distances(self.n_classes)
         cached = recorder.distances_cache
         if cached is not None and cached[0] is self and cached[1] == recorder.size:
             return cached[2]

@@ -31,6 +31,7 @@ a ``"silence"`` entry (an older file) is never silenced. Pure core.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -97,6 +98,8 @@ def _number(entry: dict, key: str) -> float | None:
 def reach_bin(travelled: float | np.ndarray, reach_m: float) -> int | np.ndarray:
     """The ``REACH_BINS`` bin of a hand ``travelled`` m from the start (an array of bins for an
     array: training bins the held-out prefixes as the online path bins a movement)."""
+    if isinstance(travelled, float) and math.isfinite(travelled):  # one hand: the same in floats
+        return min(REACH_BINS - 1, int(travelled / (REACH_BIN * reach_m)))
     bins = np.minimum(REACH_BINS - 1,
                       (np.asarray(travelled, dtype=float) / (REACH_BIN * reach_m)).astype(int))
     return int(bins) if bins.ndim == 0 else bins
@@ -171,7 +174,7 @@ class SilenceTracker:
         if bound is None:
             return None
         if distances is not None and self.model.paths is not None:
-            value = float(np.min(distances))
+            value = float(distances.min())
         else:
             value = novelty(self.model, self.recorder)
         if value > bound:
@@ -182,10 +185,18 @@ class SilenceTracker:
 def silenced(prediction, reason: str | None):
     """``prediction`` with its label None and ``reason`` given, or as it is (UNDECIDED when its
     label is None) without one."""
-    if reason is None:
-        return prediction if prediction.label is not None or prediction.reason else \
-            dataclasses.replace(prediction, reason=UNDECIDED)
-    return dataclasses.replace(prediction, label=None, reason=reason)
+    if reason is None and (prediction.label is not None or prediction.reason):
+        return prediction
+    label, reason = silence_outcome(prediction.label, reason)
+    return dataclasses.replace(prediction, label=label, reason=reason)
+
+
+def silence_outcome(label: str | None, reason: str | None) -> tuple[str | None, str | None]:
+    """The label and reason of a prediction of ``label`` (None: below the threshold) that the
+    silence gives ``reason``: None and ``reason``, else the label (and UNDECIDED without one)."""
+    if reason is not None:
+        return None, reason
+    return label, (UNDECIDED if label is None else None)
 
 
 def held_out_figures(fold: MovementModel | None, trajs: list[np.ndarray], test: np.ndarray,

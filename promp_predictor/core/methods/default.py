@@ -41,6 +41,13 @@ from promp_predictor.core.methods.base import (
     check_same_model,
     checked_number,
 )
+from promp_predictor.core.methods.decision import (
+    decide,
+    posterior_terms,
+    predicted_path,
+    readout_arrays,
+    warm_up,
+)
 from promp_predictor.core.methods.gain_table import GainTable, TabledBank
 from promp_predictor.core.methods.kalman import FilterBank
 from promp_predictor.core.methods.posterior import (
@@ -48,15 +55,13 @@ from promp_predictor.core.methods.posterior import (
     NearTerm,
     PathTerm,
     Readout,
-    calibrated_proba,
-    class_log_posterior,
     temperature_at,
 )
 from promp_predictor.core.model import DEFAULT_RATE_HZ, MovementModel
-from promp_predictor.core.paths import PathRecorder
+from promp_predictor.core.paths import PathRecorder, no_distances
 from promp_predictor.core.promp import N_DOF, basis
 from promp_predictor.core.samples import checked_points, checked_trajectory
-from promp_predictor.core.silence import SilenceTracker, learn_silence, silenced
+from promp_predictor.core.silence import SilenceTracker, learn_silence, silence_outcome
 
 FRAMES = ("relative", "absolute")
 
@@ -124,6 +129,7 @@ class DefaultMethod(Method):
         lo = all_durations.min() * self.duration_range[0]
         hi = all_durations.max() * self.duration_range[1]
         self.durations_ = np.geomspace(lo, hi, self.n_durations)  # (K,)
+        self._rate_durations = model.rate_hz * self.durations_  # samples to phase 1 (K,)
         log_t = np.log(self.durations_)
         priors = []
         for c, d in enumerate(model.durations):
@@ -142,6 +148,8 @@ class DefaultMethod(Method):
         self._noise = ((np.array([p.noise_var for p in promps]) + self.noise_floor**2)
                        * float(model.calibration.get("samples_per_frame", 1.0)))
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
+        self._log_frames = float(np.log(len(self.frames)))  # the frames' prior, log 1/F
+        self._end_points = np.array(model.end_points, dtype=float)  # writable: one compiled type
         # What the calibration learned (calibration.py); none when uncalibrated.
         cal = model.calibration if self.calibrated else {}
         self._warn_other_params(model.calibration)
@@ -151,6 +159,9 @@ class DefaultMethod(Method):
         self.goal_ = GoalTerm.from_dict(cal)
         self.path_ = PathTerm.from_dict(cal)
         self.near_ = NearTerm.from_dict(cal)
+        self.terms_ = posterior_terms(self.goal_, self.path_, self.near_,
+                                      self.calibration_temperature_,
+                                      self.calibration_temperature_end_)  # decision.py's
         # The covariance half of every update depends on the sample index only: precompute it
         # once (gain_table.py) unless that table would be larger than max_table_mb.
         n = int(np.ceil(model.rate_hz * self.durations_.max())) + 2
@@ -164,6 +175,7 @@ class DefaultMethod(Method):
             warm = PathRecorder(model.rate_hz)
             warm.extend(np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]))
             model.paths.distances(warm)
+        warm_up()  # and the decision's
 
     def _warn_other_params(self, calibration: dict) -> None:
         """Warn when the calibration was learned for other evidence parameters than these."""
@@ -225,11 +237,7 @@ class DefaultMethod(Method):
 
     def phases(self, i: int | np.ndarray) -> np.ndarray:
         """Phase of sample ``i`` under every candidate duration: (K,) (or broadcast with i)."""
-        return np.minimum(i / (self.model_.rate_hz * self.durations_), 1.0)
-
-    def log_joint(self, loglik: np.ndarray) -> np.ndarray:
-        """log p(c, f, T_k, x | x_0) up to a constant, (F, C, K), from the filters' (F, C, K)."""
-        return self.log_prior_[None] + loglik / self.temperature - np.log(len(self.frames))
+        return np.minimum(i / self._rate_durations, 1.0)
 
 
 
@@ -242,7 +250,6 @@ class DefaultStream(Stream):
         self.method = method
         self.model, self.prepared = method.fitted_model(), method.prepared_
         self.n = 0
-        self._start_loglik: np.ndarray | None = None  # with an absolute frame
         self.path = PathRecorder(method.model_.rate_hz)
         self.silence = SilenceTracker(self.model, method.silence_, self.path)
         table = method.gain_table_
@@ -252,6 +259,8 @@ class DefaultStream(Stream):
         else:
             self.bank = FilterBank(method._mu0, method._cov0, method._noise,
                                    len(method.durations_))
+        # What the log likelihoods are conditioned on: x_0 under an absolute frame (``_start``)
+        self._start_loglik = np.zeros_like(self.bank.loglik)
 
     def __len__(self) -> int:
         return self.n
@@ -300,52 +309,34 @@ class DefaultStream(Stream):
             self.bank.update_many(phis, ys)
         self.n += len(ys)
 
-    def frame_loglik(self) -> np.ndarray:
-        """log p(x_1..x_n | x_0, c, f, T_k) of every filter: (F, C, K)."""
-        m = self.method
-        loglik = self.bank.loglik
-        if self._start_loglik is not None:
-            loglik = loglik - self._start_loglik
-        return loglik.reshape(len(m.frames), len(m.model_.classes), -1)
-
     def readout(self, paths: bool = True, rest: bool = True) -> Readout:
-        """The filters' ``log_joint`` and where the newest sample is (``posterior.Readout``); path
-        distances are zeros for a model without path records, or unless ``paths``; the rest
-        point's distances are the newest sample's unless ``rest``."""
+        """The filters' log p(c, f, T_k, x | x_0) and where the newest sample is
+        (``posterior.Readout``; one compiled call, ``decision.readout_arrays``); path distances
+        are zeros for a model without path records, or unless ``paths``; the rest point's
+        distances are the newest sample's unless ``rest``."""
         m = self.method
         check_same_model(self)
         if self.n == 0:
             raise ValueError("no samples in the stream")
         newest = self.path.newest
-        distances = _distances(m.model_.end_points, newest)
-        travelled = float(np.sqrt(((newest - self.origin) ** 2).sum()))
+        joint, phases, distances, travelled, rest_d = readout_arrays(
+            self.bank.loglik, self._start_loglik, m.log_prior_, m.temperature, m._log_frames,
+            m._rate_durations, self.n - 1, m._end_points, newest, self.origin,
+            self.path.rest_point if rest else newest)
         index = m.model_.paths if paths else None
-        path_d = index.distances(self.path) if index is not None else np.zeros(len(distances))
-        rest_d = _distances(m.model_.end_points, self.path.rest_point) if rest else distances
-        return Readout(m.log_joint(self.frame_loglik()), m.phases(self.n - 1), distances,
-                       travelled, path_d, self.path.arrival, rest_d)
+        path_d = index.distances(self.path) if index is not None else no_distances(len(distances))
+        return Readout(joint, phases, distances, travelled, path_d, self.path.arrival, rest_d)
 
     def predict(self) -> Prediction:
+        """The class probabilities, label (or why none: ``silence.py``), goal and predicted
+        path (``decision.py``: one compiled call for the posterior, one for the path)."""
         m = self.method
         # Skip what the model's terms do not read: the path term off, the goal term not
         # gated by the rest gate (the only reader of the rest point).
         readout = self.readout(paths=m.path_.weight > 0.0, rest=m.goal_.reads("rest"))
-        joint, phases = readout.joint, readout.phases
-        log_post = class_log_posterior(readout, m.goal_, m.path_, m.near_)
-        proba = calibrated_proba(log_post, m.temperature_at(readout))
-        c = int(np.argmax(proba))
-        f, k = divmod(int(np.argmax(joint[:, c])), joint.shape[2])
-        z_now = float(phases[k])
-        z = np.linspace(z_now, 1.0, m.path_points)
-        b = m.model_.n_basis
-        n_classes = len(m.model_.classes)
-        weights = self.bank.mean[f * n_classes + c, k].reshape(N_DOF, b)
-        path = self.origin + basis(z, b) @ weights.T
+        _, proba, c, f, k = decide(readout, m.terms_)
+        weights = self.bank.mean[f * len(m.model_.classes) + c, k]
+        path = predicted_path(weights, float(readout.phases[k]), self.origin, m.path_points)
         known = readout.path_distances if m.path_.weight > 0.0 else None  # computed already
-        return silenced(Prediction(proba, m._decide(proba, c), path[-1], path),
-                        self.silence.reason(known))
-
-
-def _distances(end_points: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """Distance of ``point`` to each end point (C,)."""
-    return np.sqrt(((end_points - point) ** 2).sum(axis=1))
+        label, reason = silence_outcome(m._decide(proba, c), self.silence.reason(known))
+        return Prediction(proba, label, path[-1], path, reason)

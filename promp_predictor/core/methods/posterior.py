@@ -30,6 +30,9 @@ to another), not on the person, so held-out folds can show it even with one pers
 ``κ`` are chosen on them (``calibration.NEAR_CHOICES``, "off" first). Last the calibration
 temperature ``T``: ``p ∝ exp(log p(c | x) / T)``, which may change with the spatial progress
 (``temperature_at``).
+
+These functions take many readouts at once (``calibration.py``); a stream's one readout per pose
+goes through the compiled loops of ``decision.py``, which give the same numbers.
 """
 
 from __future__ import annotations
