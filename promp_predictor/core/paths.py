@@ -343,7 +343,7 @@ def _class_minimum(values, labels, lo, hi, out):  # pragma: no cover - compiled
             out[labels[j]] = values[j]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)  # holds the GIL, as a pose's compiled calls do (gain_table._advance)
 def _prefix_class_distances(q_pos, q_log_speed, sizes, positions, log_speeds, reach, labels,
                             n_classes):  # pragma: no cover - compiled
     """The class distances of the record's first ``sizes[i]`` rows, for each i (``sizes``

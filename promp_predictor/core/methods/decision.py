@@ -4,6 +4,7 @@ end points), the class posterior of ``posterior.py`` from it (``decide``: shape 
 path and near terms, calibration temperature, softmax; the most probable class, frame and
 duration) and the predicted path (``predicted_path``). ``warm_up`` loads them when a method is
 prepared, not at a stream's first pose.
+They hold the GIL, as every compiled call of a pose does (``gain_table._advance`` says why).
 
 ``posterior.py`` keeps the numpy form, which ``calibration.py`` runs over many readouts at once.
 These loops do the same operations in numpy's order (its pairwise sums, the axes it merges to
@@ -98,7 +99,7 @@ def warm_up() -> None:
     predicted_path(ones.reshape(-1), 0.5, point, 2)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _readout(loglik, start_loglik, log_prior, temperature, log_frames, rate_durations, index,
              end_points, newest, origin, rest_point):  # pragma: no cover - compiled
     """``readout_arrays``'s loop."""
@@ -119,7 +120,7 @@ def _readout(loglik, start_loglik, log_prior, temperature, log_frames, rate_dura
             _end_distances(end_points, rest_point))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _squared_distance(a, b):  # pragma: no cover - compiled
     """``((a - b) ** 2).sum()`` of two points (3,), in numpy's order."""
     total = -0.0
@@ -128,7 +129,7 @@ def _squared_distance(a, b):  # pragma: no cover - compiled
     return total
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _end_distances(end_points, point):  # pragma: no cover - compiled
     """The distance of ``point`` to each end point (C,)."""
     out = np.empty(end_points.shape[0])
@@ -137,7 +138,7 @@ def _end_distances(end_points, point):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _pairwise_sum(a):  # pragma: no cover - compiled
     """numpy's sum of a 1-D array (its pairwise summation, in its order)."""
     n = a.shape[0]
@@ -165,7 +166,7 @@ def _pairwise_sum(a):  # pragma: no cover - compiled
     return _pairwise_sum(a[:n2]) + _pairwise_sum(a[n2:])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _power(x, p):  # pragma: no cover - compiled
     """``x ** p`` as numpy takes a scalar exponent: its fast paths, else ``pow``."""
     if p == 2.0:
@@ -181,7 +182,7 @@ def _power(x, p):  # pragma: no cover - compiled
     return x**p
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _max(a):  # pragma: no cover - compiled
     """``a.max()`` of a 1-D array (NaN if any is)."""
     top = a[0]
@@ -191,7 +192,7 @@ def _max(a):  # pragma: no cover - compiled
     return top
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _min(a):  # pragma: no cover - compiled
     """``a.min()`` of a 1-D array (NaN if any is)."""
     low = a[0]
@@ -201,7 +202,7 @@ def _min(a):  # pragma: no cover - compiled
     return low
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _argmax(a):  # pragma: no cover - compiled
     """``np.argmax`` of a 1-D array: the first largest (the first NaN, if any)."""
     best, index = a[0], 0
@@ -215,7 +216,7 @@ def _argmax(a):  # pragma: no cover - compiled
     return index
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _shape_evidence(joint, weights, top, log_post):  # pragma: no cover - compiled
     """``posterior.shape_evidence``'s log p(c, x) into ``log_post``; ``weights`` (F, C, K) and
     ``top`` (C,) get its ``exp(joint - top)`` and per-class maxima."""
@@ -238,7 +239,7 @@ def _shape_evidence(joint, weights, top, log_post):  # pragma: no cover - compil
         log_post[c] = math.log(total) + top[c]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _mean_phase(weights, top, phases):  # pragma: no cover - compiled
     """``posterior.shape_evidence``'s posterior mean phase from its ``weights`` and ``top``."""
     n_frames, n_classes, n_durations = weights.shape
@@ -262,13 +263,13 @@ def _mean_phase(weights, top, phases):  # pragma: no cover - compiled
     return np.dot(mass, phases) / _pairwise_sum(mass)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _progress(travelled, distances):  # pragma: no cover - compiled
     """``posterior.spatial_progress``."""
     return travelled / (travelled + _min(distances) + 1e-12)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _goal_term(log_post, phase, distances, travelled, arrival, rest_distances, fade_in,
                terms):  # pragma: no cover - compiled
     """``posterior.combine``'s goal term, subtracted from ``log_post``."""
@@ -289,7 +290,7 @@ def _goal_term(log_post, phase, distances, travelled, arrival, rest_distances, f
         log_post[c] = log_post[c] - factor * (q * q)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _add_terms(log_post, phase, distances, travelled, path_distances, arrival, rest_distances,
                terms):  # pragma: no cover - compiled
     """``posterior.combine``'s goal, path and near terms, subtracted from ``log_post``."""
@@ -311,7 +312,7 @@ def _add_terms(log_post, phase, distances, travelled, path_distances, arrival, r
             log_post[c] = log_post[c] - factor * (q * q)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _calibrated(log_post, distances, travelled, terms, proba):  # pragma: no cover - compiled
     """``posterior.calibrated_proba`` at the temperature where the hand is
     (``DefaultMethod.temperature_at``), into ``proba``."""
@@ -328,7 +329,7 @@ def _calibrated(log_post, distances, travelled, terms, proba):  # pragma: no cov
         proba[c] = proba[c] / total
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _best_frame_duration(joint, c):  # pragma: no cover - compiled
     """``divmod(np.argmax(joint[:, c]), K)``: the first largest of class ``c``."""
     best_f, best_k = 0, _argmax(joint[0, c])
@@ -342,7 +343,7 @@ def _best_frame_duration(joint, c):  # pragma: no cover - compiled
     return best_f, best_k
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _decide(joint, phases, distances, travelled, path_distances, arrival, rest_distances, terms,
             log_post, proba):  # pragma: no cover - compiled
     """``decide``'s loop: ``log_post`` and ``proba`` filled, (c, f, k) returned."""
@@ -360,7 +361,7 @@ def _decide(joint, phases, distances, travelled, path_distances, arrival, rest_d
     return c, f, k
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _predicted_path(weights, phase, origin, out):  # pragma: no cover - compiled
     """``predicted_path`` into ``out`` (m, 3): numpy's ``linspace`` and ``promp.basis``, then
     the matrix product by BLAS."""

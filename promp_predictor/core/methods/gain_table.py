@@ -44,7 +44,13 @@ def _build(cov, noise, phis, offsets, n_rising, u_tab, lv_tab):  # pragma: no co
                 downdate(p, u_tab[c, row])
 
 
-@njit(cache=True, nogil=True, fastmath=True)
+# The compiled calls of a pose (this one, ``paths._prefix_class_distances`` and those of
+# ``decision.py``) hold the GIL: they take microseconds, and in the node one that releases it
+# hands the GIL to the executor thread, whose bookkeeping the worker then waits out (``bench
+# --e2e`` at 100 Hz, four runs each side by side: p50 1.12 to 1.58 ms holding it, 1.47 to
+# 2.26 ms releasing it, docs/performance.md). ``_build`` releases it: the node's builder
+# thread runs it for up to half a second while the worker predicts.
+@njit(cache=True, fastmath=True)
 def _advance(mean, loglik, ys, n0, offsets, n_rising, phis, u_tab, lv_tab, phi_end, w, v,
              lam, end_const):  # pragma: no cover - compiled
     """Fold samples ``ys`` (S, 3), the first being sample ``n0`` of the movement, into every
