@@ -3,6 +3,8 @@ domain of a test."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -10,7 +12,7 @@ import pytest
 from ros_helpers import leased_domain
 
 from promp_predictor.core import Movement, MovementModel, resample, synth
-from promp_predictor.core.compiled import compile_all
+from promp_predictor.core.compiled import compile_learning
 from promp_predictor.ros.ros_env import ros_env
 
 TRAIN_SEED, TEST_SEED = 1, 2
@@ -81,9 +83,14 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     """Before the workers start (xdist's own hook runs last): numba's cache filled once
     (``core.compiled``), so that the nodes and commands the tests start side by side load the
     compiled loops instead of each compiling them (in a fresh clone: 12 to 17 s of CPU and tens
-    of MB in every process started before the cache is written)."""
-    if not hasattr(session.config, "workerinput"):
-        compile_all()
+    of MB in every process started before the cache is written). Its two halves side by side,
+    one in a subprocess: 14 s of wall instead of 22 on 2 cores."""
+    if hasattr(session.config, "workerinput"):
+        return
+    filters = subprocess.Popen([sys.executable, "-m", "promp_predictor.core.compiled",
+                                "--half", "filters"], stdout=subprocess.DEVNULL)
+    compile_learning()
+    assert filters.wait(timeout=600) == 0, "python -m promp_predictor.core.compiled failed"
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -183,7 +183,8 @@ def warm_env(dataset: Path, model: Path, tmp_path_factory: pytest.TempPathFactor
     only the output itself is written."""
     root = tmp_path_factory.mktemp("warm")
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-    for argv in _outputs(dataset, model, root).values():
+    outputs = _outputs(dataset, model, root)
+    for argv in (outputs["model"], outputs["json"]):  # "model_force" trains as "model" does
         done = subprocess.run([sys.executable, "-m", "promp_predictor.cli", *argv], cwd=REPO,
                               env=env, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr

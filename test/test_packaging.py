@@ -221,22 +221,30 @@ def package_index(tmp_path_factory: pytest.TempPathFactory) -> None:
         pytest.skip(f"no package index reachable (pip download fastdtw failed: {last})")
 
 
-def fresh_venv(path: Path) -> Path:
-    run([sys.executable, "-m", "venv", path], timeout=300)
+def fresh_venv(path: Path, own_pip: bool = True) -> Path:
+    """A new venv; without ``own_pip`` (ensurepip takes 4 s of CPU), ``pip`` installs into
+    it."""
+    run([sys.executable, "-m", "venv", *([] if own_pip else ["--without-pip"]), path],
+        timeout=300)
     return path / "bin" / "python"
+
+
+def pip(python: Path, *args) -> list:
+    """A pip command acting on the venv of ``python``, which has no pip of its own: this venv's
+    pip, the version that ensurepip would have put there (pip's ``--python``)."""
+    return [sys.executable, "-m", "pip", "--python", python, *args]
 
 
 def test_wheel_installs_with_its_dependencies_and_runs(package_index: None,
                                                         tmp_path: Path) -> None:
     wheel = build_wheel(tmp_path)
-    python = fresh_venv(tmp_path / "venv")
+    python = fresh_venv(tmp_path / "venv", own_pip=False)
     # The dependencies come from install_requires; requirements.txt only picks the tested versions.
     # (--no-compile: no bytecode for the thousands of files of scipy and numba that nothing
     # here imports; what is imported compiles as it is.)
-    run([python, "-m", "pip", "install", "-q", "--no-compile", "-c", REPO / "requirements.txt",
-         wheel],
+    run(pip(python, "install", "-q", "--no-compile", "-c", REPO / "requirements.txt", wheel),
         timeout=1200, env=clean_env())
-    run([python, "-m", "pip", "check"], timeout=120, env=clean_env())
+    run(pip(python, "check"), timeout=120, env=clean_env())
     work = tmp_path / "work"
     work.mkdir()
     cli = python.parent / "promp-predictor"
@@ -265,7 +273,7 @@ def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp
     # "setup.py develop" the legacy path (no build isolation), where the old setup.cfg failed
     # with "command 'develop' has no such option 'script_dir'".
     src = copy_tree(tmp_path / "src")
-    python = fresh_venv(tmp_path / "venv")
+    python = fresh_venv(tmp_path / "venv")  # setuptools' develop runs the venv's own pip
     run([python, "-m", "pip", "install", "-q", "--no-compile", "setuptools", "wheel"], timeout=600,
         env=clean_env())
     version = run([python, "-c", "import setuptools; print(setuptools.__version__)"],

@@ -357,11 +357,13 @@ def _prefix_class_distances(q_pos, q_log_speed, sizes, positions, log_speeds, re
     idx = np.empty(N_RADII, dtype=np.int64)
     passed = np.full(n_classes, np.inf)  # the class minimum over the demonstrations passed
     hi = len(reach)  # demonstrations 0..hi-1 reach g at least
+    first = np.int64(0)  # not a literal 0: one compiled signature of the callees, not two
     for i in range(len(sizes)):
         if sizes[i] < 2:
             continue
         if i > 0 and sizes[i - 1] == sizes[i]:
-            out[i] = out[i - 1]
+            for c in range(n_classes):  # element by element: a row assignment compiles numba's
+                out[i, c] = out[i - 1, c]  # shape-mismatch error path (2 s of every cold start)
             continue
         g = sizes[i] - 1
         while hi > 0 and reach[hi - 1] < g:  # the next reach passed: all that end there
@@ -374,7 +376,8 @@ def _prefix_class_distances(q_pos, q_log_speed, sizes, positions, log_speeds, re
             _class_minimum(each, labels, lo, hi, passed)
             hi = lo
         _radii(g, idx)
-        _distances_at(q_pos, q_log_speed, g, idx, positions, log_speeds, 0, hi, each)
-        out[i] = passed
-        _class_minimum(each, labels, 0, hi, out[i])
+        _distances_at(q_pos, q_log_speed, g, idx, positions, log_speeds, first, hi, each)
+        for c in range(n_classes):
+            out[i, c] = passed[c]
+        _class_minimum(each, labels, first, hi, out[i])
     return out

@@ -41,7 +41,8 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def many_class_model(n_classes: int, seed: int = 0, per_class: int = 20) -> MovementModel:
+def many_class_model(n_classes: int, seed: int = 0, per_class: int = 20,
+                     n_basis: int = N_BASIS) -> MovementModel:
     """A model of ``n_classes`` distinct reaching classes: table movements whose end is shifted by a
     class-specific offset that grows smoothly over the movement."""
     rng = np.random.default_rng(seed)
@@ -54,7 +55,7 @@ def many_class_model(n_classes: int, seed: int = 0, per_class: int = 20) -> Move
             ramp = np.linspace(0.0, 1.0, len(m.xyz))[:, None] ** 2
             trajs.append(m.xyz + ramp * offset)
             labels.append(f"c{c:02d}")
-    return MovementModel.fit(trajs, labels, n_basis=N_BASIS)
+    return MovementModel.fit(trajs, labels, n_basis=n_basis)
 
 
 def long_trajectory(n: int, seed: int = 1) -> np.ndarray:

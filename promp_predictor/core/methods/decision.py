@@ -378,7 +378,8 @@ def _predicted_path(weights, phase, origin, out):  # pragma: no cover - compiled
         if i == div:
             z = 1.0
         if z == previous:  # a phase repeated (at 1 already): the same row
-            phi[i] = phi[i - 1]
+            for j in range(n_basis):  # element by element, as paths._prefix_class_distances
+                phi[i, j] = phi[i - 1, j]
             continue
         previous = z
         for j in range(n_basis):
