@@ -54,28 +54,31 @@ def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
         yield d
 
 
-# The longest tests (seconds on an idle CI machine, from --durations), started first: with
-# ``--dist load --maxschedchunk 1`` each worker takes the next longest free test, so that no
-# long test starts late and keeps one worker busy after the others have finished.
+# The longest tests (seconds on an idle CI machine with 4 workers, from --durations), started
+# first: with ``--dist load --maxschedchunk 1`` each worker takes the next longest free test, so
+# that no long test starts late and keeps one worker busy after the others have finished.
 LONGEST_S = {
-    "test_node_faults.py::test_memory_after_100_reloads": 134,
-    "test_soak.py::test_soak_two_minutes": 130,
-    "test_readme.py::test_the_readme_walk_through_runs": 70,
-    "test_packaging.py::test_wheel_installs_with_its_dependencies_and_runs": 58,
-    "test_recordings.py::test_label_and_stream_score_like_the_true_labels": 42,
+    "test_soak.py::test_soak_two_minutes": 134,
+    "test_packaging.py::test_wheel_installs_with_its_dependencies_and_runs": 114,
+    "test_node_faults.py::test_memory_after_100_reloads": 99,
+    "test_readme.py::test_the_readme_walk_through_runs": 67,
+    "test_colcon.py::test_colcon_build_installs_a_working_node": 37,
+    "test_recordings.py::test_label_and_stream_score_like_the_true_labels": 32,
     "test_node_adaptation.py::test_the_node_adapts_to_a_person_and_a_reset_starts_the_next": 31,
     "test_load.py::test_every_pose_of_a_movement_is_answered_at_100_hz": 29,
+    "test_readme.py::test_the_readme_real_data_line_runs": 29,
     "test_silence_node.py::test_the_node_is_silent_between_movements_and_says_why": 27,
     "test_load.py::test_at_500_hz_every_pose_is_answered_or_counted_as_skipped": 26,
+    "test_packaging.py::test_editable_install_with_the_setuptools_pip_picks": 24,
     "test_load.py::test_1000_hz_stays_up_and_reports_its_staleness": 23,
-    "test_readme.py::test_the_readme_real_data_line_runs": 23,
     "test_node_faults.py::test_a_30_minute_movement_without_rest": 23,
+    "test_recordings.py::test_stream_of_a_user_topic_with_pictures": 23,
     "test_node.py::test_bag_replay_through_the_node": 20,
-    "test_recordings.py::test_bench_e2e_over_a_recording": 16,
-    "test_recordings.py::test_stream_of_a_user_topic_with_pictures": 15,
-    "test_colcon.py::test_colcon_build_installs_a_working_node": 14,
-    "test_packaging.py::test_editable_install_with_the_setuptools_pip_picks": 14,
+    "test_recordings.py::test_bench_e2e_over_a_recording": 17,
+    "test_adaptation.py::test_stream_adapts_on_each_reach_and_refuses_the_returns": 17,
+    "test_node.py::test_a_replay_played_again_is_a_time_reset": 15,
     "test_node.py::test_threshold_and_range_checks": 14,
+    "test_node_faults.py::test_model_file_replaced_while_the_node_reloads_it": 13,
 }
 
 
