@@ -1,10 +1,9 @@
 """Load held (issues 10 and 24): the node over DDS at 100 Hz input classifies every pose of a
 movement, as the deterministic ``stream`` does on the same input; at 500 Hz every pose is
 answered or counted as skipped; at 1000 Hz it stays
-up and its staleness is reported. Short runs of ``bench --e2e``: the node alone at 100 and 500 Hz,
-beside the bare rclpy echo under the same driver at 1000 Hz (the floor's own run, as ``bench
---e2e`` makes it); the figures of the full runs are in docs/performance.md. Nothing here asserts
-on timing: only counts."""
+up and its staleness is reported. Short runs of ``bench --e2e``, the node alone (the bare rclpy
+echo beside it, the floor, is run over a recording in ``test_recordings``); the figures of the
+full runs are in docs/performance.md. Nothing here asserts on timing: only counts."""
 
 from __future__ import annotations
 
@@ -38,10 +37,8 @@ def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) 
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    run = run_e2e(3.0, rates_hz=(1000.0,), domain_id=domain_id)["runs"]["1000"]
-    echo, r = run["echo"], run["node"]
-    assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
-    assert run["p50_ratio"] > 0 and run["p99_ratio"] > 0, run
+    r = run_e2e(3.0, rates_hz=(1000.0,), domain_id=domain_id, with_echo=False)["runs"]["1000"][
+        "node"]
     assert 0 < r["received"] <= r["poses"]
     assert 0 < r["stream_predictions"] - r["missed"] <= r["stream_predictions"]
     assert r["returncode"] == 0  # stopped cleanly after the run

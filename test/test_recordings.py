@@ -425,6 +425,9 @@ def test_bench_e2e_over_a_recording(tmp_path: Path, domain_id: int,
     assert result["bag"] == str(tmp_path / "rec") and list(result["runs"]) == ["100"]
     rows = result["runs"]["100"]
     assert rows["node"]["poses"] == rows["echo"]["poses"] == int(keep.sum())  # the floor beside
+    echo = rows["echo"]
+    assert echo["returncode"] == 0 and 0 < echo["answered"] <= echo["poses"], echo
+    assert rows["p50_ratio"] > 0 and rows["p99_ratio"] > 0, rows
     assert "end to end over DDS, default, " in out
 
 
