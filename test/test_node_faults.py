@@ -276,11 +276,11 @@ def test_a_30_minute_movement_without_rest(client: Client, node: NodeProcess) ->
     assert node.stop() == 0, node.stderr()
 
 
-def _stream_in_background(client: Client, stop: threading.Event, label: str = "Box") -> (
-        threading.Thread):
-    """Publish movements at 100 Hz from a thread until ``stop``; the main thread spins. Rests
-    and holds of 0.35 s: just over the 0.3 s that ends a movement, so that the node is rarely
-    without one to predict."""
+def _stream_in_background(client: Client, stop: threading.Event, label: str = "Box",
+                          period_s: float = 0.01) -> threading.Thread:
+    """Publish movements stamped at 100 Hz, one every ``period_s``, from a thread until
+    ``stop``; the main thread spins. Rests and holds of 0.35 s of stamps: just over the 0.3 s
+    that ends a movement, so that the node is rarely without one to predict."""
     moves = [movement(30 + k, label, rest=35) for k in range(4)]
 
     def run() -> None:
@@ -293,7 +293,7 @@ def _stream_in_background(client: Client, stop: threading.Event, label: str = "B
                 client.stamp_ns += STEP_NS
                 client.pose_pub.publish(client.pose(client.stamp_ns, p))
                 client.sent += 1
-                next_t += 0.01
+                next_t += period_s
                 time.sleep(max(0.0, next_t - time.monotonic()))
             k += 1
 
@@ -376,8 +376,9 @@ WARM_RELOADS = 3
 @pytest.mark.parametrize("which", ["demo", "64_classes"])
 def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_path: Path,
                                   request: pytest.FixtureRequest) -> None:
-    """100 reloads of the model file while poses flow (so every model predicts): node RSS
-    afterwards within 5% of RSS before them (only the active model stays in memory). Before is
+    """100 reloads of the model file while poses flow, so that every model predicts (50 a
+    second: 100 took 52.6 s of CPU for 64 classes, against 33.9): node RSS afterwards within
+    5% of RSS before them (only the active model stays in memory). Before is
     measured after ``WARM_RELOADS`` reloads: what the first ones allocate once (the builder
     thread's first model) is no leak; a leak grows with every reload. RSS before the first
     reload and 50 reloads in are printed too."""
@@ -389,7 +390,7 @@ def test_memory_after_100_reloads(which: str, client: Client, start_node, tmp_pa
     node = start_node("-p", f"model_path:={path}")
     client.wait_ready(node, timeout=120.0)
     stop = threading.Event()
-    poses = _stream_in_background(client, stop)
+    poses = _stream_in_background(client, stop, period_s=0.02)
     try:
         client.spin_for(3.0)  # first predictions: every lazy allocation done
         assert client.labels, node.stderr()
