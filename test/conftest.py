@@ -59,8 +59,8 @@ def domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
 # that no long test starts late and keeps one worker busy after the others have finished.
 LONGEST_S = {
     "test_soak.py::test_soak_two_minutes": 134,
-    "test_packaging.py::test_wheel_installs_with_its_dependencies_and_runs": 114,
-    "test_node_faults.py::test_memory_after_100_reloads": 99,
+    "test_packaging.py::test_wheel_installs_with_its_dependencies_and_runs": 75,
+    "test_node_faults.py::test_memory_after_100_reloads": 75,
     "test_readme.py::test_the_readme_walk_through_runs": 67,
     "test_colcon.py::test_colcon_build_installs_a_working_node": 37,
     "test_recordings.py::test_label_and_stream_score_like_the_true_labels": 32,

@@ -252,12 +252,14 @@ def test_wheel_installs_with_its_dependencies_and_runs(package_index: None,
                 timeout=60, cwd=work, env=clean_env()).stdout
     assert str(tmp_path / "venv") in where  # the installed copy, not the source tree
     env = clean_env()
-    run([cli, "synth", "data", "--seed", "0"], timeout=600, cwd=work, env=env)
-    run([cli, "train", "data/train200", "-o", "model.npz"], timeout=600, cwd=work, env=env)
-    run([cli, "evaluate", "data/test116", "--model", "model.npz", "--methods", "default",
-         "--fractions", "1.0,0.6", "--json", "results.json"], timeout=600, cwd=work, env=env)
+    # A user's recording the way through: the shipped bag's movements as a dataset, a model
+    # of them, its offline table and the bag streamed through it.
     bag = tmp_path / "venv" / "share" / "promp_predictor" / "bags" / "demo"  # shipped in the wheel
     assert (bag / "metadata.yaml").is_file()
+    run([cli, "extract", bag, "-o", "data"], timeout=600, cwd=work, env=env)
+    run([cli, "train", "data", "-o", "model.npz"], timeout=600, cwd=work, env=env)
+    run([cli, "evaluate", "data", "--model", "model.npz", "--methods", "default",
+         "--fractions", "1.0,0.6", "--json", "results.json"], timeout=600, cwd=work, env=env)
     out = run([cli, "stream", bag, "--model", "model.npz", "--json", "stream.json"],
               timeout=600, cwd=work, env=env).stdout
     assert "last prediction" in out
