@@ -85,9 +85,9 @@ LONGEST_S = {
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Before the workers start (xdist's own hook runs last): numba's cache filled once
     (``core.compiled``), so that the nodes and commands the tests start side by side load the
-    compiled loops instead of each compiling them (in a fresh clone: 12 to 17 s of CPU and tens
+    compiled loops instead of each compiling them (in a fresh clone: about 23 s of CPU and tens
     of MB in every process started before the cache is written). Its two halves side by side,
-    one in a subprocess: 14 s of wall instead of 22 on 2 cores."""
+    one in a subprocess: 14 s of CPU and 8 s, so about 14 s of wall instead of 22."""
     if hasattr(session.config, "workerinput"):
         return
     filters = subprocess.Popen([sys.executable, "-m", "promp_predictor.core.compiled",

@@ -37,8 +37,8 @@ def test_at_500_hz_every_pose_is_answered_or_counted_as_skipped(domain_id: int) 
 
 
 def test_1000_hz_stays_up_and_reports_its_staleness(domain_id: int) -> None:
-    r = run_e2e(3.0, rates_hz=(1000.0,), domain_id=domain_id, with_echo=False)["runs"]["1000"][
-        "node"]
+    runs = run_e2e(3.0, rates_hz=(1000.0,), domain_id=domain_id, with_echo=False)["runs"]
+    r = runs["1000"]["node"]
     assert 0 < r["received"] <= r["poses"]
     assert 0 < r["stream_predictions"] - r["missed"] <= r["stream_predictions"]
     assert r["returncode"] == 0  # stopped cleanly after the run

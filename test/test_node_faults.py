@@ -361,8 +361,8 @@ def test_model_file_replaced_while_the_node_reloads_it(client: Client, start_nod
 @pytest.fixture(scope="module")
 def model_64(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 64-class model with 8 basis functions: a 143 MB gain table, built at every reload (with
-    bench's 16, 273 MB: 2.5 times the CPU per build, and twice per pose; a table left alive
-    after a swap shows as plainly at either size)."""
+    bench's 16, 273 MB and 2.5 times the CPU per build; a table left alive after a swap shows
+    as plainly at either size)."""
     from promp_predictor.ros.bench import many_class_model
 
     path = tmp_path_factory.mktemp("model64") / "model64.npz"

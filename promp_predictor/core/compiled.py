@@ -1,7 +1,7 @@
 """Every compiled loop of the core run once, so that numba's on-disk cache holds them all.
 
 numba compiles a ``cache=True`` function in the first process that calls it, and every process
-that calls it before that cache is written compiles it too (12 to 17 s of CPU for them all,
+that calls it before that cache is written compiles it too (about 23 s of CPU for them all,
 and tens of MB of LLVM memory in that process). Run this once after installing or changing the code,
 before starting many processes side by side (the test suite does, ``test/conftest.py``)::
 
@@ -54,13 +54,10 @@ def compile_filters() -> None:
 HALVES = {"learning": compile_learning, "filters": compile_filters}
 
 
-def compile_all() -> float:
-    """Both halves, one after the other; the CPU seconds it took (small once the cache is
-    written)."""
-    start = time.process_time()
+def compile_all() -> None:
+    """Both halves, one after the other."""
     for half in HALVES.values():
         half()
-    return time.process_time() - start
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -69,11 +66,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--half", choices=sorted(HALVES), help="only this half")
     args = parser.parse_args(argv)
     start = time.process_time()
-    if args.half:
-        HALVES[args.half]()
-    else:
-        compile_all()
-    print(f"compiled loops ready ({time.process_time() - start:.1f} s CPU)")
+    (HALVES[args.half] if args.half else compile_all)()
+    print(f"compiled loops ready ({time.process_time() - start:.1f} s CPU; small once the cache "
+          "is written)")
 
 
 if __name__ == "__main__":
