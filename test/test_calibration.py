@@ -138,11 +138,12 @@ def test_one_person_counts_a_slow_sensors_frames_once_in_the_folds_as_in_the_mod
     one = training.train_model([m for m in slow if m.person == "anna"])
     assert one.calibration["scheme"] == "3-fold"
     assert one.calibration["samples_per_frame"] == pytest.approx(5.0)
-    assert len(seen) == 3 and seen == pytest.approx([5.0] * 3)  # the 3 folds
+    # the 3 folds, for the calibration and for the forecast's (core/forecast/scales.py)
+    assert len(seen) == 6 and seen == pytest.approx([5.0] * 6)
     seen.clear()
     several = training.train_model(slow)
     assert several.samples_per_frame == pytest.approx(5.0)  # the recordings' rate is kept
-    assert several.calibration["samples_per_frame"] == 1.0 and seen == [1.0] * 4
+    assert several.calibration["samples_per_frame"] == 1.0 and seen == [1.0] * 8
 
 
 def test_a_class_too_thin_in_a_fold_is_left_out_of_that_fold(

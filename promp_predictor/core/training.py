@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from promp_predictor.core.calibration import calibrate, held_out_models
 from promp_predictor.core.dataset import resample
+from promp_predictor.core.forecast.scales import learn_forecast
 from promp_predictor.core.methods.default import DefaultMethod
 from promp_predictor.core.model import DEFAULT_RATE_HZ, MovementModel
 from promp_predictor.core.silence import learn_silence
@@ -21,4 +22,5 @@ def train_model(movements, rate_hz: float | None = None, n_basis: int | None = N
     labels, groups = [m.label for m in movements], [m.person for m in movements]
     folds = held_out_models(model, trajs, labels, groups)
     model = calibrate(model, trajs, labels, groups, params, DefaultMethod, folds)
+    model = learn_forecast(model, trajs, labels, folds, params, DefaultMethod)
     return learn_silence(model, trajs, labels, groups, folds)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.methods import Method, Prediction, Stream
 from promp_predictor.core.methods.base import check_same_model
 
@@ -37,6 +38,7 @@ class _Entry:
     stream: Stream
     first: np.ndarray
     last: Prediction | None = None  # of the stream as it is now
+    forecast: tuple[int, Forecast] | None = None  # (the stream's length, its forecast)
 
 
 class Predictor:
@@ -80,6 +82,17 @@ class Predictor:
         else:
             check_same_model(entry.stream)  # as predict would: the method prepared since?
         return entry.last
+
+    def forecast(self, snap: Snapshot) -> Forecast:
+        """The forecast (``core.forecast``) of the stream ``predict`` fed ``snap`` to, as it
+        is now: call it after ``predict(snap)``. One per stream state: a snapshot that brought
+        no new sample gets the last one again."""
+        entry = self._entries.get(snap.method)
+        if entry is None or entry.movement_id != snap.movement_id or entry.last is None:
+            raise ValueError("forecast: no prediction of this snapshot (call predict first)")
+        if entry.forecast is None or entry.forecast[0] != len(entry.stream):
+            entry.forecast = (len(entry.stream), entry.stream.forecast(entry.last))
+        return entry.forecast[1]
 
     def _entry(self, snap: Snapshot) -> _Entry:
         method, points = snap.method, snap.points

@@ -11,9 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.model import DEFAULT_N_BASIS, DEFAULT_RATE_HZ, MovementModel
 from promp_predictor.core.samples import checked_points, checked_trajectory
 from promp_predictor.core.silence import Silence, SilenceTracker, learn_silence, silenced
+
+FORECAST_NOISE_FLOOR_M = 0.005  # the paper's mocap-level noise (paper.py), in its forecast
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -27,7 +30,10 @@ class Prediction:
     ``proba`` sums to 1 over the classes; ``label`` is None below the threshold, or when the
     movement is no reach of a known class (``silence.py``); ``goal`` is the predicted end
     position (3,) and ``path`` the predicted rest of the movement (m, 3). ``reason``: why the
-    label is None (one of ``silence.REASONS``), None with a label.
+    label is None (one of ``silence.REASONS``), None with a label. ``choice``: the index of the
+    class the method recognised (the label's, also below the threshold; None: the most
+    probable) and ``phase`` where it puts the newest sample (0..1; None: by the class's mean
+    duration), which its forecast reads (``Method.forecast_one``).
     """
 
     proba: np.ndarray
@@ -35,6 +41,8 @@ class Prediction:
     goal: np.ndarray
     path: np.ndarray
     reason: str | None = None
+    choice: int | None = None
+    phase: float | None = None
 
 
 class Method:
@@ -161,6 +169,25 @@ class Method:
         """Predictions for the first ``n`` samples of ``x``, for each ``n`` in ``lengths``."""
         return [self.predict_one(x[:n]) for n in lengths]
 
+    def forecast_one(self, x: np.ndarray, prediction: Prediction) -> Forecast:
+        """The forecast of ``prediction`` for the prefix ``x`` (n, 3), the paper's way: the
+        recognised class's absolute ProMP conditioned on ``x`` at the method's phase (by the
+        class's mean duration where it has none), timed by the duration that phase implies."""
+        from promp_predictor.core.forecast.components import conditioned_mixture
+
+        model = self.fitted_model()
+        c = int(np.argmax(prediction.proba)) if prediction.choice is None else prediction.choice
+        durations = np.concatenate(model.durations)
+        elapsed = (len(x) - 1) / model.rate_hz
+        phase = prediction.phase
+        if phase is None:
+            phase = min(elapsed / float(np.mean(model.durations[c])), 1.0)
+        duration = float(np.clip(elapsed / max(phase, 1e-9), 0.5 * durations.min(),
+                                 2.0 * durations.max()))
+        mixture = conditioned_mixture(model.absolute[c], x, phase, duration,
+                                      FORECAST_NOISE_FLOOR_M, c)
+        return mixture.forecast()
+
     def with_threshold(self, threshold: float) -> Method:
         """This method deciding at ``threshold``: a shallow copy (the learned state is shared)
         when it differs, else ``self``. Nothing of ``self`` changes."""
@@ -259,6 +286,12 @@ class Stream:
             raise ValueError("no samples in the stream")
         return silenced(self.method._predict_one(np.array(self._points)),
                         self.silence.reason())
+
+    def forecast(self, prediction: Prediction | None = None) -> Forecast:
+        """The forecast of the samples so far (``Method.forecast_one``), of ``prediction``
+        (this stream's newest) or of a new one."""
+        points = np.array(self._points)
+        return self.method.forecast_one(points, prediction or self.predict())
 
 
 def check_same_model(stream: Stream) -> None:

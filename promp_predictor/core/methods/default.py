@@ -32,6 +32,10 @@ import warnings
 
 import numpy as np
 
+from promp_predictor.core.forecast.components import filter_mixture, filter_weights
+from promp_predictor.core.forecast.forecast import Forecast
+from promp_predictor.core.forecast.mixture import ProMPMixture
+from promp_predictor.core.forecast.scales import ForecastCalibration
 from promp_predictor.core.library_warnings import LibraryWarning
 from promp_predictor.core.methods.base import (
     Method,
@@ -147,6 +151,8 @@ class DefaultMethod(Method):
         # It is how the evidence is weighed, so it holds with calibrated=False too (the folds).
         self._noise = ((np.array([p.noise_var for p in promps]) + self.noise_floor**2)
                        * float(model.calibration.get("samples_per_frame", 1.0)))
+        # The positions' own noise, as a forecast's covariance adds it (components.py).
+        self._position_noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         self._log_frames = float(np.log(len(self.frames)))  # the frames' prior, log 1/F
         self._end_points = np.array(model.end_points, dtype=float)  # writable: one compiled type
@@ -159,6 +165,7 @@ class DefaultMethod(Method):
         self.goal_ = GoalTerm.from_dict(cal)
         self.path_ = PathTerm.from_dict(cal)
         self.near_ = NearTerm.from_dict(cal)
+        self.forecast_calibration_ = ForecastCalibration.from_dict(cal)
         self.terms_ = posterior_terms(self.goal_, self.path_, self.near_,
                                       self.calibration_temperature_,
                                       self.calibration_temperature_end_)  # decision.py's
@@ -190,11 +197,13 @@ class DefaultMethod(Method):
         """Learn the model and its calibration from ``X``, ``y``; ``groups`` names the person of
         each movement (leave-one-person-out calibration), else it is k-fold."""
         from promp_predictor.core.calibration import UNCALIBRATED, calibrate, held_out_models
+        from promp_predictor.core.forecast.scales import learn_forecast
 
         check_groups(groups, y)
         model = MovementModel.fit(X, y, rate_hz=rate_hz, n_basis=n_basis)
         folds = held_out_models(model, X, y, groups)
         model = calibrate(model, X, y, groups, self.get_params(), type(self), folds)
+        model = learn_forecast(model, X, y, folds, self.get_params(), type(self))
         model = learn_silence(model, X, y, groups, folds)
         if self.calibrated and not model.calibration:
             warnings.warn(UNCALIBRATED, LibraryWarning, stacklevel=2)
@@ -261,6 +270,7 @@ class DefaultStream(Stream):
                                    len(method.durations_))
         # What the log likelihoods are conditioned on: x_0 under an absolute frame (``_start``)
         self._start_loglik = np.zeros_like(self.bank.loglik)
+        self._decision: tuple[np.ndarray, np.ndarray, int] | None = None  # joint, proba, n
 
     def __len__(self) -> int:
         return self.n
@@ -335,8 +345,33 @@ class DefaultStream(Stream):
         # gated by the rest gate (the only reader of the rest point).
         readout = self.readout(paths=m.path_.weight > 0.0, rest=m.goal_.reads("rest"))
         _, proba, c, f, k = decide(readout, m.terms_)
+        self._decision = (readout.joint, proba, self.n)
         weights = self.bank.mean[f * len(m.model_.classes) + c, k]
         path = predicted_path(weights, float(readout.phases[k]), self.origin, m.path_points)
         known = readout.path_distances if m.path_.weight > 0.0 else None  # computed already
         label, reason = silence_outcome(m._decide(proba, c), self.silence.reason(known))
         return Prediction(proba, label, path[-1], path, reason)
+
+    def mixture(self, proba: np.ndarray | None = None) -> ProMPMixture:
+        """The filters as a mixture of trajectory distributions (``forecast.components``),
+        weighted by the newest prediction's class probabilities or by ``proba`` (e.g. the true
+        class's, for the oracle); it predicts first if no prediction was made at this
+        sample."""
+        m = self.method
+        check_same_model(self)
+        if self._decision is None or self._decision[2] != self.n:
+            self.predict()
+        joint, published, _ = self._decision
+        weights = filter_weights(joint, published if proba is None else np.asarray(proba))
+        return filter_mixture(self.bank.mean, m._cov0, m._noise, m._position_noise, weights,
+                              self.n, m._rate_durations, m.model_.rate_hz, self.origin)
+
+    def forecast(self, prediction: Prediction | None = None,
+                 proba: np.ndarray | None = None) -> Forecast:
+        """Where and when the movement goes from here: the ``mixture``'s forecast, timed and
+        widened as the model's calibration learned (``forecast.scales``). ``prediction`` is
+        not needed: the stream's state is read."""
+        m = self.method
+        return m.forecast_calibration_.forecast(
+            self.mixture(proba), self.path.newest, (self.n - 1) / m.model_.rate_hz,
+            self.path.speed, self.path.peak_speed)

@@ -29,4 +29,4 @@ class EuclideanMethod(Method):
         k = int(np.argmin(d))
         goal = ends[k]
         path = np.linspace(x[-1], goal, 20)
-        return Prediction(proba, self._decide(proba, k), goal, path)
+        return Prediction(proba, self._decide(proba, k), goal, path, choice=k)

@@ -113,7 +113,8 @@ class PaperMethod(Method):
         template = self._templates[best]
         phase_end = int(offsets[best] + lengths[best]) - 1
         label = self.model_.classes[best] if scores[best] >= self.threshold else None
-        return Prediction(proba, label, template[-1], template[phase_end:])
+        return Prediction(proba, label, template[-1], template[phase_end:], choice=best,
+                          phase=phase_end / max(len(template) - 1, 1))
 
     @staticmethod
     def refine(scores: np.ndarray, dists: np.ndarray) -> int:

@@ -1,0 +1,271 @@
+"""What a forecast learns on held-out folds of the training data: the arrival model
+(``arrival.py``) and how much its position covariances are widened (``ForecastCalibration``).
+
+The training persons' folds (``calibration.held_out_models``: leave one person out with several
+persons, else 3-fold within the one) each forecast their held-out movements at
+``FORECAST_FRACTIONS`` from a model of the rest, with the probabilities as the calibrated model
+gives them. The arrival model is fitted to the true times to go; then, with it, the position
+scale of each progress bin is the one that puts 95% of the true goal and future points
+(``HORIZONS_S`` ahead) of that bin inside their 95% ellipsoids: the squared Mahalanobis
+distances scale as ``1 / s²``, so ``s² = quantile_95(d²) / CHI2_95_3D``. The test person is
+never seen: ``evaluate --lopo`` trains each fold's model, this included, on the others.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from promp_predictor.core.forecast.arrival import (
+    PROGRESS_BINS,
+    ArrivalModel,
+    arrival_features,
+    fit_arrival,
+    progress,
+)
+from promp_predictor.core.forecast.forecast import CHI2_95_3D, Forecast
+from promp_predictor.core.forecast.mixture import SCALE_HORIZONS_S, ProMPMixture
+
+FORECAST_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+HORIZONS_S = SCALE_HORIZONS_S
+SCALE_BOUNDS = (0.5, 10.0)
+SHARPEN_CHOICES = (1.0, 2.0, 4.0, 8.0, 16.0)
+MIN_BIN_POINTS = 20
+
+
+@dataclass(frozen=True)
+class ForecastCalibration:
+    """The arrival model (None: the filters' own timing), the power the class weights are
+    raised to (``ProMPMixture.sharpened``), and per bin of the spatial progress
+    (``arrival.PROGRESS_BINS``) the position scale and the anchor (the share of the residual
+    at the newest sample that still moves the goal; ``None``: the forecast is not anchored,
+    as in a model file from before the forecast)."""
+
+    arrival: ArrivalModel | None = None
+    sharpen: float = 1.0
+    position_scale: tuple[tuple[float, ...], ...] = ((1.0,) * (len(HORIZONS_S) + 1),) * (
+        len(PROGRESS_BINS) + 1)
+    anchor: tuple[float, ...] | None = None
+
+    def to_dict(self) -> dict:
+        out = {"forecast_position_scale": [[float(v) for v in row]
+                                           for row in self.position_scale],
+               "forecast_sharpen": float(self.sharpen)}
+        if self.anchor is not None:
+            out["forecast_anchor"] = [float(v) for v in self.anchor]
+        return out | (self.arrival.to_dict() if self.arrival is not None else {})
+
+    @classmethod
+    def from_dict(cls, calibration: dict) -> ForecastCalibration:
+        scale = calibration.get("forecast_position_scale")
+        anchor = calibration.get("forecast_anchor")
+        return cls(ArrivalModel.from_dict(calibration),
+                   float(calibration.get("forecast_sharpen", 1.0)),
+                   tuple(tuple(float(v) for v in row) for row in scale)
+                   if isinstance(scale, list) else cls.position_scale,
+                   tuple(float(v) for v in anchor) if isinstance(anchor, list) else None)
+
+    def anchor_at(self, bin_index: int) -> float | None:
+        return None if self.anchor is None else self.anchor[bin_index]
+
+    def forecast(self, mixture: ProMPMixture, newest: np.ndarray, elapsed_s: float,
+                 speed: float, peak_speed: float) -> Forecast:
+        """The forecast of ``mixture`` for a hand at ``newest`` that has moved ``elapsed_s``
+        since its start (the mixture's origin), now at ``speed`` (m/s), at most
+        ``peak_speed`` so far."""
+        mixture = mixture.sharpened(self.sharpen)
+        g = self.progress_of(mixture, newest)
+        b = int(np.searchsorted(PROGRESS_BINS, g))
+        anchor = self.anchor_at(b)
+        at = None if anchor is None else newest
+        if self.arrival is None:
+            return mixture.forecast(self.position_scale[b], newest=at, anchor=anchor or 0.0)
+        features = features_of(mixture, newest, elapsed_s, speed, peak_speed, anchor or 0.0)
+        return mixture.forecast(self.position_scale[b], self.arrival.predict(features, g),
+                                at, anchor or 0.0)
+
+    @staticmethod
+    def progress_of(mixture: ProMPMixture, newest: np.ndarray) -> float:
+        return progress(float(np.linalg.norm(newest - mixture.origin)),
+                        float(np.linalg.norm(mixture.goal() - newest)))
+
+
+def features_of(mixture: ProMPMixture, newest: np.ndarray, elapsed_s: float, speed: float,
+                peak_speed: float, anchor: float = 0.0) -> np.ndarray:
+    """``arrival_features`` of a hand at ``newest`` with the mixture's goal (anchored by
+    ``anchor``) and time to go."""
+    filters = float(np.exp(mixture.weights @ np.log(mixture.remaining)))
+    goal = mixture.goal(newest, anchor)
+    return arrival_features(elapsed_s, speed, peak_speed,
+                            float(np.linalg.norm(newest - mixture.origin)),
+                            float(np.linalg.norm(goal - newest)), filters)
+
+
+def anchors(goals: np.ndarray, residuals: np.ndarray, ends: np.ndarray,
+            at_progress: np.ndarray) -> tuple[float, ...]:
+    """Per progress bin, the least-squares share ``λ`` in [0, 1] of the mean residual that
+    moves the goal nearest the true end points: ``Σ r·(end - goal) / Σ |r|²`` (that of all in
+    a bin of fewer than ``MIN_BIN_POINTS``)."""
+    def share(rows: np.ndarray) -> float:
+        r, e = residuals[rows], ends[rows] - goals[rows]
+        total = float((r * r).sum())
+        return float(np.clip((r * e).sum() / total, 0.0, 1.0)) if total > 0 else 0.0
+
+    whole = share(np.ones(len(goals), bool))
+    bins = np.searchsorted(PROGRESS_BINS, at_progress)
+    return tuple(share(bins == b) if (bins == b).sum() >= MIN_BIN_POINTS else whole
+                 for b in range(len(PROGRESS_BINS) + 1))
+
+
+@dataclass
+class FoldForecasts:
+    """What the folds' forecasts give, per prediction: arrival features, true time to go,
+    progress, fold, goal, mean residual, true end, and the squared Mahalanobis distances of
+    the truth (``truth_distances``)."""
+
+    features: list = dataclasses.field(default_factory=list)
+    groups: list = dataclasses.field(default_factory=list)
+    goals: list = dataclasses.field(default_factory=list)
+    residuals: list = dataclasses.field(default_factory=list)
+    ends: list = dataclasses.field(default_factory=list)
+    components: list = dataclasses.field(default_factory=list)  # (w, p_c, goals, residuals)
+    newest: list = dataclasses.field(default_factory=list)
+    travelled: list = dataclasses.field(default_factory=list)
+    fractions: list = dataclasses.field(default_factory=list)
+    remaining: list = dataclasses.field(default_factory=list)
+    progress: list = dataclasses.field(default_factory=list)
+    distances: list = dataclasses.field(default_factory=list)  # (goal, *HORIZONS_S) each
+
+
+def truth_distances(forecast: Forecast, future: np.ndarray, end: np.ndarray,
+                    rate_hz: float) -> list[float]:
+    """Squared Mahalanobis distances of the true goal and of the true positions
+    ``HORIZONS_S`` ahead (the end point past the end) under ``forecast``."""
+    means, covs = forecast.at(np.array(HORIZONS_S))
+    truths = [future[i] if i < len(future) else end
+              for i in (round(h * rate_hz) - 1 for h in HORIZONS_S)]
+    points = np.array([end, *truths])
+    mus = np.concatenate([forecast.goal[None], means])
+    sigmas = np.concatenate([forecast.goal_cov[None], covs])
+    diff = points - mus
+    return list(np.einsum("hi,hi->h", diff, np.linalg.solve(sigmas, diff[..., None])[..., 0]))
+
+
+def position_scales(distances: np.ndarray, at_progress: np.ndarray
+                    ) -> tuple[tuple[float, ...], ...]:
+    """Per progress bin, for the goal and each of ``HORIZONS_S`` (``distances`` (N, 4) in that
+    order), the scale that covers 95% of the squared distances (that of the whole column
+    where a bin holds fewer than ``MIN_BIN_POINTS``), within ``SCALE_BOUNDS``."""
+    def scale(d: np.ndarray) -> float:
+        return float(np.clip(np.sqrt(np.quantile(d, 0.95) / CHI2_95_3D), *SCALE_BOUNDS))
+
+    bins = np.searchsorted(PROGRESS_BINS, at_progress)
+    out = []
+    for b in range(len(PROGRESS_BINS) + 1):
+        rows = bins == b
+        out.append(tuple(scale(column[rows]) if rows.sum() >= MIN_BIN_POINTS else scale(column)
+                         for column in distances.T))
+    return tuple(out)
+
+
+def choose_goal(folds: FoldForecasts) -> tuple[float, tuple[float, ...]]:
+    """The class sharpening of ``SHARPEN_CHOICES`` and its anchors (``anchors``) whose goals
+    have the lowest sum over the fractions 30% to 90% of the goal error's median and 90th
+    percentile on the folds: the mixture's mean (1) is nearest on average, the likeliest
+    class's (larger powers) more often near."""
+    ends, newest = np.array(folds.ends), np.array(folds.newest)
+    travelled, fractions = np.array(folds.travelled), np.array(folds.fractions)
+    scored = (fractions >= 0.3 - 1e-9) & (fractions <= 0.9 + 1e-9)
+    best = None
+    for power in SHARPEN_CHOICES:
+        goals, residuals = [], []
+        for w, p, g, r in folds.components:
+            log_w = np.log(w) + (power - 1.0) * np.log(np.maximum(p, 1e-300))
+            v = np.exp(log_w - log_w.max())
+            v /= v.sum()
+            goals.append(v @ g)
+            residuals.append(v @ r)
+        goals, residuals = np.array(goals), np.array(residuals)
+        at = np.array([progress(t, float(np.linalg.norm(g - x)))
+                       for t, g, x in zip(travelled, goals, newest)])
+        shares = anchors(goals, residuals, ends, at)
+        moved = goals + np.array(shares)[np.searchsorted(PROGRESS_BINS, at)][:, None] * residuals
+        error = np.linalg.norm(moved - ends, axis=1)
+        cost = sum(np.median(error[fractions == f]) + np.percentile(error[fractions == f], 90)
+                   for f in np.unique(fractions[scored]))
+        if best is None or cost < best[0]:
+            best = (cost, power, shares)
+    return best[1], best[2]
+
+
+def learn_forecast(model, trajs: Sequence[np.ndarray], labels: Sequence[str], folds,
+                   params: dict | None, method_type: type):
+    """``model`` with its ``ForecastCalibration`` learned on ``folds`` (as ``calibrate``'s),
+    added to its calibration; unchanged where no fold can learn every class."""
+    usable = [(test, fold) for test, fold in folds if fold is not None]
+    if not usable or not model.calibration:
+        return model
+    params = {k: v for k, v in (params or {}).items() if k not in ("threshold", "calibrated")}
+    base = {k: v for k, v in model.calibration.items() if not k.startswith("forecast_")}
+    methods = [(test, method_type(**params).use_model(
+        dataclasses.replace(fold, calibration=base))) for test, fold in usable]
+    first = FoldForecasts()
+    for test, method in methods:
+        _fold_forecasts(method, [trajs[i] for i in test], ForecastCalibration(), first)
+    sharpen, anchor = choose_goal(first)
+    second = FoldForecasts()
+    for g, (test, method) in enumerate(methods):
+        _fold_forecasts(method, [trajs[i] for i in test],
+                        ForecastCalibration(sharpen=sharpen, anchor=anchor), second)
+        second.groups += [g] * (len(second.remaining) - len(second.groups))
+    arrival = fit_arrival(np.array(second.features), np.array(second.remaining),
+                          np.array(second.progress), np.array(second.groups))
+    third = FoldForecasts()
+    for test, method in methods:
+        _fold_forecasts(method, [trajs[i] for i in test],
+                        ForecastCalibration(arrival, sharpen, anchor=anchor), third)
+    scales = position_scales(np.array(third.distances), np.array(third.progress))
+    learned = ForecastCalibration(arrival, sharpen, scales, anchor).to_dict() | {
+        "forecast_predictions": len(first.remaining)}
+    return dataclasses.replace(model, calibration=base | learned)
+
+
+def _fold_forecasts(method, trajs: Sequence[np.ndarray], calibration: ForecastCalibration,
+                    out: FoldForecasts) -> None:
+    """Forecast each held-out movement at ``FORECAST_FRACTIONS`` into ``out``."""
+    from promp_predictor.core.fractions import cut_length
+
+    rate = method.model_.rate_hz
+    for x in trajs:
+        stream = method.new_stream()
+        for f in FORECAST_FRACTIONS:
+            n = cut_length(len(x), f)
+            if n >= len(x):
+                continue
+            stream.extend(x[len(stream):n])
+            stream.predict()
+            mixture = stream.mixture()
+            newest, path = x[n - 1], stream.path
+            elapsed = (n - 1) / rate
+            goals, _ = mixture.positions(np.ones((len(mixture.phase), 1)))
+            out.components.append((mixture.weights, mixture.class_proba, goals[:, 0],
+                                   mixture.residuals(newest)))
+            out.newest.append(newest)
+            out.travelled.append(float(np.linalg.norm(newest - mixture.origin)))
+            out.fractions.append(f)
+            mixture = mixture.sharpened(calibration.sharpen)
+            g = ForecastCalibration.progress_of(mixture, newest)
+            anchor = calibration.anchor_at(int(np.searchsorted(PROGRESS_BINS, g))) or 0.0
+            out.features.append(features_of(mixture, newest, elapsed, path.speed,
+                                            path.peak_speed, anchor))
+            out.goals.append(mixture.goal())
+            out.residuals.append(mixture.weights @ mixture.residuals(newest))
+            out.ends.append(x[-1])
+            out.remaining.append((len(x) - n) / rate)
+            out.progress.append(g)
+            forecast = calibration.forecast(mixture, newest, elapsed, path.speed,
+                                            path.peak_speed)
+            out.distances.append(truth_distances(forecast, x[n:], x[-1], rate))
