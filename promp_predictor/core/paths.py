@@ -127,6 +127,12 @@ class PathRecorder:
         self.size = end
 
     @property
+    def velocity(self) -> np.ndarray:
+        """The newest sample's velocity (m/s, 3,): its displacement over the speed's lag."""
+        span = min(self.lag, max(self.count - 1, 1))
+        return np.array(self._heading) * (self.rate_hz / span)
+
+    @property
     def arrival(self) -> float:
         """``1 - speed / peak speed``: 0 at full speed, towards 1 as the hand comes to rest after
         having moved (0 before it has)."""

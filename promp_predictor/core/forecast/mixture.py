@@ -25,7 +25,8 @@ DEFAULT_STEP_S = 0.05  # the forecast's time step
 MAX_HORIZON_S = 5.0  # nothing is forecast further ahead
 MIN_ARRIVAL_S = 0.01  # a component at phase 1 arrives within a sample
 ARRIVAL_QUANTILES = (0.025, 0.975)
-SCALE_HORIZONS_S = (0.25, 0.5, 1.0)  # the position scales' horizons (``scales.HORIZONS_S``)
+SCALE_HORIZONS_S = (0.25, 0.5, 1.0)
+VELOCITY_PHASE_STEP = 0.01  # the position scales' horizons (``scales.HORIZONS_S``)
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,20 @@ class ProMPMixture:
         """Each component's time to go (s), at least ``MIN_ARRIVAL_S``."""
         return np.maximum((1.0 - self.phase) * self.duration, MIN_ARRIVAL_S)
 
+    def retimed(self, median_s: float) -> ProMPMixture:
+        """The mixture with every duration scaled so that the components' weighted geometric
+        mean time to go is ``median_s``."""
+        factor = median_s / float(np.exp(self.weights @ np.log(self.remaining)))
+        return dataclasses.replace(self, duration=self.duration * factor)
+
+    def velocities(self) -> np.ndarray:
+        """Each component's mean velocity now (M, 3, m/s), by a difference over 1% of phase."""
+        step = np.where(self.phase < 1.0, np.minimum(VELOCITY_PHASE_STEP, 1.0 - self.phase),
+                        VELOCITY_PHASE_STEP)
+        lo = np.where(self.phase < 1.0, self.phase, 1.0 - step)
+        means, _ = self.positions(np.stack([lo, lo + step], axis=1))
+        return (means[:, 1] - means[:, 0]) / (step * self.duration)[:, None]
+
     def residuals(self, newest: np.ndarray) -> np.ndarray:
         """How far the hand at ``newest`` is from each component's mean at its phase now
         (M, 3)."""
@@ -92,7 +107,8 @@ class ProMPMixture:
 
     def forecast(self, position_scale: float | tuple[float, ...] = 1.0,
                  arrival: tuple[float, float] | None = None, newest: np.ndarray | None = None,
-                 anchor: float = 0.0, step: float = DEFAULT_STEP_S,
+                 anchor: float = 0.0, velocity: tuple[np.ndarray, float] | None = None,
+                 step: float = DEFAULT_STEP_S,
                  max_horizon: float = MAX_HORIZON_S) -> Forecast:
         """The mixture's moments every ``step`` s from now up to the arrival's upper bound (at
         most ``max_horizon``), its goal and its arrival; every covariance times
@@ -103,17 +119,20 @@ class ProMPMixture:
         without one, the components' own times, with no interval (the point arrival: the
         components' weighted geometric mean). With
         ``newest``, each component is moved by its residual there (``residuals``): all of it
-        now, ``anchor`` of it at its end, linearly in its phase between."""
-        duration, remaining = self.duration, self.remaining
+        now, ``anchor`` of it at its end, linearly in its phase between. ``velocity``: the
+        hand's velocity now and a time constant: each component's path is moved by its
+        velocity's mismatch times ``velocity_offset`` (the hand goes on as fast for a moment,
+        the component's own course takes over; the goal is not moved)."""
+        mixture = self
         if arrival is None:
-            mean, interval = float(np.exp(self.weights @ np.log(remaining))), None
-            upper = float(remaining.max())
+            mean = float(np.exp(self.weights @ np.log(self.remaining)))
+            interval, upper = None, float(self.remaining.max())
         else:
             median, spread = arrival
-            factor = median / float(np.exp(self.weights @ np.log(remaining)))
-            duration = duration * factor
+            mixture = self.retimed(median)
             mean, interval = arrival_moments(np.ones(1), np.array([median]), max(spread, 1e-3))
             upper = interval[1]
+        duration = mixture.duration
         n = int(np.ceil(min(max(upper, step), max_horizon) / step))
         times = step * np.arange(n + 1)
         phases = np.minimum(self.phase[:, None] + times[None, :] / duration[:, None], 1.0)
@@ -124,11 +143,27 @@ class ProMPMixture:
             share = np.clip((phases - self.phase[:, None]) / rest, 0.0, 1.0)
             weight = 1.0 - (1.0 - anchor) * share  # 1 now, ``anchor`` at the end
             means = means + weight[..., None] * self.residuals(newest)[:, None, :]
+        if velocity is not None:  # the velocity now, its mismatch fading (``velocity_offset``)
+            now, time_constant = velocity
+            mismatch = np.asarray(now, float) - mixture.velocities()  # (M, 3)
+            offset = velocity_offset(np.append(times, np.inf), time_constant)
+            means = means + offset[None, :, None] * mismatch[:, None, :]
         mean_path, cov = mixture_moments(self.weights, means, covs)
         scale = np.broadcast_to(np.asarray(position_scale, float), (len(SCALE_HORIZONS_S) + 1,))
         cov[:-1] *= np.interp(times, SCALE_HORIZONS_S, scale[1:])[:, None, None] ** 2
         cov[-1] *= scale[0] ** 2
         return Forecast(times, mean_path[:-1], cov[:-1], mean_path[-1], cov[-1], mean, interval)
+
+
+def velocity_offset(times: np.ndarray, time_constant: float) -> np.ndarray:
+    """``τ exp(-τ / τ_c)``: how far a velocity mismatch moves the path ``τ`` s ahead (slope 1
+    now, largest at ``τ_c``, 0 at the goal); 0 everywhere for ``τ_c = 0``."""
+    times = np.asarray(times, dtype=float)
+    if time_constant <= 0:
+        return np.zeros_like(times)
+    with np.errstate(invalid="ignore"):
+        out = times * np.exp(-times / time_constant)
+    return np.where(np.isfinite(times), out, 0.0)
 
 
 def mixture_moments(weights: np.ndarray, means: np.ndarray, covs: np.ndarray

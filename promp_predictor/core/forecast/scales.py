@@ -1,14 +1,22 @@
-"""What a forecast learns on held-out folds of the training data: the arrival model
-(``arrival.py``) and how much its position covariances are widened (``ForecastCalibration``).
+"""What a forecast learns on held-out folds of the training data (``ForecastCalibration``).
 
 The training persons' folds (``calibration.held_out_models``: leave one person out with several
 persons, else 3-fold within the one) each forecast their held-out movements at
-``FORECAST_FRACTIONS`` from a model of the rest, with the probabilities as the calibrated model
-gives them. The arrival model is fitted to the true times to go; then, with it, the position
-scale of each progress bin is the one that puts 95% of the true goal and future points
-(``HORIZONS_S`` ahead) of that bin inside their 95% ellipsoids: the squared Mahalanobis
-distances scale as ``1 / s²``, so ``s² = quantile_95(d²) / CHI2_95_3D``. The test person is
-never seen: ``evaluate --lopo`` trains each fold's model, this included, on the others.
+``FORECAST_FRACTIONS`` from a model of the rest, with the class probabilities as the calibrated
+model gives them. In turn, on those forecasts:
+
+1. the goal: the class sharpening (``SHARPEN_CHOICES``) and, per progress bin, the anchor
+   (how much of the hand's residual now still moves the goal), by the goal error
+   (``choose_goal``);
+2. the arrival model (``arrival.py``), fitted to the true times to go;
+3. the velocity offset's time constant (``VELOCITY_CHOICES``), by the path error 0.25 and
+   0.5 s ahead; then the position scale of each progress bin, for the goal and each of
+   ``HORIZONS_S``: the one that puts 95% of the truth inside the 95% ellipsoids. The squared
+   Mahalanobis distances scale as ``1 / s²``, so ``s² = quantile_95(d²) / CHI2_95_3D`` (times
+   ``ONE_PERSON_SCALE`` with one training person).
+
+The test person is never seen: ``evaluate --lopo`` trains each fold's model, this included, on
+the others.
 """
 
 from __future__ import annotations
@@ -27,12 +35,23 @@ from promp_predictor.core.forecast.arrival import (
     progress,
 )
 from promp_predictor.core.forecast.forecast import CHI2_95_3D, Forecast
-from promp_predictor.core.forecast.mixture import SCALE_HORIZONS_S, ProMPMixture
+from promp_predictor.core.forecast.mixture import (
+    SCALE_HORIZONS_S,
+    ProMPMixture,
+    velocity_offset,
+)
 
 FORECAST_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 HORIZONS_S = SCALE_HORIZONS_S
 SCALE_BOUNDS = (0.5, 10.0)
 SHARPEN_CHOICES = (1.0, 2.0, 4.0, 8.0, 16.0)
+# With one training person its folds cannot show how far the next person's movements differ
+# (as the class calibration's T >= 1 rule says, ``calibration.py``): the scales its folds
+# give are multiplied by this. It is the median, over the 12 one-person-train pairs of
+# icub_heights, of the scale that covers 95% of the other person's truth over the scale that
+# covers 95% of the folds' (0.87 to 3.87, median 1.96; docs/forecast.md).
+ONE_PERSON_SCALE = 2.0
+VELOCITY_CHOICES = (0.0, 0.05, 0.1, 0.2, 0.4)  # s
 MIN_BIN_POINTS = 20
 
 
@@ -49,11 +68,13 @@ class ForecastCalibration:
     position_scale: tuple[tuple[float, ...], ...] = ((1.0,) * (len(HORIZONS_S) + 1),) * (
         len(PROGRESS_BINS) + 1)
     anchor: tuple[float, ...] | None = None
+    velocity_time: float = 0.0
 
     def to_dict(self) -> dict:
         out = {"forecast_position_scale": [[float(v) for v in row]
                                            for row in self.position_scale],
-               "forecast_sharpen": float(self.sharpen)}
+               "forecast_sharpen": float(self.sharpen),
+               "forecast_velocity_time": float(self.velocity_time)}
         if self.anchor is not None:
             out["forecast_anchor"] = [float(v) for v in self.anchor]
         return out | (self.arrival.to_dict() if self.arrival is not None else {})
@@ -66,26 +87,31 @@ class ForecastCalibration:
                    float(calibration.get("forecast_sharpen", 1.0)),
                    tuple(tuple(float(v) for v in row) for row in scale)
                    if isinstance(scale, list) else cls.position_scale,
-                   tuple(float(v) for v in anchor) if isinstance(anchor, list) else None)
+                   tuple(float(v) for v in anchor) if isinstance(anchor, list) else None,
+                   float(calibration.get("forecast_velocity_time", 0.0)))
 
     def anchor_at(self, bin_index: int) -> float | None:
         return None if self.anchor is None else self.anchor[bin_index]
 
     def forecast(self, mixture: ProMPMixture, newest: np.ndarray, elapsed_s: float,
-                 speed: float, peak_speed: float) -> Forecast:
+                 speed: float, peak_speed: float, velocity: np.ndarray | None = None
+                 ) -> Forecast:
         """The forecast of ``mixture`` for a hand at ``newest`` that has moved ``elapsed_s``
         since its start (the mixture's origin), now at ``speed`` (m/s), at most
-        ``peak_speed`` so far."""
+        ``peak_speed`` so far, at ``velocity`` (3,) (None: the components' own)."""
         mixture = mixture.sharpened(self.sharpen)
         g = self.progress_of(mixture, newest)
         b = int(np.searchsorted(PROGRESS_BINS, g))
         anchor = self.anchor_at(b)
         at = None if anchor is None else newest
+        moving = (velocity, self.velocity_time) if (
+            velocity is not None and self.velocity_time > 0) else None
         if self.arrival is None:
-            return mixture.forecast(self.position_scale[b], newest=at, anchor=anchor or 0.0)
+            return mixture.forecast(self.position_scale[b], newest=at, anchor=anchor or 0.0,
+                                    velocity=moving)
         features = features_of(mixture, newest, elapsed_s, speed, peak_speed, anchor or 0.0)
         return mixture.forecast(self.position_scale[b], self.arrival.predict(features, g),
-                                at, anchor or 0.0)
+                                at, anchor or 0.0, moving)
 
     @staticmethod
     def progress_of(mixture: ProMPMixture, newest: np.ndarray) -> float:
@@ -137,21 +163,50 @@ class FoldForecasts:
     fractions: list = dataclasses.field(default_factory=list)
     remaining: list = dataclasses.field(default_factory=list)
     progress: list = dataclasses.field(default_factory=list)
-    distances: list = dataclasses.field(default_factory=list)  # (goal, *HORIZONS_S) each
+    horizon_means: list = dataclasses.field(default_factory=list)  # (goal, *HORIZONS_S)
+    horizon_covs: list = dataclasses.field(default_factory=list)
+    truths: list = dataclasses.field(default_factory=list)
+    mismatch: list = dataclasses.field(default_factory=list)  # velocity now - the mixture's
 
 
-def truth_distances(forecast: Forecast, future: np.ndarray, end: np.ndarray,
-                    rate_hz: float) -> list[float]:
-    """Squared Mahalanobis distances of the true goal and of the true positions
-    ``HORIZONS_S`` ahead (the end point past the end) under ``forecast``."""
-    means, covs = forecast.at(np.array(HORIZONS_S))
+def horizon_truths(future: np.ndarray, end: np.ndarray, rate_hz: float) -> np.ndarray:
+    """The true goal and the true positions ``HORIZONS_S`` ahead (the end point past the
+    end): (4, 3)."""
     truths = [future[i] if i < len(future) else end
               for i in (round(h * rate_hz) - 1 for h in HORIZONS_S)]
-    points = np.array([end, *truths])
-    mus = np.concatenate([forecast.goal[None], means])
-    sigmas = np.concatenate([forecast.goal_cov[None], covs])
-    diff = points - mus
-    return list(np.einsum("hi,hi->h", diff, np.linalg.solve(sigmas, diff[..., None])[..., 0]))
+    return np.array([end, *truths])
+
+
+def squared_distances(means: np.ndarray, covs: np.ndarray, truths: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances of ``truths`` (..., 3) under ``means``, ``covs``."""
+    diff = truths - means
+    return np.einsum("...i,...i->...", diff, np.linalg.solve(covs, diff[..., None])[..., 0])
+
+
+def choose_velocity_time(folds: FoldForecasts) -> float:
+    """The time constant of ``VELOCITY_CHOICES`` (0: off) whose velocity offset gives the
+    lowest sum of the median and 90th-percentile path errors ``HORIZONS_S[:2]`` ahead on the
+    folds."""
+    means, truths = np.array(folds.horizon_means), np.array(folds.truths)
+    mismatch = np.array(folds.mismatch)
+    best = None
+    for tc in VELOCITY_CHOICES:
+        offset = velocity_offset(np.array(HORIZONS_S[:2]), tc)
+        moved = means[:, 1:3] + offset[None, :, None] * mismatch[:, None, :]
+        error = np.linalg.norm(moved - truths[:, 1:3], axis=2)
+        cost = float((np.median(error, axis=0) + np.percentile(error, 90, axis=0)).sum())
+        if best is None or cost < best[0]:
+            best = (cost, tc)
+    return best[1]
+
+
+def fold_distances(folds: FoldForecasts, velocity_time: float) -> np.ndarray:
+    """The folds' squared Mahalanobis distances (N, 4) of the truth under their forecasts with
+    the velocity offset of ``velocity_time``."""
+    means = np.array(folds.horizon_means)
+    offset = velocity_offset(np.array([np.inf, *HORIZONS_S]), velocity_time)
+    means = means + offset[None, :, None] * np.array(folds.mismatch)[:, None, :]
+    return squared_distances(means, np.array(folds.horizon_covs), np.array(folds.truths))
 
 
 def position_scales(distances: np.ndarray, at_progress: np.ndarray
@@ -227,8 +282,11 @@ def learn_forecast(model, trajs: Sequence[np.ndarray], labels: Sequence[str], fo
     for test, method in methods:
         _fold_forecasts(method, [trajs[i] for i in test],
                         ForecastCalibration(arrival, sharpen, anchor=anchor), third)
-    scales = position_scales(np.array(third.distances), np.array(third.progress))
-    learned = ForecastCalibration(arrival, sharpen, scales, anchor).to_dict() | {
+    velocity_time = choose_velocity_time(third)
+    scales = position_scales(fold_distances(third, velocity_time), np.array(third.progress))
+    if model.calibration.get("scheme") != "leave-one-person-out":  # one training person
+        scales = tuple(tuple(v * ONE_PERSON_SCALE for v in row) for row in scales)
+    learned = ForecastCalibration(arrival, sharpen, scales, anchor, velocity_time).to_dict() | {
         "forecast_predictions": len(first.remaining)}
     return dataclasses.replace(model, calibration=base | learned)
 
@@ -256,7 +314,7 @@ def _fold_forecasts(method, trajs: Sequence[np.ndarray], calibration: ForecastCa
             out.newest.append(newest)
             out.travelled.append(float(np.linalg.norm(newest - mixture.origin)))
             out.fractions.append(f)
-            mixture = mixture.sharpened(calibration.sharpen)
+            raw, mixture = mixture, mixture.sharpened(calibration.sharpen)
             g = ForecastCalibration.progress_of(mixture, newest)
             anchor = calibration.anchor_at(int(np.searchsorted(PROGRESS_BINS, g))) or 0.0
             out.features.append(features_of(mixture, newest, elapsed, path.speed,
@@ -266,6 +324,11 @@ def _fold_forecasts(method, trajs: Sequence[np.ndarray], calibration: ForecastCa
             out.ends.append(x[-1])
             out.remaining.append((len(x) - n) / rate)
             out.progress.append(g)
-            forecast = calibration.forecast(mixture, newest, elapsed, path.speed,
-                                            path.peak_speed)
-            out.distances.append(truth_distances(forecast, x[n:], x[-1], rate))
+            forecast = calibration.forecast(raw, newest, elapsed, path.speed, path.peak_speed)
+            means, covs = forecast.at(np.array(HORIZONS_S))
+            out.horizon_means.append(np.concatenate([forecast.goal[None], means]))
+            out.horizon_covs.append(np.concatenate([forecast.goal_cov[None], covs]))
+            out.truths.append(horizon_truths(x[n:], x[-1], rate))
+            timed = (mixture.retimed(calibration.arrival.predict(out.features[-1], g)[0])
+                     if calibration.arrival is not None else mixture)
+            out.mismatch.append(path.velocity - timed.weights @ timed.velocities())

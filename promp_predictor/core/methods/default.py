@@ -374,4 +374,4 @@ class DefaultStream(Stream):
         m = self.method
         return m.forecast_calibration_.forecast(
             self.mixture(proba), self.path.newest, (self.n - 1) / m.model_.rate_hz,
-            self.path.speed, self.path.peak_speed)
+            self.path.speed, self.path.peak_speed, self.path.velocity)
