@@ -4,12 +4,14 @@ bench, soak, build-demo-model and demo."""
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from promp_predictor.cli import forecast_commands as fc
 from promp_predictor.cli import recording_commands as rec
 from promp_predictor.cli.arg_types import (
     fraction_list,
@@ -205,6 +207,7 @@ def cmd_evaluate(args) -> None:
     if args.threshold is not None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
+    fc.check_forecast_options(args)
     if args.unknown:
         evaluate_unknown_classes(args, params)
         return
@@ -215,15 +218,19 @@ def cmd_evaluate(args) -> None:
     say = (lambda _m: None) if args.quiet else progress
     total = len(movements) * len(args.methods)
     adapt = adapt_spec(args)
+    learnt: dict = {}  # what the forecasts are of: the folds, or the model and its training set
     if args.lopo:
         say(f"leave-one-person-out over {len(movements)} movements")
+        folds = evaluate.lopo_folds(movements, params, say)
+        if args.forecast:  # the forecasts of the same fold models, trained once
+            folds, learnt["folds"] = itertools.tee(folds)
         with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
             results = evaluate.leave_one_person_out(movements, args.methods, args.fractions,
                                                     params, jobs=args.jobs, progress=say,
-                                                    advance=advance, adapt=adapt)
+                                                    advance=advance, adapt=adapt, folds=folds)
         title = f"{args.dataset}: leave-one-person-out"
     else:
-        results, title = _evaluate_model(args, movements, params, say, total, adapt)
+        results, title, learnt = _evaluate_model(args, movements, params, say, total, adapt)
     extra: dict = {}
     if adapt is not None:
         results, unadapted, info = results
@@ -232,6 +239,9 @@ def cmd_evaluate(args) -> None:
     calibration = {name: evaluate.pooled_calibration(r) for name, r in results.items()}
     print(tables.report(results, title))
     print("\n" + tables.calibration_table(results, calibration))
+    if args.forecast:
+        extra["forecast"] = fc.evaluate_forecasts(args, movements, params, say, adapt,
+                                                  title=title, **learnt)
     if args.json:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
@@ -243,10 +253,13 @@ def cmd_evaluate(args) -> None:
         plot_accuracy(results, args.plot, title)
         plot_reliability(results, reliability_path(args.plot), title)
         say(f"wrote {args.plot} and {reliability_path(args.plot)}")
+        if args.forecast:
+            fc.forecast_pictures(extra["forecast"], args.plot, title, say)
 
 
 def _evaluate_model(args, movements, params, say, total, adapt):
-    """evaluate with --model (not --lopo): the results and the title."""
+    """evaluate with --model (not --lopo): the results, the title, and the model and training
+    movements (None without --train) the forecasts are of."""
     from promp_predictor.core import evaluate
 
     if not args.model:
@@ -273,7 +286,7 @@ def _evaluate_model(args, movements, params, say, total, adapt):
 
             results = evaluate_adapted(model, movements, args.methods, adapt,
                                        args.fractions, params, args.jobs, train, advance)
-    return results, f"{args.dataset} with model {args.model}"
+    return results, f"{args.dataset} with model {args.model}", {"model": model, "train": train}
 
 
 def add_adapt_arguments(s) -> None:
@@ -343,12 +356,16 @@ def _online_output(report: dict, args) -> None:
               f"{late['first_correct']}, decision fraction {late['decision_fraction']}")
     if "adaptation" in report:
         print(f"adaptation: {report['adaptation']}")
+    if "forecast" in report:
+        from promp_predictor.online.forecast_scoring import format_forecast_scores
+
+        print("\n" + format_forecast_scores(report["forecast"]))
     if args.json:
         keys = ("classes", "movements", "predictions", "confusion", "first_correct",
                 "last_correct", "accuracy", "precision", "decision_fraction", "latency_ms",
                 "method", "threshold", "counts", "replay", "passes",
                 "unknown_classes", "false_alarms", "precision_published", "second_half",
-                "adaptation")  # stream: no replay;
+                "adaptation", "forecast")  # stream: no replay;
         # passes: a replay whose stamps went back in time (played twice, --passes)
         atomic_write_json(args.json, {k: report[k] for k in keys if k in report})
         progress(f"wrote {args.json}")
@@ -372,11 +389,13 @@ def cmd_stream(args) -> None:
                        ("--write-params", bool(args.write_params))), "--sweep", "stream: ")
     params = _params(args)
     if args.sweep:
+        if args.forecast:
+            raise CommandError("stream: --forecast does not go with --sweep")
         rec.cmd_sweep(args, params)
         return
     trace = OnlineTrace() if args.plot else None
-    report = rec.run_online(args, lambda tr, adv: stream_bag(args.bag, args.model, params,
-                                                             args.topic, tr, adv), trace)
+    report = rec.run_online(args, lambda tr, adv: stream_bag(
+        args.bag, args.model, params, args.topic, tr, adv, forecast=args.forecast), trace)
     _online_output(report, args)
     if args.plot:
         rec.online_pictures(args, report, trace)
@@ -521,6 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--train", help="the training dataset, for the reference methods "
                                    "(aeon_knn_dtw, aeon_knn_dtw_cuts) when not --lopo")
     add_adapt_arguments(s)
+    fc.add_forecast_arguments(s)
     rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 
@@ -549,6 +569,10 @@ def build_parser() -> argparse.ArgumentParser:
                            help="play the bag N times in a row, as ros2 bag play again or "
                            "--loop (the same stamps again); each pass scored, and pooled")
             add_domain_id(s)
+        if name == "stream":
+            s.add_argument("--forecast", action="store_true",
+                           help="also score each prediction's forecast against the "
+                                "recording's own future (its labelled movements)")
         rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)
 

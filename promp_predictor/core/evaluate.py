@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import warnings
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -182,27 +182,15 @@ def evaluate(model: MovementModel, test: Sequence[Movement], methods: Sequence[s
     return results
 
 
-def leave_one_person_out(
-    movements: Sequence[Movement],
-    methods: Sequence[str],
-    fractions: Sequence[float] = PAPER_FRACTIONS,
-    params: dict[str, dict] | None = None,
-    jobs: int = 1,
-    progress: Callable[[str], None] | None = None,
-    advance: Callable[[int], None] | None = None,
-    adapt=None,
-):
-    """Train on all persons but one, test on that one, for each person; counts are summed.
-
-    With ``adapt`` (an ``adapted_evaluation.AdaptSpec``) each fold's model is adapted to the
-    test person first (``evaluate_adapted``): then the adapted results, the
-    base model's on the same scored movements, and what was adapted on per person."""
+def lopo_folds(movements: Sequence[Movement], params: dict[str, dict] | None = None,
+               progress: Callable[[str], None] | None = None
+               ) -> Iterator[tuple[str, list[Movement], list[Movement], MovementModel]]:
+    """The folds of leave-one-person-out, one person after the other: (person, training
+    movements, test movements, the model trained on the others with ``train_model``). A class
+    with fewer than ``MIN_CLASS_MOVEMENTS`` training movements is left out of its fold."""
     persons = sorted({m.person for m in movements})
     if len(persons) < 2:
         raise ValueError(f"leave-one-person-out needs >= 2 persons, found {persons}")
-    total: dict[str, dict] = {}
-    total_unadapted: dict[str, dict] = {}
-    adapt_info: dict[str, dict] = {}
     for person in persons:
         train = [m for m in movements if m.person != person]
         test = [m for m in movements if m.person == person]
@@ -219,6 +207,32 @@ def leave_one_person_out(
             model = train_model(train, params=(params or {}).get("default"))
         except ModelError as exc:
             raise ModelError(f"fold {person} (trained without that person): {exc}") from None
+        yield person, train, test, model
+
+
+def leave_one_person_out(
+    movements: Sequence[Movement],
+    methods: Sequence[str],
+    fractions: Sequence[float] = PAPER_FRACTIONS,
+    params: dict[str, dict] | None = None,
+    jobs: int = 1,
+    progress: Callable[[str], None] | None = None,
+    advance: Callable[[int], None] | None = None,
+    adapt=None,
+    folds: Iterable[tuple[str, list[Movement], list[Movement], MovementModel]] | None = None,
+):
+    """Train on all persons but one, test on that one, for each person; counts are summed.
+
+    With ``adapt`` (an ``adapted_evaluation.AdaptSpec``) each fold's model is adapted to the
+    test person first (``evaluate_adapted``): then the adapted results, the
+    base model's on the same scored movements, and what was adapted on per person. ``folds``:
+    ``lopo_folds(movements, params, progress)``'s, where already made (e.g. ``itertools.tee``d
+    to evaluate the forecasts of the same models)."""
+    total: dict[str, dict] = {}
+    total_unadapted: dict[str, dict] = {}
+    adapt_info: dict[str, dict] = {}
+    for _person, train, test, model in (lopo_folds(movements, params, progress)
+                                        if folds is None else folds):
         if adapt is None:
             add_pooled(total, evaluate(model, test, methods, fractions, params, jobs,
                                        train=train, advance=advance))

@@ -4,9 +4,10 @@ deterministic, the same code the node runs (``recordings.bag_stream`` runs a bag
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
+from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.methods import Method, Prediction
 from promp_predictor.online.adapting import OnlineAdaptation
 from promp_predictor.online.handoff import Predictor, Snapshot
@@ -22,6 +23,7 @@ class OnlinePrediction:
     movement_id: int
     n_points: int
     prediction: Prediction
+    forecast: Forecast | None = None  # with run_stream(forecast=True)
 
 
 def run_stream(
@@ -31,14 +33,20 @@ def run_stream(
     threshold: float,
     latencies_ms: list[float] | None = None,
     adaptation: OnlineAdaptation | None = None,
+    *,
+    forecast: bool | Callable[[int], bool] = False,
 ) -> tuple[list[OnlinePrediction], Segmenter]:
     """Segment (stamp ns, frame, xyz) poses and predict after every accepted pose once ready.
 
     Deterministic. If ``latencies_ms`` is given, the compute time of each prediction (wall
     clock, ms) is appended to it; it does not affect the results. With ``adaptation``, each
     movement that ends adapts the method of the next ones (``adapting.OnlineAdaptation``).
+    With ``forecast`` True, each prediction carries its forecast (``Predictor.forecast``),
+    made after its latency is taken; a function of the stamp (ns): those whose stamp it
+    accepts.
     """
     segmenter, predictor = Segmenter(config), Predictor()
+    wants = forecast if callable(forecast) else (lambda _stamp: bool(forecast))
     out: list[OnlinePrediction] = []
     last: tuple[int, object] | None = None  # the newest snapshot's movement id and points
     for stamp, frame, xyz in poses:
@@ -56,7 +64,8 @@ def run_stream(
         if latencies_ms is not None:
             latencies_ms.append(1e3 * (time.perf_counter() - start))
         out.append(OnlinePrediction(snap.stamp_ns, snap.movement_id, len(snap.points),
-                                    prediction))
+                                    prediction,
+                                    predictor.forecast(snap) if wants(snap.stamp_ns) else None))
     return out, segmenter
 
 

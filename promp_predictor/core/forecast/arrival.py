@@ -22,6 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 FLOOR = {"time": 0.01, "speed": 0.001, "distance": 0.001}
+# The times to go the model is fitted to are at least this (s): a reach's last samples would
+# otherwise widen the log-normal spread of the last bin without bound (0.01 s against 0.02 s
+# is a factor of 2 in log space, a hundredth of a second in time).
+MIN_REMAINING_FIT_S = 0.1
 PROGRESS_BINS = (0.25, 0.5, 0.75)  # the edges of the spread's bins of the spatial progress
 RIDGE = 1e-3
 N_FEATURES = 8
@@ -109,7 +113,7 @@ def fit_arrival(features: np.ndarray, remaining_s: np.ndarray, at_progress: np.n
     progress, the fold ``groups`` they were held out in): per bin of the progress the ridge or
     the filters' time, and the 95th percentile of the chosen one's absolute held-out log
     residuals over 1.96 (all rows' for a bin of fewer than 10)."""
-    y = np.log(np.maximum(remaining_s, FLOOR["time"]))
+    y = np.log(np.maximum(remaining_s, MIN_REMAINING_FIT_S))
     coef_all = ridge(features, y)
     held = {"ridge": held_out_log(features, y, np.asarray(groups)), "filters": features[:, -1]}
     bins = np.searchsorted(PROGRESS_BINS, at_progress)

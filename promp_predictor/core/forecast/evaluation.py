@@ -125,19 +125,21 @@ def forecast_rows(model: MovementModel, test: Sequence[Movement],
             for i in range(chunks)]
     rows: Rows = {name: [] for name in names}
     if chunks == 1:
-        parts = map(_worker, args)
-    else:
-        pool = ProcessPoolExecutor(jobs)
-        parts = pool.map(_worker, args)
+        _gather(rows, map(_worker, args), advance)
+        return rows
+    with ProcessPoolExecutor(jobs) as pool:
+        _gather(rows, pool.map(_worker, args), advance)
+    return rows
+
+
+def _gather(rows: Rows, parts, advance: Callable[[int], None] | None) -> None:
+    """The workers' rows, as they come, into ``rows``; ``advance(k)`` told of each part."""
     for part in parts:
         for movement in part:
             for name, got in movement.items():
                 rows[name] += got
         if advance is not None:
             advance(len(part))
-    if chunks > 1:
-        pool.shutdown()
-    return rows
 
 
 def summarise_rows(rows: Rows) -> dict[str, dict]:
