@@ -613,3 +613,35 @@ def test_pooling_takes_whichever_fractions_lie_from_30_to_90_percent() -> None:
     table = calibration_table({"m": none}, {"m": pooled})
     assert "nothing pooled: no fraction from 30% to 90% observed" in table
     assert "pooled " not in table.splitlines()[-1]
+
+
+def test_the_held_out_person_never_reaches_what_the_forecast_learns(
+        movements: list[Movement], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``evaluate --forecast --lopo``: every movement the forecast's calibration forecasts on
+    its folds (``forecast.scales._fold_forecasts``: the sharpening, anchors, arrival model,
+    velocity offset and scales are chosen on them) belongs to the training persons of that
+    fold; the tested person's movements are only ever scored."""
+    from promp_predictor.core.forecast import protocols, scales
+
+    learnt: list[bytes] = []
+    original_learn = scales._fold_forecasts
+    original_rows = protocols.forecast_rows
+
+    def spy_learn(method, trajs, calibration, out):
+        learnt.extend(fingerprint(x) for x in trajs)
+        return original_learn(method, trajs, calibration, out)
+
+    def spy_rows(model, test, *args, **kwargs):
+        tested = {fingerprint(resample(m.t, m.xyz, model.rate_hz)) for m in test}
+        assert tested and learnt, "a fold with no test movements or no forecast calibration"
+        assert not tested & set(learnt), "the held-out person reached the forecast's choices"
+        assert "forecast_sharpen" in model.calibration
+        learnt.clear()
+        return original_rows(model, test, *args, **kwargs)
+
+    monkeypatch.setattr(scales, "_fold_forecasts", spy_learn)
+    monkeypatch.setattr(protocols, "forecast_rows", spy_rows)
+    persons = sorted({m.person for m in movements})[:3]  # 3 folds of 2 training persons
+    rows, _ = protocols.lopo_rows([m for m in movements if m.person in persons], ["default"],
+                                  fractions=(0.5,))
+    assert len(rows["default"]) > 0
