@@ -18,8 +18,14 @@ promp_predictor:
     threshold: 0.8
     # Publish ~/markers (visualization_msgs/MarkerArray) for RViz and Foxglove: per class a
     # sphere at its mean end point (alpha: the class's probability) with its name and
-    # probability, and the predicted path; the published label's are larger. false: none.
+    # probability, and the predicted path; the published label's are larger; and, with each
+    # forecast, the 95% ellipsoids of the forecast goal and along its path. false: none.
     markers: true
+    # At most one forecast (~/forecast/goal, path, uncertainty, arrival and the markers'
+    # ellipsoids) per forecast_period seconds (wall time), computed after the prediction's
+    # outputs are out and only while one of those topics has a subscriber. 0: one per
+    # prediction. In [0, 1].
+    forecast_period: 0.05
     # --- segmentation: a change restarts the segmenter (the movement under way is dropped) ---
     # A movement ends (and the next one starts at the rest position) once the wrist has stayed
     # within reset_distance (m) for reset_time (s, >= 0.05).

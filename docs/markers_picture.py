@@ -79,6 +79,8 @@ def draw(ax, markers: list[Marker], poses: np.ndarray) -> None:
 
     ax.plot(poses[:, 0], poses[:, 1], color="0.6", lw=1, label="poses so far (no marker)")
     for m in markers:
+        if m.ns.startswith("forecast_"):  # the forecast's: docs/forecast_picture.py
+            continue
         x, y = m.pose.position.x, m.pose.position.y
         rgba = (m.color.r, m.color.g, m.color.b, m.color.a)
         if m.type == Marker.SPHERE:

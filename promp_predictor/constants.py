@@ -31,6 +31,11 @@ REASON_TOPIC = "~/reason"  # why the label is None (core.silence.REASONS), or KN
 KNOWN_REACH = "reach"  # the reason published with a class label: a known reach under way
 CLASSES_TOPIC = "~/classes"
 MARKERS_TOPIC = "~/markers"
+# The forecast of a prediction (where and when the hand goes, how sure), rate-limited
+FORECAST_GOAL_TOPIC = "~/forecast/goal"
+FORECAST_PATH_TOPIC = "~/forecast/path"
+FORECAST_UNCERTAINTY_TOPIC = "~/forecast/uncertainty"
+FORECAST_ARRIVAL_TOPIC = "~/forecast/arrival"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 NONE_LABEL = "None"

@@ -409,7 +409,7 @@ def cmd_replay(args) -> None:
     report = rec.run_online(args, lambda tr, adv: replay_bag(
         args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
         method=args.method, pose_topic=args.topic, trace=tr, advance=adv,
-        domain_id=args.domain_id, passes=args.passes), trace)
+        domain_id=args.domain_id, passes=args.passes, forecast=args.forecast), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
     if args.plot:
@@ -569,10 +569,10 @@ def build_parser() -> argparse.ArgumentParser:
                            help="play the bag N times in a row, as ros2 bag play again or "
                            "--loop (the same stamps again); each pass scored, and pooled")
             add_domain_id(s)
-        if name == "stream":
-            s.add_argument("--forecast", action="store_true",
-                           help="also score each prediction's forecast against the "
-                                "recording's own future (its labelled movements)")
+        s.add_argument("--forecast", action="store_true",
+                       help="also score each prediction's forecast (as the node publishes it "
+                            "on ~/forecast/*) against the recording's own future (its "
+                            "labelled movements)" + ("; one pass" if name == "replay" else ""))
         rec.add_online(s, sweep=name == "stream")
         s.set_defaults(func=func)
 

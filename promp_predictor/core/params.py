@@ -77,6 +77,8 @@ _SPECS = (
     ParamSpec("markers", True, "publish ~/markers (visualization_msgs/MarkerArray) for RViz: "
               "per class a sphere at its end point (alpha: its probability) and its text, and "
               "the predicted path; the node only"),
+    ParamSpec("forecast_period", 0.05, "s: at most one forecast (~/forecast/*, the markers' "
+              "ellipsoids) this often; 0: one per prediction; the node only", 0.0, 1.0),
     ParamSpec("reset_time", 0.3, "s of stillness (within reset_distance) that end a movement",
               MIN_WINDOW_S, 60.0),
     ParamSpec("reset_distance", 0.05, "m: radius of stillness for reset_time", 0.0, 10.0,

@@ -98,6 +98,41 @@ def in_movements(stamps_ns: Sequence[int] | np.ndarray, segments: Sequence[Segme
     return (j >= 0) & (stamps <= ends[np.maximum(j, 0)])
 
 
+UPPER = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))  # xx xy xz yy yz zz
+
+
+def published_forecast(positions: np.ndarray, rows: np.ndarray,
+                       arrival: Sequence[float]) -> Forecast:
+    """The ``Forecast`` of what the node published for one prediction: ``~/forecast/path``'s
+    positions (n, 3) (the last one the goal, at the arrival), ``~/forecast/uncertainty``'s rows
+    (n, 7: the time ahead and the covariance's upper triangle, NaN without one) and
+    ``~/forecast/arrival`` (median, lo95, hi95; NaN without an interval). docs/ros.md."""
+    positions, rows = np.asarray(positions, float), np.asarray(rows, float).reshape(-1, 7)
+    if len(positions) != len(rows) or len(rows) == 0:
+        raise ValueError(f"a published forecast's path ({len(positions)} poses) and "
+                         f"uncertainty ({len(rows)} rows) do not match")
+    covs = None
+    if np.isfinite(rows[:, 1:]).all():
+        covs = np.empty((len(rows), 3, 3))
+        covs[:, UPPER[0], UPPER[1]] = rows[:, 1:]
+        covs[:, UPPER[1], UPPER[0]] = rows[:, 1:]
+    median, lo, hi = (float(v) for v in arrival)
+    interval = (lo, hi) if np.isfinite([lo, hi]).all() else None
+    return Forecast(rows[:, 0], positions, covs, positions[-1].copy(),
+                    None if covs is None else covs[-1].copy(), median, interval)
+
+
+def captured_forecasts(paths: Sequence[tuple[int, np.ndarray]], rows: Sequence[np.ndarray],
+                       arrivals: Sequence[Sequence[float]]) -> list[tuple[int, Forecast]]:
+    """(stamp, forecast) of each forecast a replay received: the i-th path, uncertainty and
+    arrival are one forecast's (the node publishes them in that order, reliably)."""
+    if not len(paths) == len(rows) == len(arrivals):
+        raise ValueError(f"forecast messages do not pair: {len(paths)} paths, {len(rows)} "
+                         f"uncertainties, {len(arrivals)} arrivals")
+    return [(stamp, published_forecast(p, r, a))
+            for (stamp, p), r, a in zip(paths, rows, arrivals)]
+
+
 def forecast_rows(forecasts: Sequence[tuple[int, Forecast]], segments: Sequence[Segment],
                   track: TruthTrack, rate_hz: float,
                   horizons: Sequence[float] = DEFAULT_HORIZONS_S) -> list[tuple[float, dict]]:

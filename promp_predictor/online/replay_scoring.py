@@ -24,6 +24,8 @@ import bisect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from promp_predictor.constants import NONE_LABEL, NS
 from promp_predictor.core.params import DEFAULT_PARAMS
 from promp_predictor.online.passes import counted_stamps, folded, pass_span, pass_starts
@@ -44,6 +46,12 @@ class ReplayCapture:
     """(stamp ns, published) of each pose, in the order they went out"""
     probabilities: list[tuple[tuple[float, ...], float]] = field(default_factory=list)
     """(values, received) of each ~/probabilities, when the replay asked for them"""
+    forecast_paths: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    """(stamp ns, positions (n, 3)) of each ~/forecast/path, when the replay asked for them"""
+    forecast_rows: list[np.ndarray] = field(default_factory=list)
+    """each ~/forecast/uncertainty's rows (n, 7: t, xx, xy, xz, yy, yz, zz)"""
+    forecast_arrivals: list[tuple[float, float, float]] = field(default_factory=list)
+    """each ~/forecast/arrival (median, lo95, hi95)"""
 
 
 def pair(goals: Sequence[tuple[int, float]], labels: Sequence[tuple[str, float]]

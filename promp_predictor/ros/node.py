@@ -23,9 +23,26 @@ worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in t
   (``none_<reason>``);
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement, only while
   the topic has a subscriber (the largest message to fill and send);
-- ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false): per class
-  a sphere at its mean end point (alpha: its probability) and its text, and the predicted path,
-  for RViz (``markers.py``).
+
+then, at most once per ``forecast_period`` s and only while one of these topics or
+``~/markers`` has a subscriber, the prediction's
+forecast (``handoff.Predictor.forecast``: a few ms; docs/ros.md has the layouts), each topic
+only while subscribed:
+
+- ``~/forecast/goal`` (``geometry_msgs/msg/PoseWithCovarianceStamped``): where the hand stops,
+  its 3x3 covariance in the position block (the rotation unknown: ``UNKNOWN_ROTATION_VARIANCE``);
+- ``~/forecast/path`` (``nav_msgs/msg/Path``): the predicted positions, each pose stamped at its
+  predicted time, the last the goal at the arrival;
+- ``~/forecast/uncertainty`` (``std_msgs/msg/Float64MultiArray``): per path pose its time ahead
+  and the upper triangle of its covariance (points x ``t,xx,xy,xz,yy,yz,zz``);
+- ``~/forecast/arrival`` (``std_msgs/msg/Float64MultiArray``): the time until the hand stops,
+  ``median,lo95,hi95`` s after the stamp;
+
+and last ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false):
+per class a sphere at its mean end point (alpha: its probability) and its text, the predicted
+path, and with a forecast its 95% ellipsoids (goal, along the path), for RViz (``markers.py``).
+Forecasts are counted in ``/diagnostics`` (``forecasts``, ``forecast_errors``); a failing one
+is logged (throttled) and the node goes on (``outputs.WorkerOutputs``).
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
@@ -81,6 +98,7 @@ from promp_predictor.online.segmenter import (
     segmenter_config,
 )
 from promp_predictor.ros.fault_log import FaultLog, Throttle
+from promp_predictor.ros.forecaster import WorkerOutputs
 from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold, waker
 from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import (
@@ -155,6 +173,8 @@ class PredictorNode(Node):
             raise StartupError(str(exc)) from None
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
         self._publish = Publishers(self, self._stats)
+        self._outputs = WorkerOutputs(self._publish, self._latched, self._stats, self._error,
+                                      lambda: self._active.method, self.context)
         self._adaptation = NodeAdaptation(self, self._values, self._active)
         self._log_model("using")
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -220,19 +240,12 @@ class PredictorNode(Node):
             except Exception as exc:
                 self._error("prediction", "prediction_errors", exc)
                 continue
-            try:
-                if not self._latched.publish_if_current(snap.method.model_.classes,
-                                                        self._publish.prediction, snap, prediction):
-                    self._stats.add("stale_predictions")  # of a model swapped out since
-                    continue
+            try:  # the prediction's outputs, then its forecast (off this thread)
+                self._outputs.publish(snap, prediction, self._values["forecast_period"])
             except Exception as exc:  # e.g. the context shut down under us
                 if self._stop.is_set() or not self.context.ok():
                     return
                 self._error("publish", "publish_errors", exc)
-                continue
-            self._stats.add("predictions")
-            if snap.received_s is not None:
-                self._stats.latency((time.monotonic() - snap.received_s) * 1e3)
 
     def _error(self, what: str, counter: str, exc: Exception) -> None:
         """Count ``counter`` (a ``/diagnostics`` key) and log ``what`` failed, throttled, with
@@ -298,7 +311,7 @@ class PredictorNode(Node):
         elapsed, self._diag_time = max(now - self._diag_time, 1e-3), now
         values = diagnostic_values(stats, elapsed, self._segmenter, self._slot.overwritten,
                                    self._active, self._values["threshold"])
-        values |= self._adaptation.values()
+        values |= self._adaptation.values() | self._outputs.values()
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
         self._publish.diagnostics(diagnostic_array(
@@ -309,7 +322,7 @@ class PredictorNode(Node):
 
     # ----- shutdown -----
     def stop(self) -> None:
-        """Close the slot and join the worker (idempotent)."""
+        """Close the slot and join the worker, then the forecast thread (idempotent)."""
         self._stop.set()
         self._swap.close()
         if self._adaptation is not None:
@@ -321,6 +334,7 @@ class PredictorNode(Node):
             except RuntimeError:  # SIGINT hit Thread.start(): a thread that runs at all finds
                 pass  # the slot closed and returns at once (and it is a daemon)
             self._worker = None
+            self._outputs.close()  # the forecast thread, once the worker offers no more
 
 
 def revert_model_parameters(node: PredictorNode) -> None:

@@ -1,17 +1,19 @@
 """The node's output topics and their messages: goal, predicted path, probabilities, label and
-reason and markers of each prediction (reliable), the latched class list, and /diagnostics."""
+reason and markers of each prediction (reliable), the forecast of a prediction (``~/forecast/*``,
+rate-limited: ``ForecastClock``), the latched class list, and /diagnostics."""
 
 from __future__ import annotations
 
 import array
 import json
+import math
 import threading
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -22,6 +24,10 @@ from visualization_msgs.msg import MarkerArray
 from promp_predictor.constants import (
     CLASSES_TOPIC,
     DIAGNOSTICS_TOPIC,
+    FORECAST_ARRIVAL_TOPIC,
+    FORECAST_GOAL_TOPIC,
+    FORECAST_PATH_TOPIC,
+    FORECAST_UNCERTAINTY_TOPIC,
     GOAL_TOPIC,
     KNOWN_REACH,
     LABEL_TOPIC,
@@ -32,10 +38,11 @@ from promp_predictor.constants import (
     PROBABILITIES_TOPIC,
     REASON_TOPIC,
 )
+from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.methods import Prediction
 from promp_predictor.core.silence import REASONS, REST
 from promp_predictor.online.handoff import RestWatch, Snapshot
-from promp_predictor.ros.markers import Markers, delete_all
+from promp_predictor.ros.markers import ForecastMarkers, Markers, delete_all
 from promp_predictor.ros.stats import NodeStats, StatsWindow
 
 if TYPE_CHECKING:
@@ -44,7 +51,7 @@ if TYPE_CHECKING:
 RATE_BAND = (0.5, 2.0)  # pose rate / the model's recordings' rate that counts as the same sensor
 
 ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors",
-          "adaptation_errors")
+          "adaptation_errors", "forecast_errors")
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -101,12 +108,111 @@ class Outputs:
         self.path.poses = self._poses[: len(path)]
 
 
+# ~/forecast/goal's covariance: the position block is the goal's, the rotation (whose mean, the
+# identity, says nothing) has this variance on its diagonal (rad²): a valid covariance that a
+# filter fuses as no information. Without a goal covariance (a method without uncertainty) the
+# position block is zero but for covariance[0] = -1 (unknown, as REP 145 marks it).
+UNKNOWN_ROTATION_VARIANCE = 1e6
+UNCERTAINTY_COLUMNS = "t,xx,xy,xz,yy,yz,zz"  # ~/forecast/uncertainty: dim[1]'s label
+ARRIVAL_FIELDS = "median,lo95,hi95"  # ~/forecast/arrival: dim[0]'s label
+_UPPER = (np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2]))  # xx xy xz yy yz zz
+
+
+def forecast_points(forecast: Forecast) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The points of ``~/forecast/path``: times ahead (n,), positions (n, 3) and covariances
+    (n, 3, 3) (None without uncertainty): the forecast's before its arrival, then the goal at
+    the arrival."""
+    arrival = float(forecast.arrival)
+    if not math.isfinite(arrival) or arrival < 0.0:
+        raise ValueError(f"a forecast's arrival must be finite and >= 0, got {arrival!r}")
+    before = forecast.times < arrival
+    times = np.append(forecast.times[before], arrival)
+    means = np.vstack([forecast.means[before], forecast.goal[None]])
+    covs = None
+    if forecast.has_uncertainty:
+        covs = np.concatenate([forecast.covs[before], forecast.goal_cov[None]])
+    return times, means, covs
+
+
+class ForecastOutputs:
+    """The forecast's messages (``~/forecast/goal``, ``path``, ``uncertainty``, ``arrival``),
+    built once and refilled as ``Outputs``'s; ``header`` is theirs (and the forecast
+    markers')."""
+
+    def __init__(self) -> None:
+        self.header = HeaderMsg()
+        self.goal = PoseWithCovarianceStamped(header=self.header)
+        self.goal.pose.pose.orientation.w = 1.0
+        self.path = PathMsg(header=self.header)
+        self.uncertainty = Float64MultiArray()
+        self.uncertainty.layout.dim = [
+            MultiArrayDimension(label="points"),
+            MultiArrayDimension(label=UNCERTAINTY_COLUMNS, size=7, stride=7)]
+        self.arrival = Float64MultiArray()
+        self.arrival.layout.dim = [MultiArrayDimension(label=ARRIVAL_FIELDS, size=3, stride=3)]
+        self._poses: list[PoseStamped] = []
+        self._cov6 = np.zeros((6, 6))
+        self._cov6[3:, 3:] = np.diag([UNKNOWN_ROTATION_VARIANCE] * 3)
+
+    def fill(self, stamp_ns: int, frame_id: str, forecast: Forecast) -> None:
+        """Set every message from ``forecast``, stamped ``stamp_ns`` (the newest pose used);
+        the path's poses at ``stamp_ns`` + their time ahead."""
+        self.header.stamp.sec, self.header.stamp.nanosec = divmod(int(stamp_ns), NS)
+        self.header.frame_id = frame_id
+        times, means, covs = forecast_points(forecast)
+        position = self.goal.pose.pose.position
+        position.x, position.y, position.z = (float(v) for v in forecast.goal)
+        cov6 = self._cov6.copy()
+        if forecast.goal_cov is not None:
+            cov6[:3, :3] = forecast.goal_cov
+        else:
+            cov6[0, 0] = -1.0
+        self.goal.pose.covariance = cov6.ravel()
+        while len(self._poses) < len(times):
+            pose = PoseStamped()
+            pose.pose.orientation.w = 1.0
+            self._poses.append(pose)
+        for pose, t, (x, y, z) in zip(self._poses, times.tolist(), means.tolist()):
+            pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(
+                int(stamp_ns) + round(t * NS), NS)
+            pose.header.frame_id = frame_id
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, z
+        self.path.poses = self._poses[: len(times)]
+        rows = np.full((len(times), 7), np.nan)
+        rows[:, 0] = times
+        if covs is not None:
+            rows[:, 1:] = covs[:, _UPPER[0], _UPPER[1]]
+        dim = self.uncertainty.layout.dim[0]
+        dim.size, dim.stride = len(times), 7 * len(times)
+        self.uncertainty.data = array.array("d", rows.tobytes())
+        lo, hi = forecast.arrival_interval or (math.nan, math.nan)
+        self.arrival.data = array.array("d", [float(forecast.arrival), float(lo), float(hi)])
+
+
+class ForecastClock:
+    """When the worker's next forecast is due: ``period`` s (``time.monotonic``) after the last
+    one (0: at every prediction). Not at once for a new movement: its first forecasts are the
+    costliest (the longest horizon, about 20 ms against 2 later on: docs/ros.md)."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None  # the time of the last forecast
+
+    def due(self, now: float, period: float) -> bool:
+        return period <= 0.0 or self._last is None or now - self._last >= period
+
+    def mark(self, now: float) -> None:
+        """A forecast was made (or tried) at ``now``."""
+        self._last = now
+
+
 class Publishers:
-    """The node's publishers. ``prediction`` is called by the worker only, the others by the
-    executor thread. The reasons published are counted in ``stats`` (``reason_counter``).
-    Predictions go to ``~/markers`` too while the node's (declared) parameter ``markers`` is
-    true and the topic has a subscriber; set false, the markers are cleared (none goes out
-    after that)."""
+    """The node's publishers. ``prediction`` is called by the worker only, ``forecast`` by the
+    forecast thread only (``forecaster.Forecaster``), the others by the executor thread. The
+    reasons published are counted in ``stats`` (``reason_counter``). Predictions go to
+    ``~/markers`` too while the node's (declared) parameter ``markers`` is true and the topic
+    has a subscriber; set false, the markers are cleared (none goes out after that). A
+    forecast goes to each ``~/forecast/*`` topic that has a subscriber, and its markers to
+    ``~/markers`` with the next prediction's."""
 
     def __init__(self, node: Node, stats: NodeStats | None = None) -> None:
         self._stats = stats
@@ -119,8 +225,19 @@ class Publishers:
         self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
         self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self._markers = node.create_publisher(MarkerArray, MARKERS_TOPIC, RELIABLE)
+        self._forecasts = [  # in the order they are published
+            node.create_publisher(PoseWithCovarianceStamped, FORECAST_GOAL_TOPIC, RELIABLE),
+            node.create_publisher(PathMsg, FORECAST_PATH_TOPIC, RELIABLE),
+            node.create_publisher(Float64MultiArray, FORECAST_UNCERTAINTY_TOPIC, RELIABLE),
+            node.create_publisher(Float64MultiArray, FORECAST_ARRIVAL_TOPIC, RELIABLE)]
         self._messages = Outputs()
         self._marker_messages = Markers(self._messages.header)
+        self._forecast_messages = ForecastOutputs()
+        # made on the forecast thread, published with the worker's next prediction (its header)
+        self._forecast_markers = ForecastMarkers(self._messages.header)
+        self._pending: list | None = None  # forecast markers not yet published
+        self._marker_classes: tuple[str, ...] | None = None  # of the markers last published
+        self._pending_lock = threading.Lock()  # both (after _markers_lock, when both)
         self._clock = node.get_clock()
         self._markers_lock = threading.Lock()  # orders a DELETEALL with the worker's markers
         self._markers_on = bool(node.get_parameter("markers").value)
@@ -129,7 +246,8 @@ class Publishers:
     def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
         """Goal, probabilities, label, then the path, all stamped with the snapshot's pose. The
         path only while ``~/predicted_path`` has a subscriber: it is the largest message to fill
-        and to send, and nobody may read it (the goal is its last point)."""
+        and to send, and nobody may read it (the goal is its last point). Then the markers,
+        with those of a forecast made since the last."""
         out = self._messages
         path = self._path.get_subscription_count() > 0
         out.fill(snap.stamp_ns, snap.frame_id, snap.method.model_.classes, prediction,
@@ -146,10 +264,42 @@ class Publishers:
             out.fill_path(prediction)
             self._path.publish(out.path)
         with self._markers_lock:  # as the path: filled only while someone listens (RViz)
-            if self._markers_on and self._markers.get_subscription_count() > 0:
+            if self._markers_wanted():
                 model = snap.method.model_
-                self._markers.publish(self._marker_messages.fill(model.classes, model.end_points,
-                                                                 prediction))
+                array = self._marker_messages.fill(model.classes, model.end_points, prediction)
+                with self._pending_lock:
+                    pending, self._pending = self._pending, None
+                    self._marker_classes = tuple(model.classes)
+                if pending:
+                    array = MarkerArray(markers=[*array.markers, *pending])
+                self._markers.publish(array)
+
+    def _markers_wanted(self) -> bool:
+        return self._markers_on and self._markers.get_subscription_count() > 0
+
+    def wants_forecast(self) -> bool:
+        """Whether a ``~/forecast/*`` topic, or ``~/markers`` while on, has a subscriber."""
+        return any(p.get_subscription_count() > 0 for p in self._forecasts) \
+            or self._markers_wanted()
+
+    def forecast(self, snap: Snapshot, forecast: Forecast, prediction: Prediction) -> None:
+        """``forecast`` of ``snap``'s ``prediction`` on each ``~/forecast/*`` topic that has a
+        subscriber, in the order goal, path, uncertainty, arrival; its markers (in the colour
+        of the class the method recognised) for the worker's next prediction's array, unless
+        the classes changed since. Raises for a forecast the messages cannot carry."""
+        out = self._forecast_messages
+        out.fill(snap.stamp_ns, snap.frame_id, forecast)
+        for publisher, msg in zip(self._forecasts, (out.goal, out.path, out.uncertainty,
+                                                    out.arrival)):
+            if publisher.get_subscription_count() > 0:
+                publisher.publish(msg)
+        if self._markers_wanted():
+            k = prediction.choice
+            markers = self._forecast_markers.fill(
+                forecast, int(np.argmax(prediction.proba)) if k is None else int(k))
+            with self._pending_lock:  # not after a DELETEALL of its classes' markers
+                if self._marker_classes == tuple(snap.method.model_.classes):
+                    self._pending = markers
 
     def reason(self, reason: str) -> None:
         """Why the label is None (``silence.REASONS``), or ``KNOWN_REACH`` with a class label;
@@ -171,7 +321,9 @@ class Publishers:
         self.clear_markers()
 
     def clear_markers(self) -> None:
-        """One DELETEALL on ``~/markers``."""
+        """One DELETEALL on ``~/markers`` (a forecast's markers not yet out are dropped)."""
+        with self._pending_lock:
+            self._pending, self._marker_classes = None, None
         self._markers.publish(delete_all(HeaderMsg(stamp=self._clock.now().to_msg())))
 
     def _on_parameters(self, params: list) -> None:  # accepted changes, executor thread
@@ -199,6 +351,10 @@ class LatchedClasses:
         with self._lock:
             publish()
             self._classes = tuple(classes)
+
+    def current(self, classes: Sequence[str]) -> bool:
+        """Whether ``classes`` are the latched ones (no lock: the forecast thread's check)."""
+        return tuple(classes) == self._classes
 
     def publish_if_current(self, classes: Sequence[str], publish: Callable[..., None],
                            *args) -> bool:
@@ -273,7 +429,8 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         **segmenter.counts,
         "slot_overwrites": slot_overwrites,
         **{k: stats.totals.get(k, 0)
-           for k in ("predictions", "stale_predictions", "model_swaps", *ERRORS)},
+           for k in ("predictions", "stale_predictions", "model_swaps", "forecasts",
+                     *ERRORS)},
         **{reason_counter(r): stats.totals.get(reason_counter(r), 0) for r in REASONS},
         "movement_id": segmenter.movement_id,
         "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)

@@ -224,6 +224,22 @@ def drive_process(cmd: list[str], env: dict, domain: int, bag: BagData, rate: fl
         return capture, usage, returncode, _tail(err_file)
 
 
+def replay_forecasts(capture: ReplayCapture, bag: BagData, params: dict, segments,
+                     model_path) -> dict:
+    """The scores of the forecasts a replay captured, against the recording's own future
+    (``forecast_scoring``; its truth as ``stream --forecast`` reads it), at the model's rate."""
+    from promp_predictor.core.model_loading import load_model
+    from promp_predictor.online.forecast_scoring import captured_forecasts, forecast_scores
+    from promp_predictor.recordings.bag_stream import forecast_plan
+
+    _, model = load_model(model_path or params.get("model_path") or None)
+    track, wanted = forecast_plan(bag, params, segments)
+    made = captured_forecasts(capture.forecast_paths, capture.forecast_rows,
+                              capture.forecast_arrivals)
+    return forecast_scores([(s, f) for s, f in made if wanted(s)], segments, track,
+                           model.rate_hz, method=params.get("method", "default"))
+
+
 def replay_bag(
     bag_path: str | Path,
     model_path: str | Path | None = None,
@@ -238,6 +254,7 @@ def replay_bag(
     trace=None,
     advance: Callable[[int], None] | None = None,
     passes: int = 1,
+    forecast: bool = False,
 ) -> dict:
     """Replay ``bag_path`` through the node and score it (see the module docstring).
 
@@ -247,14 +264,22 @@ def replay_bag(
     (the node's last diagnostics) and ``replay`` (poses published, labels received, poses never
     answered, pairing, node exit code and command). ``pose_topic`` None: the bag's only one;
     ``trace`` (an ``OnlineTrace``) records every prediction with the probabilities the node
-    published; ``advance(k)``: k more poses published; ``passes``: plays in a row."""
+    published; ``advance(k)``: k more poses published; ``passes``: plays in a row.
+    ``forecast``: the forecasts the node published (``~/forecast/*``) are captured and scored
+    against the recording's own future (``"forecast"``, as ``stream --forecast``'s)."""
     domain = default_domain_id() if domain_id is None else int(domain_id)
     bag, params = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic, passes)
+    if forecast and passes > 1:
+        raise ValueError(f"forecasts are scored over one pass (got {passes} passes): the "
+                         "passes' stamps repeat")
     segments = labelled_segments(bag)
     cmd = node_command(node_cmd, params_path, model_path, method)
+    client = None
+    if forecast:
+        from promp_predictor.ros.replay_client import ForecastClient as client
     capture, usage, returncode, stderr_tail = drive_process(
         cmd, _node_env(domain, node_cmd), domain, bag, rate, startup_timeout, settle_s,
-        trace is not None, advance)
+        trace is not None, advance, client)
     stamps = [p.stamp_ns for p in bag.poses]
     timeline = bag.counted(params["frame_id"])
     report, figures = score(capture, stamps, segments, params["max_gap"], timeline)
@@ -262,6 +287,8 @@ def replay_bag(
     if trace is not None:
         record_trace(trace, capture, stamps, segments, params["max_gap"],
                      float(counts.get("threshold", math.nan)), timeline)
+    if forecast:
+        report["forecast"] = replay_forecasts(capture, bag, params, segments, model_path)
     return {
         **report,
         "bag": str(bag_path),

@@ -1,5 +1,6 @@
 """The replay's DDS side: an rclpy context of its own that publishes poses to the node and
-records its goals, labels, class list and diagnostics into a ``ReplayCapture``."""
+records its goals, labels, class list and diagnostics (and forecasts: ``ForecastClient``) into a
+``ReplayCapture``."""
 
 from __future__ import annotations
 
@@ -10,9 +11,11 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -23,6 +26,9 @@ from std_msgs.msg import Float64MultiArray, String
 from promp_predictor.constants import (
     CLASSES_TOPIC,
     DIAGNOSTICS_TOPIC,
+    FORECAST_ARRIVAL_TOPIC,
+    FORECAST_PATH_TOPIC,
+    FORECAST_UNCERTAINTY_TOPIC,
     GOAL_TOPIC,
     LABEL_TOPIC,
     NODE_NAME,
@@ -192,3 +198,34 @@ class EchoClient(ReplayClient):
     def connected(self) -> bool:
         return (self._pose_pub.get_subscription_count() > 0
                 and self._echo_sub.get_publisher_count() > 0)
+
+
+class ForecastClient(ReplayClient):
+    """A ``ReplayClient`` that also captures the forecasts (``~/forecast/path``,
+    ``uncertainty`` and ``arrival``: ``replay --forecast``)."""
+
+    def __init__(self, domain_id: int, probabilities: bool = False) -> None:
+        super().__init__(domain_id, probabilities)
+        reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        c, n = self.capture, self.node
+        self._forecast_subs = [
+            n.create_subscription(PathMsg, node_topic(FORECAST_PATH_TOPIC), self._on_path,
+                                  reliable),
+            n.create_subscription(
+                Float64MultiArray, node_topic(FORECAST_UNCERTAINTY_TOPIC),
+                lambda m: c.forecast_rows.append(np.array(m.data).reshape(-1, 7)), reliable),
+            n.create_subscription(
+                Float64MultiArray, node_topic(FORECAST_ARRIVAL_TOPIC),
+                lambda m: c.forecast_arrivals.append(tuple(m.data)), reliable)]
+
+    def _on_path(self, msg: PathMsg) -> None:
+        stamp = msg.header.stamp
+        positions = np.array([(q.pose.position.x, q.pose.position.y, q.pose.position.z)
+                              for q in msg.poses]).reshape(-1, 3)
+        self.capture.forecast_paths.append((stamp.sec * NS + stamp.nanosec, positions))
+
+    def connected(self) -> bool:
+        """As ``ReplayClient``'s, and every forecast topic matched (the node forecasts only
+        for a subscriber)."""
+        return super().connected() and all(s.get_publisher_count() > 0
+                                           for s in self._forecast_subs)
