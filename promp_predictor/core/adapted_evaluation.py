@@ -100,3 +100,20 @@ def adapt_model(model: MovementModel, movements: Sequence[Movement], spec: Adapt
     info = {"offered": len(movements), "used": len(used), "correct_labels": correct,
             "wrong_labels_offered": len(wrong), "reasons": reasons}
     return current, used, info
+
+
+def each_adapted(model: MovementModel, test: Sequence[Movement], spec: AdaptSpec,
+                 train: Sequence[Movement] | None = None):
+    """For each person of ``test`` in turn: the person, their scored movements (those not
+    adapted on, ``split_person``), ``model`` adapted to them (``adapt_model``), the training
+    movements with the adaptation ones (None without ``train``) and what was adapted on.
+    ValueError for a person left with nothing to score."""
+    for person in sorted({m.person for m in test}):
+        mine = [m for m in test if m.person == person]
+        adapt, scored = split_person(mine, spec.per_class, spec.seed)
+        if not scored:
+            raise ValueError(f"person {person!r}: no movement left to score after "
+                             f"{spec.per_class} per class adapt the model")
+        person_model, used, info = adapt_model(model, adapt, spec, person)
+        more = list(train) + used if train is not None else None
+        yield person, scored, person_model, more, info

@@ -9,7 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from promp_predictor.core.adapted_evaluation import AdaptSpec, adapt_model, split_person
+from promp_predictor.core.adapted_evaluation import AdaptSpec, each_adapted
 from promp_predictor.core.calibration import CalibrationMismatch, calibration_mismatch
 from promp_predictor.core.dataset import Movement, resample
 from promp_predictor.core.fractions import CALIBRATION_FRACTIONS, PAPER_FRACTIONS, cut_length
@@ -291,14 +291,8 @@ def evaluate_adapted(model: MovementModel, test: Sequence[Movement], methods: Se
     adapted: dict = {}
     unadapted: dict = {}
     info: dict = {}
-    for person in sorted({m.person for m in test}):
-        mine = [m for m in test if m.person == person]
-        adapt, scored = split_person(mine, spec.per_class, spec.seed)
-        if not scored:
-            raise ValueError(f"person {person!r}: no movement left to score after "
-                             f"{spec.per_class} per class adapt the model")
-        person_model, used, info[person] = adapt_model(model, adapt, spec, person)
-        more = list(train or []) + used if train is not None else None
+    for person, scored, person_model, more, adapted_on in each_adapted(model, test, spec, train):
+        info[person] = adapted_on
         add_pooled(adapted, evaluate(person_model, scored, methods, fractions, params, jobs,
                                      train=more, advance=advance))
         add_pooled(unadapted, evaluate(model, scored, methods, fractions, params, jobs,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 
-from promp_predictor.core.adapted_evaluation import AdaptSpec, adapt_model, split_person
+from promp_predictor.core.adapted_evaluation import AdaptSpec, each_adapted, split_person
 from promp_predictor.core.dataset import Movement
 from promp_predictor.core.evaluate import lopo_folds
 from promp_predictor.core.forecast.evaluation import (
@@ -66,14 +66,7 @@ def adapted_rows(model: MovementModel, test: Sequence[Movement],
     on the movements it was not adapted on (``evaluate_adapted``'s protocol)."""
     adapted: Rows = {}
     unadapted: Rows = {}
-    for person in sorted({m.person for m in test}):
-        mine = [m for m in test if m.person == person]
-        adapt, scored = split_person(mine, spec.per_class, spec.seed)
-        if not scored:
-            raise ValueError(f"person {person!r}: no movement left to score after "
-                             f"{spec.per_class} per class adapt the model")
-        person_model, used, _ = adapt_model(model, adapt, spec, person)
-        more = list(train) + used if train is not None else None
+    for _, scored, person_model, more, _ in each_adapted(model, test, spec, train):
         add_rows(adapted, forecast_rows(person_model, scored, more, fractions, names, params,
                                         jobs, advance))
         add_rows(unadapted, forecast_rows(model, scored, train, fractions, names, params,
