@@ -627,9 +627,9 @@ def test_the_held_out_person_never_reaches_what_the_forecast_learns(
     original_learn = scales._fold_forecasts
     original_rows = protocols.forecast_rows
 
-    def spy_learn(method, trajs, calibration, out):
+    def spy_learn(method, trajs, calibration, out, **kwargs):
         learnt.extend(fingerprint(x) for x in trajs)
-        return original_learn(method, trajs, calibration, out)
+        return original_learn(method, trajs, calibration, out, **kwargs)
 
     def spy_rows(model, test, *args, **kwargs):
         tested = {fingerprint(resample(m.t, m.xyz, model.rate_hz)) for m in test}

@@ -23,11 +23,16 @@ worker runs ``handoff.Predictor`` and publishes, from the same snapshot and in t
   (``none_<reason>``);
 - ``~/predicted_path`` (``nav_msgs/msg/Path``): the predicted rest of the movement, only while
   the topic has a subscriber (the largest message to fill and send);
+- ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false): per class
+  a sphere at its mean end point (alpha: its probability) and its text, the predicted path, and
+  the 95% ellipsoids (goal, along the path) of the newest forecast made since, for RViz
+  (``markers.py``).
 
-then, at most once per ``forecast_period`` s and only while one of these topics or
-``~/markers`` has a subscriber, the prediction's
-forecast (``handoff.Predictor.forecast``: a few ms; docs/ros.md has the layouts), each topic
-only while subscribed:
+Then, at most once per ``forecast_period`` s and only while one of these topics or
+``~/markers`` has a subscriber, it hands the snapshot to the forecast thread
+(``forecaster.Forecaster``: a ``handoff.Predictor`` of its own, a few ms per forecast, off the
+worker), which publishes the prediction's forecast on each topic that has a subscriber
+(docs/ros.md has the layouts):
 
 - ``~/forecast/goal`` (``geometry_msgs/msg/PoseWithCovarianceStamped``): where the hand stops,
   its 3x3 covariance in the position block (the rotation unknown: ``UNKNOWN_ROTATION_VARIANCE``);
@@ -36,13 +41,11 @@ only while subscribed:
 - ``~/forecast/uncertainty`` (``std_msgs/msg/Float64MultiArray``): per path pose its time ahead
   and the upper triangle of its covariance (points x ``t,xx,xy,xz,yy,yz,zz``);
 - ``~/forecast/arrival`` (``std_msgs/msg/Float64MultiArray``): the time until the hand stops,
-  ``median,lo95,hi95`` s after the stamp;
+  ``median,lo95,hi95`` s after the stamp.
 
-and last ``~/markers`` (``visualization_msgs/msg/MarkerArray``, unless ``markers`` is false):
-per class a sphere at its mean end point (alpha: its probability) and its text, the predicted
-path, and with a forecast its 95% ellipsoids (goal, along the path), for RViz (``markers.py``).
-Forecasts are counted in ``/diagnostics`` (``forecasts``, ``forecast_errors``); a failing one
-is logged (throttled) and the node goes on (``outputs.WorkerOutputs``).
+Forecasts are counted in ``/diagnostics`` (``forecasts``, ``forecast_skipped``: offered while
+the thread was busy, ``forecast_errors``); a failing one is logged (throttled) and the node
+goes on.
 
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched

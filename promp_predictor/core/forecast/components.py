@@ -57,13 +57,11 @@ def filter_mixture(mean: np.ndarray, cov0: np.ndarray, filter_noise: np.ndarray,
     keep = top_components(weights.reshape(-1))
     fc, k = np.divmod(keep, n_durations)
     n_basis = mean.shape[-1] // 3
-    grams = {}
-    for kk in np.unique(k):
-        z = np.minimum(np.arange(n_samples) / rate_durations[kk], 1.0)
-        phi = basis(z, n_basis)
-        grams[int(kk)] = phi.T @ phi
-    covs = np.array([posterior_cov(cov0[f], filter_noise[f], grams[int(kk)])
-                     for f, kk in zip(fc, k)])
+    durations, which = np.unique(k, return_inverse=True)
+    z = np.minimum(np.arange(n_samples)[None, :] / rate_durations[durations, None], 1.0)
+    phi = basis(z.reshape(-1), n_basis).reshape(len(durations), n_samples, n_basis)
+    grams = np.swapaxes(phi, 1, 2) @ phi  # (distinct durations, B, B)
+    covs = posterior_cov(cov0[fc], filter_noise[fc], grams[which])
     w = weights.reshape(-1)[keep]
     phase = np.minimum((n_samples - 1) / rate_durations[k], 1.0)
     classes = fc % n_classes

@@ -67,9 +67,9 @@ class ProMPMixture:
         b = self.n_basis
         phi = basis(phases.reshape(-1), b).reshape(m, h, b)
         mu = self.mu.reshape(m, N_DOF, b)
-        means = self.origin + np.einsum("mhb,mab->mha", phi, mu)
-        blocks = self.cov.reshape(m, N_DOF, b, N_DOF, b)
-        covs = np.einsum("mhi,maibj,mhj->mhab", phi, blocks, phi, optimize=True)
+        means = self.origin + phi @ np.swapaxes(mu, 1, 2)  # (M, h, 3)
+        rows = phi[:, None] @ self.cov.reshape(m, N_DOF, b, N_DOF * b)  # (M, 3, h, 3B)
+        covs = np.einsum("mahbj,mhj->mhab", rows.reshape(m, N_DOF, h, N_DOF, b), phi)
         covs += self.noise[:, None, :, None] * np.eye(N_DOF)
         return means, covs
 
@@ -108,8 +108,8 @@ class ProMPMixture:
     def forecast(self, position_scale: float | tuple[float, ...] = 1.0,
                  arrival: tuple[float, float] | None = None, newest: np.ndarray | None = None,
                  anchor: float = 0.0, velocity: tuple[np.ndarray, float] | None = None,
-                 step: float = DEFAULT_STEP_S,
-                 max_horizon: float = MAX_HORIZON_S) -> Forecast:
+                 step: float = DEFAULT_STEP_S, max_horizon: float = MAX_HORIZON_S,
+                 times: np.ndarray | None = None) -> Forecast:
         """The mixture's moments every ``step`` s from now up to the arrival's upper bound (at
         most ``max_horizon``), its goal and its arrival; every covariance times
         ``position_scale²``: one number, or four (the goal's and those ``SCALE_HORIZONS_S``
@@ -122,7 +122,8 @@ class ProMPMixture:
         now, ``anchor`` of it at its end, linearly in its phase between. ``velocity``: the
         hand's velocity now and a time constant: each component's path is moved by its
         velocity's mismatch times ``velocity_offset`` (the hand goes on as fast for a moment,
-        the component's own course takes over; the goal is not moved)."""
+        the component's own course takes over; the goal is not moved). ``times``: read there
+        (increasing from 0) instead of every ``step`` (the folds read 4 times only)."""
         mixture = self
         if arrival is None:
             mean = float(np.exp(self.weights @ np.log(self.remaining)))
@@ -133,8 +134,9 @@ class ProMPMixture:
             mean, interval = arrival_moments(np.ones(1), np.array([median]), max(spread, 1e-3))
             upper = interval[1]
         duration = mixture.duration
-        n = int(np.ceil(min(max(upper, step), max_horizon) / step))
-        times = step * np.arange(n + 1)
+        if times is None:
+            n = int(np.ceil(min(max(upper, step), max_horizon) / step))
+            times = step * np.arange(n + 1)
         phases = np.minimum(self.phase[:, None] + times[None, :] / duration[:, None], 1.0)
         phases = np.concatenate([phases, np.ones((len(self.phase), 1))], axis=1)
         means, covs = self.positions(phases)
@@ -195,11 +197,16 @@ def posterior_cov(cov0: np.ndarray, noise: np.ndarray, gram: np.ndarray) -> np.n
     """The weight covariance after observations whose basis rows' Gram matrix is ``gram``
     (B, B), with per-DOF noise variances ``noise`` (3,): ``(I + P_0 Λ)⁻¹ P_0``,
     ``Λ = blockdiag(gram / noise_a)``. It is the Kalman filters' covariance in closed form
-    (the information form by Woodbury, with no inverse of ``P_0``)."""
-    d = cov0.shape[-1]
-    lam = np.kron(np.diag(1.0 / np.asarray(noise, float)), gram)
+    (the information form by Woodbury, with no inverse of ``P_0``). Batched: ``cov0``
+    (..., 3B, 3B), ``noise`` (..., 3), ``gram`` (..., B, B)."""
+    cov0, noise, gram = (np.asarray(a, dtype=float) for a in (cov0, noise, gram))
+    b = gram.shape[-1]
+    d = N_DOF * b
+    lam = np.zeros((*cov0.shape[:-2], d, d))
+    for a in range(N_DOF):
+        lam[..., a * b:(a + 1) * b, a * b:(a + 1) * b] = gram / noise[..., a, None, None]
     out = np.linalg.solve(np.eye(d) + cov0 @ lam, cov0)
-    return 0.5 * (out + out.T)
+    return 0.5 * (out + np.swapaxes(out, -1, -2))
 
 
 def condition(mu0: np.ndarray, cov0: np.ndarray, noise: np.ndarray, phi: np.ndarray,

@@ -41,7 +41,7 @@ from promp_predictor.core.forecast.mixture import (
     velocity_offset,
 )
 
-FORECAST_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+FORECAST_FRACTIONS = (0.15, 0.3, 0.45, 0.6, 0.75, 0.9)
 HORIZONS_S = SCALE_HORIZONS_S
 SCALE_BOUNDS = (0.5, 10.0)
 SHARPEN_CHOICES = (1.0, 2.0, 4.0, 8.0, 16.0)
@@ -94,8 +94,8 @@ class ForecastCalibration:
         return None if self.anchor is None else self.anchor[bin_index]
 
     def forecast(self, mixture: ProMPMixture, newest: np.ndarray, elapsed_s: float,
-                 speed: float, peak_speed: float, velocity: np.ndarray | None = None
-                 ) -> Forecast:
+                 speed: float, peak_speed: float, velocity: np.ndarray | None = None,
+                 times: np.ndarray | None = None) -> Forecast:
         """The forecast of ``mixture`` for a hand at ``newest`` that has moved ``elapsed_s``
         since its start (the mixture's origin), now at ``speed`` (m/s), at most
         ``peak_speed`` so far, at ``velocity`` (3,) (None: the components' own)."""
@@ -108,10 +108,10 @@ class ForecastCalibration:
             velocity is not None and self.velocity_time > 0) else None
         if self.arrival is None:
             return mixture.forecast(self.position_scale[b], newest=at, anchor=anchor or 0.0,
-                                    velocity=moving)
+                                    velocity=moving, times=times)
         features = features_of(mixture, newest, elapsed_s, speed, peak_speed, anchor or 0.0)
         return mixture.forecast(self.position_scale[b], self.arrival.predict(features, g),
-                                at, anchor or 0.0, moving)
+                                at, anchor or 0.0, moving, times=times)
 
     @staticmethod
     def progress_of(mixture: ProMPMixture, newest: np.ndarray) -> float:
@@ -154,10 +154,10 @@ class FoldForecasts:
 
     features: list = dataclasses.field(default_factory=list)
     groups: list = dataclasses.field(default_factory=list)
-    goals: list = dataclasses.field(default_factory=list)
-    residuals: list = dataclasses.field(default_factory=list)
     ends: list = dataclasses.field(default_factory=list)
     components: list = dataclasses.field(default_factory=list)  # (w, p_c, goals, residuals)
+    component_remaining: list = dataclasses.field(default_factory=list)  # (M,) each
+    motion: list = dataclasses.field(default_factory=list)  # (elapsed s, speed, peak speed)
     newest: list = dataclasses.field(default_factory=list)
     travelled: list = dataclasses.field(default_factory=list)
     fractions: list = dataclasses.field(default_factory=list)
@@ -226,6 +226,34 @@ def position_scales(distances: np.ndarray, at_progress: np.ndarray
     return tuple(out)
 
 
+def sharpened_weights(w: np.ndarray, p: np.ndarray, power: float) -> np.ndarray:
+    """``ProMPMixture.sharpened``'s weights from the components' weights and class
+    probabilities."""
+    log_w = np.log(w) + (power - 1.0) * np.log(np.maximum(p, 1e-300))
+    v = np.exp(log_w - log_w.max())
+    return v / v.sum()
+
+
+def stored_features(folds: FoldForecasts, sharpen: float, anchor: tuple[float, ...]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """``features_of`` and the progress of every fold prediction, from what
+    ``_record_mixture`` kept of its mixture (its components' goals, residuals and times to
+    go), as the mixture sharpened by ``sharpen`` and anchored by ``anchor`` gives them."""
+    features, at = [], []
+    for (w, p, goals, residuals), remaining, newest, travelled, (elapsed, speed, peak) in zip(
+            folds.components, folds.component_remaining, folds.newest, folds.travelled,
+            folds.motion):
+        v = sharpened_weights(w, p, sharpen)
+        g = progress(travelled, float(np.linalg.norm(v @ goals - newest)))
+        share = anchor[int(np.searchsorted(PROGRESS_BINS, g))]
+        goal = v @ (goals + share * residuals)
+        features.append(arrival_features(elapsed, speed, peak, travelled,
+                                         float(np.linalg.norm(goal - newest)),
+                                         float(np.exp(v @ np.log(remaining)))))
+        at.append(g)
+    return np.array(features), np.array(at)
+
+
 def choose_goal(folds: FoldForecasts) -> tuple[float, tuple[float, ...]]:
     """The class sharpening of ``SHARPEN_CHOICES`` and its anchors (``anchors``) whose goals
     have the lowest sum over the fractions 30% to 90% of the goal error's median and 90th
@@ -238,9 +266,7 @@ def choose_goal(folds: FoldForecasts) -> tuple[float, tuple[float, ...]]:
     for power in SHARPEN_CHOICES:
         goals, residuals = [], []
         for w, p, g, r in folds.components:
-            log_w = np.log(w) + (power - 1.0) * np.log(np.maximum(p, 1e-300))
-            v = np.exp(log_w - log_w.max())
-            v /= v.sum()
+            v = sharpened_weights(w, p, power)
             goals.append(v @ g)
             residuals.append(v @ r)
         goals, residuals = np.array(goals), np.array(residuals)
@@ -268,20 +294,16 @@ def learn_forecast(model, trajs: Sequence[np.ndarray], labels: Sequence[str], fo
     methods = [(test, method_type(**params).use_model(
         dataclasses.replace(fold, calibration=base))) for test, fold in usable]
     first = FoldForecasts()
-    for test, method in methods:
-        _fold_forecasts(method, [trajs[i] for i in test], ForecastCalibration(), first)
-    sharpen, anchor = choose_goal(first)
-    second = FoldForecasts()
     for g, (test, method) in enumerate(methods):
-        _fold_forecasts(method, [trajs[i] for i in test],
-                        ForecastCalibration(sharpen=sharpen, anchor=anchor), second)
-        second.groups += [g] * (len(second.remaining) - len(second.groups))
-    arrival = fit_arrival(np.array(second.features), np.array(second.remaining),
-                          np.array(second.progress), np.array(second.groups))
+        _fold_forecasts(method, [trajs[i] for i in test], ForecastCalibration(), first)
+        first.groups += [g] * (len(first.remaining) - len(first.groups))
+    sharpen, anchor = choose_goal(first)
+    features, at = stored_features(first, sharpen, anchor)
+    arrival = fit_arrival(features, np.array(first.remaining), at, np.array(first.groups))
     third = FoldForecasts()
     for test, method in methods:
         _fold_forecasts(method, [trajs[i] for i in test],
-                        ForecastCalibration(arrival, sharpen, anchor=anchor), third)
+                        ForecastCalibration(arrival, sharpen, anchor=anchor), third, scored=True)
     velocity_time = choose_velocity_time(third)
     scales = position_scales(fold_distances(third, velocity_time), np.array(third.progress))
     if model.calibration.get("scheme") != "leave-one-person-out":  # one training person
@@ -292,11 +314,12 @@ def learn_forecast(model, trajs: Sequence[np.ndarray], labels: Sequence[str], fo
 
 
 def _fold_forecasts(method, trajs: Sequence[np.ndarray], calibration: ForecastCalibration,
-                    out: FoldForecasts) -> None:
-    """Forecast each held-out movement at ``FORECAST_FRACTIONS`` into ``out``."""
+                    out: FoldForecasts, scored: bool = False) -> None:
+    """Each held-out movement's mixture at ``FORECAST_FRACTIONS`` into ``out`` (the goal's
+    and the arrival's inputs), and with ``scored`` its forecast ``HORIZONS_S`` ahead (read
+    there only) with the truth."""
     from promp_predictor.core.fractions import cut_length
 
-    rate = method.model_.rate_hz
     for x in trajs:
         stream = method.new_stream()
         for f in FORECAST_FRACTIONS:
@@ -305,30 +328,48 @@ def _fold_forecasts(method, trajs: Sequence[np.ndarray], calibration: ForecastCa
                 continue
             stream.extend(x[len(stream):n])
             stream.predict()
-            mixture = stream.mixture()
-            newest, path = x[n - 1], stream.path
-            elapsed = (n - 1) / rate
-            goals, _ = mixture.positions(np.ones((len(mixture.phase), 1)))
-            out.components.append((mixture.weights, mixture.class_proba, goals[:, 0],
-                                   mixture.residuals(newest)))
-            out.newest.append(newest)
-            out.travelled.append(float(np.linalg.norm(newest - mixture.origin)))
-            out.fractions.append(f)
-            raw, mixture = mixture, mixture.sharpened(calibration.sharpen)
-            g = ForecastCalibration.progress_of(mixture, newest)
-            anchor = calibration.anchor_at(int(np.searchsorted(PROGRESS_BINS, g))) or 0.0
-            out.features.append(features_of(mixture, newest, elapsed, path.speed,
-                                            path.peak_speed, anchor))
-            out.goals.append(mixture.goal())
-            out.residuals.append(mixture.weights @ mixture.residuals(newest))
-            out.ends.append(x[-1])
-            out.remaining.append((len(x) - n) / rate)
-            out.progress.append(g)
-            forecast = calibration.forecast(raw, newest, elapsed, path.speed, path.peak_speed)
-            means, covs = forecast.at(np.array(HORIZONS_S))
-            out.horizon_means.append(np.concatenate([forecast.goal[None], means]))
-            out.horizon_covs.append(np.concatenate([forecast.goal_cov[None], covs]))
-            out.truths.append(horizon_truths(x[n:], x[-1], rate))
-            timed = (mixture.retimed(calibration.arrival.predict(out.features[-1], g)[0])
-                     if calibration.arrival is not None else mixture)
-            out.mismatch.append(path.velocity - timed.weights @ timed.velocities())
+            raw = stream.mixture()
+            mixture, g = _record_mixture(raw, x, n, f, stream.path, calibration, out)
+            if scored:
+                _record_forecast(raw, mixture, x, n, g, stream.path, calibration, out)
+
+
+def _record_mixture(raw: ProMPMixture, x: np.ndarray, n: int, fraction: float, path,
+                    calibration: ForecastCalibration, out: FoldForecasts
+                    ) -> tuple[ProMPMixture, float]:
+    """What ``choose_goal`` and ``fit_arrival`` read of one prediction (the prefix ``x[:n]``,
+    its stream's ``path`` record); the mixture as sharpened and its progress."""
+    rate, newest = path.rate_hz, x[n - 1]
+    goals, _ = raw.positions(np.ones((len(raw.phase), 1)))
+    out.components.append((raw.weights, raw.class_proba, goals[:, 0], raw.residuals(newest)))
+    out.component_remaining.append(raw.remaining)
+    out.motion.append(((n - 1) / rate, path.speed, path.peak_speed))
+    out.newest.append(newest)
+    out.travelled.append(float(np.linalg.norm(newest - raw.origin)))
+    out.fractions.append(fraction)
+    mixture = raw.sharpened(calibration.sharpen)
+    g = ForecastCalibration.progress_of(mixture, newest)
+    anchor = calibration.anchor_at(int(np.searchsorted(PROGRESS_BINS, g))) or 0.0
+    out.features.append(features_of(mixture, newest, (n - 1) / rate, path.speed,
+                                    path.peak_speed, anchor))
+    out.ends.append(x[-1])
+    out.remaining.append((len(x) - n) / rate)
+    out.progress.append(g)
+    return mixture, g
+
+
+def _record_forecast(raw: ProMPMixture, mixture: ProMPMixture, x: np.ndarray, n: int,
+                     g: float, path, calibration: ForecastCalibration,
+                     out: FoldForecasts) -> None:
+    """One prediction's forecast at the goal and ``HORIZONS_S`` ahead, the truth there and
+    its velocity's mismatch (``choose_velocity_time``, ``fold_distances``)."""
+    rate, newest = path.rate_hz, x[n - 1]
+    forecast = calibration.forecast(raw, newest, (n - 1) / rate, path.speed, path.peak_speed,
+                                    times=np.array([0.0, *HORIZONS_S]))
+    means, covs = forecast.at(np.array(HORIZONS_S))
+    out.horizon_means.append(np.concatenate([forecast.goal[None], means]))
+    out.horizon_covs.append(np.concatenate([forecast.goal_cov[None], covs]))
+    out.truths.append(horizon_truths(x[n:], x[-1], rate))
+    timed = (mixture.retimed(calibration.arrival.predict(out.features[-1], g)[0])
+             if calibration.arrival is not None else mixture)
+    out.mismatch.append(path.velocity - timed.weights @ timed.velocities())
