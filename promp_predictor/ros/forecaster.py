@@ -1,7 +1,8 @@
 """The worker's outputs of a prediction and the forecast thread: the prediction published first,
-then its snapshot handed to a thread of its own that makes the forecast (a few ms, about 20 at
-the start of a movement) and publishes it, so that the worker goes on predicting meanwhile
-(numpy releases the GIL in the forecast's heavy parts: docs/ros.md has the measurements)."""
+then its snapshot handed to a thread of its own that makes the forecast (about 1 ms, several
+at the start of a movement: the whole rest of it) and publishes it, so that the worker goes on
+predicting meanwhile (numpy releases the GIL in the forecast's heavy parts: docs/ros.md has
+the measurements)."""
 
 from __future__ import annotations
 

@@ -192,7 +192,7 @@ class ForecastOutputs:
 class ForecastClock:
     """When the worker's next forecast is due: ``period`` s (``time.monotonic``) after the last
     one (0: at every prediction). Not at once for a new movement: its first forecasts are the
-    costliest (the longest horizon, about 20 ms against 2 later on: docs/ros.md)."""
+    costliest (the longest horizon: docs/ros.md)."""
 
     def __init__(self) -> None:
         self._last: float | None = None  # the time of the last forecast
