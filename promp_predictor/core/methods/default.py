@@ -146,13 +146,13 @@ class DefaultMethod(Method):
         promps = [p for f in self.frames for p in getattr(model, f)]  # frame-major, (F*C)
         self._mu0 = np.array([p.mu_w for p in promps])  # (F*C, D*B)
         self._cov0 = np.array([p.cov_w for p in promps])  # (F*C, D*B, D*B)
+        # The positions' own noise, as a forecast's covariance adds it (components.py).
+        self._position_noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
         # With one training person, the samples interpolated between a slower sensor's frames
         # count as one frame's evidence (calibration.calibrate says so: samples_per_frame).
         # It is how the evidence is weighed, so it holds with calibrated=False too (the folds).
-        self._noise = ((np.array([p.noise_var for p in promps]) + self.noise_floor**2)
-                       * float(model.calibration.get("samples_per_frame", 1.0)))
-        # The positions' own noise, as a forecast's covariance adds it (components.py).
-        self._position_noise = np.array([p.noise_var for p in promps]) + self.noise_floor**2
+        self._noise = self._position_noise * float(model.calibration.get("samples_per_frame",
+                                                                          1.0))
         self._absolute = np.array([f == "absolute" for f in self.frames for _ in model.classes])
         self._log_frames = float(np.log(len(self.frames)))  # the frames' prior, log 1/F
         self._end_points = np.array(model.end_points, dtype=float)  # writable: one compiled type
