@@ -1,0 +1,39 @@
+"""The robot's policies side by side, on the same traces: ``reactive`` (no prediction: it goes
+when the hand has stopped), ``paper`` (the paper's rule: act on the first label above 0.8),
+``threshold`` (that rule with its threshold and hold tuned by the task) and ``commitment``
+(ours: ``rules.ExpectedGainRule``, tuned)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from promp_predictor.core.assist.robot import RobotSpec, Scene, scene_of, travel_time
+from promp_predictor.core.assist.rules import ThresholdRule
+from promp_predictor.core.assist.simulation import ReachResult, simulate_reach
+from promp_predictor.core.assist.traces import Trace, events_of
+from promp_predictor.core.model import MovementModel
+
+PAPER_RULE = ThresholdRule(0.8)
+POLICIES = ("reactive", "paper", "threshold", "commitment")
+
+
+def model_scene(model: MovementModel, starts: Sequence[np.ndarray], spec: RobotSpec) -> Scene:
+    """The bench of ``model``'s targets (its mean end points), the feeder placed from the mean
+    of ``starts`` (where the hands of the training movements start)."""
+    return scene_of(model.classes, model.end_points, np.mean(np.asarray(starts), axis=0), spec)
+
+
+def mean_travel(scene: Scene, spec: RobotSpec) -> float:
+    """The arm's mean travel time from the feeder to a target (s): what a commitment can gain
+    at most (``ExpectedGainRule.travel``)."""
+    return float(np.mean([travel_time(float(np.linalg.norm(t - scene.home)), spec)
+                          for t in scene.targets]))
+
+
+def run_policy(traces: Sequence[Trace], rule, scene: Scene, spec: RobotSpec
+               ) -> list[ReachResult]:
+    """Each trace's reach with a robot acting on ``rule``'s events (None: reactive)."""
+    return [simulate_reach(tr.hand, tr.rate_hz, events_of(tr, rule), scene, spec)
+            for tr in traces]

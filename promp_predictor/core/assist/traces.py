@@ -1,0 +1,75 @@
+"""What a robot sees of a movement: the predictions a node makes of it, every ``STEP_S`` s from
+its start (as the node's forecast thread does: ``forecast_period``), each with its class
+probabilities, whether it names a known reach, and its forecast's time until the arrival."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from promp_predictor.core.assist.rules import Commitment, Event
+from promp_predictor.core.dataset import Movement, resample
+from promp_predictor.core.methods import make_method
+from promp_predictor.core.model import MovementModel
+from promp_predictor.core.params import PARAMS
+from promp_predictor.core.silence import RETURN, UNKNOWN
+
+STEP_S = 0.05  # the node's default forecast_period
+NOT_A_KNOWN_REACH = (RETURN, UNKNOWN)
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One movement as the robot sees it: ``hand`` (n, 3) at ``rate_hz``; per prediction its
+    time ``t`` (s from the start), ``proba`` (m, K), ``known`` (a known reach: no return, no
+    unknown target) and ``remaining`` (the forecast's time until the arrival, s); ``label``
+    the true class and ``person``."""
+
+    hand: np.ndarray
+    rate_hz: float
+    t: np.ndarray
+    proba: np.ndarray
+    known: np.ndarray
+    remaining: np.ndarray
+    label: str
+    person: str
+
+
+def events_of(trace: Trace, rule) -> list[Event]:
+    """The events ``rule`` causes over ``trace``'s predictions (none for no rule: reactive)."""
+    if rule is None:
+        return []
+    commitment = Commitment(rule)
+    out: list[Event] = []
+    for t, p, known, r in zip(trace.t, trace.proba, trace.known, trace.remaining):
+        out += commitment.update(float(t), p, bool(known), float(r))
+    return out
+
+
+def movement_traces(model: MovementModel, movements: Sequence[Movement],
+                    params: dict | None = None, step_s: float = STEP_S) -> list[Trace]:
+    """The trace of each of ``movements`` under ``model``'s ``default`` method (``params``:
+    its parameters): a prediction and its forecast every ``step_s`` s, from the first sample a
+    node predicts from to the last."""
+    method = make_method("default", model, **(params or {}))
+    rate = model.rate_hz
+    step = max(1, round(step_s * rate))
+    out = []
+    for m in movements:
+        x = resample(m.t, m.xyz, rate)
+        stream = method.new_stream()
+        rows_t, rows_p, rows_k, rows_r = [], [], [], []
+        for n in range(min(PARAMS["min_points"].default, len(x)), len(x) + 1, step):
+            stream.extend(x[len(stream):n])
+            prediction = stream.predict()
+            forecast = stream.forecast()
+            rows_t.append((n - 1) / rate)
+            rows_p.append(prediction.proba)
+            rows_k.append(prediction.reason not in NOT_A_KNOWN_REACH)
+            rows_r.append(forecast.arrival if math.isfinite(forecast.arrival) else math.nan)
+        out.append(Trace(x, rate, np.array(rows_t), np.array(rows_p), np.array(rows_k),
+                         np.array(rows_r), m.label, m.person))
+    return out
