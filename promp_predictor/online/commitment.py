@@ -56,7 +56,8 @@ class OnlineCommitment:
             self._start_ns = stamp_ns - round((n_points - 1) / rate_hz * NS)
         t = (stamp_ns - self._start_ns) / NS
         known = prediction.reason not in (RETURN, UNKNOWN)
-        for e in self._state.update(t, np.asarray(prediction.proba), known, arrival_s):
+        label = None if prediction.label is None else list(classes).index(prediction.label)
+        for e in self._state.update(t, np.asarray(prediction.proba), known, arrival_s, label):
             out.append(self._message(e.kind, e, classes))
         return out
 

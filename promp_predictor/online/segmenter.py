@@ -219,6 +219,11 @@ class Segmenter:
         return view
 
     @property
+    def start_ns(self) -> int:
+        """The stamp of the current movement's first grid sample."""
+        return self._origin_ns
+
+    @property
     def frame_id(self) -> str:
         """The frame it takes poses in (configured, else the first accepted pose's, or "")."""
         return self._frame

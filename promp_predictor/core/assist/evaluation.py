@@ -63,7 +63,7 @@ def assist_fold(model: MovementModel, train: Sequence[Movement], test: Sequence[
                 ) -> tuple[dict[str, list[ReachResult]], dict[str, object], list[Trace]]:
     """One fold: the rules tuned on ``train``'s held-out traces, then each policy's reaches on
     ``test``'s traces by ``model`` (trained on ``train``); also the rules and test traces."""
-    scene = model_scene(model, [m.xyz[0] for m in train], spec)
+    scene = model_scene(model, spec)
     rules = tuned_rules(held_out_traces(train, params, progress), scene, spec, max_wrong)
     traces = movement_traces(model, [m for m in test if m.label in model.classes],
                              (params or {}).get("default"))
@@ -88,10 +88,6 @@ def assist_lopo(movements: Sequence[Movement], spec: RobotSpec = RobotSpec(),
 def assist_report(results: dict[str, list[ReachResult]], rules: dict, spec: RobotSpec,
                   max_wrong: float) -> dict:
     """The ``"assist"`` section of ``evaluate --json`` (docs/assist.md)."""
-    return {"robot": describe_spec(spec), "max_wrong_per_100": max_wrong, "rules": rules,
+    return {"robot": spec.as_dict(), "max_wrong_per_100": max_wrong, "rules": rules,
             "policies": compared({p: summarise(r) for p, r in results.items()})}
 
-
-def describe_spec(spec: RobotSpec) -> dict:
-    from dataclasses import asdict
-    return asdict(spec)

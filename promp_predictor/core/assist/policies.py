@@ -10,19 +10,20 @@ from collections.abc import Sequence
 import numpy as np
 
 from promp_predictor.core.assist.robot import RobotSpec, Scene, scene_of, travel_time
-from promp_predictor.core.assist.rules import ThresholdRule
+from promp_predictor.core.assist.rules import LabelRule
 from promp_predictor.core.assist.simulation import ReachResult, simulate_reach
 from promp_predictor.core.assist.traces import Trace, events_of
 from promp_predictor.core.model import MovementModel
 
-PAPER_RULE = ThresholdRule(0.8)
+PAPER_RULE = LabelRule()  # on labels at traces.PAPER_THRESHOLD
 POLICIES = ("reactive", "paper", "threshold", "commitment")
 
 
-def model_scene(model: MovementModel, starts: Sequence[np.ndarray], spec: RobotSpec) -> Scene:
-    """The bench of ``model``'s targets (its mean end points), the feeder placed from the mean
-    of ``starts`` (where the hands of the training movements start)."""
-    return scene_of(model.classes, model.end_points, np.mean(np.asarray(starts), axis=0), spec)
+def model_scene(model: MovementModel, spec: RobotSpec) -> Scene:
+    """The bench of ``model``'s targets (its mean end points), the feeder placed from where its
+    classes' mean movements start (``scene_of``): what the robot node builds too."""
+    start = np.mean([p.mean(np.zeros(1))[0] for p in model.absolute], axis=0)
+    return scene_of(model.classes, model.end_points, start, spec)
 
 
 def mean_travel(scene: Scene, spec: RobotSpec) -> float:

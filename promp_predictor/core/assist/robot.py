@@ -11,7 +11,7 @@ library: the arm's joints are not simulated (the limits are those of its tool po
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -63,14 +63,25 @@ class RobotSpec:
                              f"{', '.join(sorted(known))}")
         return cls(**values)
 
+    def as_dict(self) -> dict:
+        return asdict(self)
+
 
 @dataclass(frozen=True)
 class Scene:
-    """Where the targets are (``targets`` (K, 3), named ``classes``) and the feeder ``home``."""
+    """Where the targets are (``targets`` (K, 3), named ``classes``), the feeder ``home`` and
+    where the hand starts (``start``)."""
 
     classes: tuple[str, ...]
     targets: np.ndarray
     home: np.ndarray
+    start: np.ndarray
+
+    def is_reach(self, stop: np.ndarray) -> bool:
+        """Whether a movement that stops at ``stop`` is a reach: it stops nearer a target than
+        the start (else it is a return)."""
+        return bool(np.min(np.linalg.norm(self.targets - stop, axis=1))
+                    < np.linalg.norm(self.start - stop))
 
     def nearest(self, point: np.ndarray) -> int:
         """The index of the target nearest ``point``."""
@@ -85,7 +96,8 @@ def scene_of(classes, targets: np.ndarray, start: np.ndarray, spec: RobotSpec) -
     away = centre - np.asarray(start, float)
     norm = float(np.linalg.norm(away))
     away = away / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-    return Scene(tuple(classes), targets, centre + spec.home_distance * away)
+    return Scene(tuple(classes), targets, centre + spec.home_distance * away,
+                 np.asarray(start, float))
 
 
 def travel_time(distance: float, spec: RobotSpec) -> float:

@@ -5,8 +5,10 @@ probabilities, whether the method named a known reach, the forecast's time until
 arrives) and keeps at most one commitment standing. It never drops one silently: a commitment
 ends in a retraction (an ``Event`` of its own), which the scores count as a wrong commitment.
 
-- ``ThresholdRule`` (the paper's, today's ``~/label``): commit to the first class whose
-  probability reaches ``threshold``; a different class reaching it retracts and commits anew.
+- ``LabelRule`` (the paper's, today's ``~/label`` at its threshold 0.8): commit to the first
+  label the node publishes; a different label retracts and commits anew.
+- ``ThresholdRule``: commit to the first class whose probability reaches ``threshold`` (for
+  ``hold`` s); a different class reaching it retracts and commits anew.
 - ``ExpectedGainRule`` (ours): commit to the likeliest class ``c`` when acting now is worth
   more than it risks, ``p_c * min(r, travel) >= (1 - p_c) * price``: ``r`` the forecast time
   until the hand arrives, ``travel`` the robot's travel time to a target (the seconds it can
@@ -42,11 +44,12 @@ class Event:
 class Rule(Protocol):
     name: str
 
-    def wants(self, proba: np.ndarray, remaining: float) -> int | None:
-        """The class to commit to now (before ``hold``), or None."""
+    def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
+        """The class to commit to now (before ``hold``), or None; ``label``: the class the
+        node labels (None: "None")."""
         ...
 
-    def keeps(self, target: int, proba: np.ndarray) -> bool:
+    def keeps(self, target: int, proba: np.ndarray, label: int | None) -> bool:
         """Whether a standing commitment to ``target`` still stands."""
         ...
 
@@ -56,6 +59,20 @@ def _check(name: str, value: float, low: float, high: float) -> float:
                                        and low <= value <= high):
         raise ValueError(f"commitment: {name} must be in [{low}, {high}], got {value!r}")
     return float(value)
+
+
+@dataclass(frozen=True)
+class LabelRule:
+    """The paper's: act on the first label (the node's threshold decides it)."""
+
+    hold: float = 0.0
+    name: str = "label"
+
+    def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
+        return label
+
+    def keeps(self, target: int, proba: np.ndarray, label: int | None) -> bool:
+        return label is None or label == target
 
 
 @dataclass(frozen=True)
@@ -70,11 +87,11 @@ class ThresholdRule:
         _check("threshold", self.threshold, 0.0, 1.0)
         _check("hold", self.hold, 0.0, 10.0)
 
-    def wants(self, proba: np.ndarray, remaining: float) -> int | None:
+    def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
         k = int(np.argmax(proba))
         return k if proba[k] >= self.threshold else None
 
-    def keeps(self, target: int, proba: np.ndarray) -> bool:
+    def keeps(self, target: int, proba: np.ndarray, label: int | None) -> bool:
         k = int(np.argmax(proba))
         return not (k != target and proba[k] >= self.threshold)
 
@@ -103,18 +120,18 @@ class ExpectedGainRule:
             return math.inf
         return self.price / (self.price + gain)
 
-    def wants(self, proba: np.ndarray, remaining: float) -> int | None:
+    def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
         k = int(np.argmax(proba))
         return k if proba[k] >= self.needed(remaining) else None
 
-    def keeps(self, target: int, proba: np.ndarray) -> bool:
+    def keeps(self, target: int, proba: np.ndarray, label: int | None) -> bool:
         return proba[target] >= self.retract_below
 
 
-RULES = {"threshold": ThresholdRule, "expected_gain": ExpectedGainRule}
+RULES = {"label": LabelRule, "threshold": ThresholdRule, "expected_gain": ExpectedGainRule}
 
 
-def rule_from(values: dict) -> ThresholdRule | ExpectedGainRule:
+def rule_from(values: dict) -> LabelRule | ThresholdRule | ExpectedGainRule:
     """A rule from a mapping ``{"rule": name, param: value, ...}`` (a parameter file's or the
     tuning's); an unknown rule or parameter is an error naming it."""
     values = dict(values)
@@ -140,22 +157,22 @@ class Commitment:
         self._candidate: tuple[int, float] | None = None  # class, since when
 
     def update(self, t: float, proba: np.ndarray, known_reach: bool = True,
-               remaining: float = math.nan) -> list[Event]:
+               remaining: float = math.nan, label: int | None = None) -> list[Event]:
         """Events at ``t`` s (from the movement's start) for a prediction with probabilities
         ``proba``; ``known_reach`` False (the method names no known reach: a return, an
         unknown target) retracts and commits nothing; ``remaining``: the forecast's time until
-        the arrival (s; NaN: unknown)."""
+        the arrival (s; NaN: unknown); ``label``: the class the node labels (None: none)."""
         proba = np.asarray(proba, float)
         events: list[Event] = []
         arrival = t + remaining if math.isfinite(remaining) else math.nan
         s = self.standing
-        if s is not None and not (known_reach and self.rule.keeps(s.target, proba)):
+        if s is not None and not (known_reach and self.rule.keeps(s.target, proba, label)):
             events.append(Event(RETRACT, t, s.target, float(proba[s.target]), arrival))
             self.standing = s = None
         if s is not None or not known_reach:
             self._candidate = None
             return events
-        k = self.rule.wants(proba, remaining)
+        k = self.rule.wants(proba, remaining, label)
         if k is None:
             self._candidate = None
             return events

@@ -58,3 +58,8 @@ def tune(traces: Sequence[Trace], scene: Scene, spec: RobotSpec, rule: str = "ex
         table.append((cand, summarise(results)))
     table.sort(key=lambda row: _key(row[1], max_wrong))
     return table[0][0], [describe(c) | s for c, s in table]
+
+
+def ranked(rows: Sequence[dict], max_wrong: float = MAX_WRONG_PER_100) -> list[dict]:
+    """Candidates' rows (their parameters and ``summarise``'s figures), best first."""
+    return sorted(rows, key=lambda row: _key(row, max_wrong))

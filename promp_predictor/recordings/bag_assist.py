@@ -1,0 +1,118 @@
+"""A recording with the robot in the loop, without DDS (``stream --assist``): the online path's
+predictions of every pose, each policy's commitment messages made from them as the node makes
+its own (``online.commitment``: ours from a forecast every ``forecast_period`` s of stamps, the
+paper's from every label), and the simulated collaborator's reaches (``online.robot_loop``, the
+code the robot node runs). With ``tune``, every candidate rule (``core.assist.tuning``) is run
+on the same predictions and the one with the lowest task time under the wrong-commitment cap
+is proposed."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from promp_predictor.constants import NS
+from promp_predictor.core.assist.policies import mean_travel, model_scene
+from promp_predictor.core.assist.robot import RobotSpec
+from promp_predictor.core.assist.rules import LabelRule, describe, rule_from
+from promp_predictor.core.assist.scores import compared, summarise
+from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ranked
+from promp_predictor.core.model_loading import load_model
+from promp_predictor.core.params import check_params
+from promp_predictor.online.commitment import OnlineCommitment
+from promp_predictor.online.pipeline import OnlinePrediction
+from promp_predictor.online.robot_loop import RobotLoop, replayed
+from promp_predictor.online.segmenter import segmenter_config
+from promp_predictor.recordings.bag_stream import stream_poses
+from promp_predictor.recordings.bagfile import read_bag
+
+ASSIST_POLICIES = ("reactive", "paper", "commitment")
+
+
+def commitment_rule(params: dict):
+    """The node's commitment rule from its ``commitment_*`` parameters (None: ``off``)."""
+    name = params.get("commitment_rule", "expected_gain")
+    if name == "off":
+        return None
+    values = {"rule": name}
+    keys = {"threshold": ("threshold", "hold"), "label": ("hold",),
+            "expected_gain": ("price", "travel", "hold", "retract_below")}[name]
+    for key in keys:
+        if f"commitment_{key}" in params:
+            values[key] = params[f"commitment_{key}"]
+    return rule_from(values)
+
+
+def forecast_every(period_s: float) -> Callable[[int], bool]:
+    """Which stamps get a forecast: one ``period_s`` s of stamps after the last (the node's
+    ``forecast_period``, by stamps instead of its wall clock)."""
+    last: list[int] = []
+
+    def wants(stamp_ns: int) -> bool:
+        if period_s <= 0 or not last or stamp_ns - last[0] >= period_s * NS \
+                or stamp_ns < last[0]:
+            last[:] = [stamp_ns]
+            return True
+        return False
+    return wants
+
+
+def messages_of(predictions: Sequence[OnlinePrediction], rule, classes, rate_hz: float,
+                forecast_only: bool) -> list[dict]:
+    """``rule``'s commitment messages over ``predictions`` as the node makes them:
+    ``forecast_only`` from the predictions that carry a forecast (its arrival), else from
+    every prediction."""
+    commitment, out = OnlineCommitment(rule), []
+    for o in predictions:
+        if forecast_only and o.forecast is None:
+            continue
+        arrival = o.forecast.arrival if o.forecast is not None else math.nan
+        out += commitment.update(o.movement_id, o.stamp_ns, o.n_points, rate_hz, classes,
+                                 o.prediction, arrival)
+    return out + commitment.end()
+
+
+def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict | None = None,
+               pose_topic: str | None = None, spec: RobotSpec = RobotSpec(),
+               tune: bool = False, max_wrong: float = MAX_WRONG_PER_100) -> dict:
+    """The policies' scores on a recording (``scores.compared``, the ``false_commitments``
+    made in returns, the rules used), and with ``tune`` the candidates' table and the
+    proposed rule."""
+    checked = check_params(dict(params or {}), "stream_bag parameters")
+    path, model = load_model(model_path or checked["model_path"])
+    bag = read_bag(bag_path, pose_topic)
+    if not bag.poses:
+        raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
+    poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
+    predictions, _, _ = stream_poses(iter(poses), {**checked, "threshold": 0.8}, model, None,
+                                     forecast_every(checked["forecast_period"]))
+    scene = model_scene(model, spec)
+    rules = {"paper": LabelRule(), "commitment": commitment_rule({**checked, **(params or {})})}
+    if tune:
+        for k, cand in enumerate(candidates("expected_gain", mean_travel(scene, spec))):
+            rules[f"candidate_{k}"] = cand
+    loop = RobotLoop(scene, spec, segmenter_config(checked, model.rate_hz),
+                     ("reactive", *rules))
+    for name, rule in rules.items():
+        if rule is None:
+            continue
+        for message in messages_of(predictions, rule, model.classes, model.rate_hz,
+                                   forecast_only=name != "paper"):
+            loop.message(name, message)
+    replayed(loop, poses)
+    results = loop.results
+    summaries = {p: summarise(results.reaches[p]) | {
+        "false_commitments": results.false_commitments[p]} for p in ("reactive", *rules)}
+    out = {"bag": str(bag_path), "model": path, "robot": spec.as_dict(),
+           "returns": results.returns, "rests": results.rests,
+           "rules": {p: describe(r) for p, r in rules.items() if r is not None
+                     and not p.startswith("candidate_")},
+           "policies": compared({p: summaries[p] for p in ASSIST_POLICIES})}
+    if tune:
+        table = [describe(rules[p]) | summaries[p] for p in rules if p.startswith("candidate_")]
+        out["tuning"] = ranked(table, max_wrong)
+        out["proposed"] = {k: v for k, v in out["tuning"][0].items()
+                           if k in describe(rules["candidate_0"])}
+    return out
+
