@@ -11,6 +11,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from promp_predictor.cli import assist_commands as ac
 from promp_predictor.cli import forecast_commands as fc
 from promp_predictor.cli import recording_commands as rec
 from promp_predictor.cli.arg_types import (
@@ -208,6 +209,7 @@ def cmd_evaluate(args) -> None:
         for name in args.methods:
             params.setdefault(name, {})["threshold"] = args.threshold
     fc.check_forecast_options(args)
+    ac.check_assist_options(args)
     if args.unknown:
         evaluate_unknown_classes(args, params)
         return
@@ -224,6 +226,8 @@ def cmd_evaluate(args) -> None:
         folds = evaluate.lopo_folds(movements, params, say)
         if args.forecast:  # the forecasts of the same fold models, trained once
             folds, learnt["folds"] = itertools.tee(folds)
+        if args.assist:  # and the robot on them
+            folds, learnt["assist_folds"] = itertools.tee(folds)
         with rec.bars.bar(total, "evaluate", "movements", args.quiet) as advance:
             results = evaluate.leave_one_person_out(movements, args.methods, args.fractions,
                                                     params, jobs=args.jobs, progress=say,
@@ -240,8 +244,14 @@ def cmd_evaluate(args) -> None:
     print(tables.report(results, title))
     print("\n" + tables.calibration_table(results, calibration))
     if args.forecast:
-        extra["forecast"] = fc.evaluate_forecasts(args, movements, params, say, adapt,
-                                                  title=title, **learnt)
+        extra["forecast"] = fc.evaluate_forecasts(
+            args, movements, params, say, adapt, title=title,
+            **{k: v for k, v in learnt.items() if k != "assist_folds"})
+    if args.assist:
+        extra["assist"] = ac.evaluate_assist(
+            args, movements, params, say, adapt, title=title,
+            **{("folds" if k == "assist_folds" else k): v for k, v in learnt.items()
+               if k != "folds"})
     if args.json:
         atomic_write_json(args.json, {"dataset": str(args.dataset),
                                       "fractions": [float(f) for f in args.fractions],
@@ -255,6 +265,8 @@ def cmd_evaluate(args) -> None:
         say(f"wrote {args.plot} and {reliability_path(args.plot)}")
         if args.forecast:
             fc.forecast_pictures(extra["forecast"], args.plot, title, say)
+        if args.assist:
+            ac.assist_pictures(extra["assist"], args.plot, title, say)
 
 
 def _evaluate_model(args, movements, params, say, total, adapt):
@@ -385,9 +397,16 @@ def cmd_stream(args) -> None:
     from promp_predictor.recordings.bag_stream import stream_bag
 
     if not args.sweep:
-        rec.only_with((("--min-precision", args.min_precision is not None),
-                       ("--write-params", bool(args.write_params))), "--sweep", "stream: ")
+        rec.only_with((("--min-precision", args.min_precision is not None),), "--sweep",
+                      "stream: ")
+        if not (args.assist and args.tune):
+            rec.only_with((("--write-params", bool(args.write_params)),),
+                          "--sweep or --assist --tune", "stream: ")
     params = _params(args)
+    ac.check_stream_assist_options(args)
+    if args.assist:
+        ac.stream_assist(args, params)
+        return
     if args.sweep:
         if args.forecast:
             raise CommandError("stream: --forecast does not go with --sweep")
@@ -541,6 +560,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(aeon_knn_dtw, aeon_knn_dtw_cuts) when not --lopo")
     add_adapt_arguments(s)
     fc.add_forecast_arguments(s)
+    ac.add_assist_arguments(s)
     rec.add_quiet(s)
     s.set_defaults(func=cmd_evaluate)
 
@@ -574,6 +594,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "on ~/forecast/*) against the recording's own future (its "
                             "labelled movements)" + ("; one pass" if name == "replay" else ""))
         rec.add_online(s, sweep=name == "stream")
+        if name == "stream":
+            ac.add_stream_assist_arguments(s)
         s.set_defaults(func=func)
 
     s = sub.add_parser("bench", help="per-update classification latency benchmark")

@@ -120,9 +120,17 @@ def format_sweep(rows: Sequence[dict], chosen: dict | None, min_precision: float
 
 def write_threshold(path: str | Path, threshold: float,
                     node_name: str = "promp_predictor") -> None:
-    """Set ``threshold`` in the ROS parameter file ``path`` (made if missing), keeping every
-    other value and comment (ruamel.yaml round trip), atomically. The entry that wins for the
-    node (``node_name``, then ``/node_name``, then ``/**``) gets it."""
+    """Set ``threshold`` in the ROS parameter file ``path`` (``write_parameters``)."""
+    if not 0.0 <= threshold <= 1.0:
+        raise ValueError(f"threshold must be in [0, 1], got {threshold}")
+    write_parameters(path, {"threshold": float(np.round(threshold, 10))}, node_name)
+
+
+def write_parameters(path: str | Path, values: dict, node_name: str = "promp_predictor"
+                     ) -> None:
+    """Set ``values`` (parameter: value) in the ROS parameter file ``path`` (made if missing),
+    keeping every other value and comment (ruamel.yaml round trip), atomically. The entry that
+    wins for the node (``node_name``, then ``/node_name``, then ``/**``) gets them."""
     from ruamel.yaml import YAML, YAMLError
     from ruamel.yaml.comments import CommentedMap
 
@@ -147,9 +155,8 @@ def write_threshold(path: str | Path, threshold: float,
     params = entry.setdefault("ros__parameters", CommentedMap())
     if not isinstance(params, dict):
         raise ValueError(f"{path}: {key!r} must hold a 'ros__parameters' mapping")
-    if not 0.0 <= threshold <= 1.0:
-        raise ValueError(f"threshold must be in [0, 1], got {threshold}")
-    params["threshold"] = float(np.round(threshold, 10))
+    for name, value in values.items():
+        params[name] = value
     buffer = io.StringIO()
     yaml.dump(data, buffer)
     atomic_write_text(path, buffer.getvalue())

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from promp_predictor.constants import NS
 from promp_predictor.core.assist.policies import mean_travel, model_scene
-from promp_predictor.core.assist.robot import RobotSpec
+from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec
 from promp_predictor.core.assist.rules import LabelRule, describe, rule_from
 from promp_predictor.core.assist.scores import compared, summarise
 from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ranked
@@ -74,7 +74,7 @@ def messages_of(predictions: Sequence[OnlinePrediction], rule, classes, rate_hz:
 
 
 def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict | None = None,
-               pose_topic: str | None = None, spec: RobotSpec = RobotSpec(),
+               pose_topic: str | None = None, spec: RobotSpec = DEFAULT_ROBOT,
                tune: bool = False, max_wrong: float = MAX_WRONG_PER_100) -> dict:
     """The policies' scores on a recording (``scores.compared``, the ``false_commitments``
     made in returns, the rules used), and with ``tune`` the candidates' table and the
@@ -105,6 +105,7 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
     summaries = {p: summarise(results.reaches[p]) | {
         "false_commitments": results.false_commitments[p]} for p in ("reactive", *rules)}
     out = {"bag": str(bag_path), "model": path, "robot": spec.as_dict(),
+           "max_wrong_per_100": max_wrong,
            "returns": results.returns, "rests": results.rests,
            "rules": {p: describe(r) for p, r in rules.items() if r is not None
                      and not p.startswith("candidate_")},

@@ -5,8 +5,9 @@ on the person tested."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
+from promp_predictor.core.adapted_evaluation import AdaptSpec, each_adapted
 from promp_predictor.core.assist.policies import (
     PAPER_RULE,
     POLICIES,
@@ -14,8 +15,8 @@ from promp_predictor.core.assist.policies import (
     model_scene,
     run_policy,
 )
-from promp_predictor.core.assist.robot import RobotSpec, Scene
-from promp_predictor.core.assist.rules import describe
+from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec, Scene
+from promp_predictor.core.assist.rules import ExpectedGainRule, ThresholdRule, describe
 from promp_predictor.core.assist.scores import compared, summarise
 from promp_predictor.core.assist.simulation import ReachResult
 from promp_predictor.core.assist.traces import Trace, movement_traces
@@ -57,32 +58,80 @@ def tuned_rules(traces: Sequence[Trace], scene: Scene, spec: RobotSpec,
             "commitment": commitment}
 
 
-def assist_fold(model: MovementModel, train: Sequence[Movement], test: Sequence[Movement],
-                spec: RobotSpec, params: dict | None = None,
-                max_wrong: float = MAX_WRONG_PER_100, progress: Progress = None
-                ) -> tuple[dict[str, list[ReachResult]], dict[str, object], list[Trace]]:
-    """One fold: the rules tuned on ``train``'s held-out traces, then each policy's reaches on
-    ``test``'s traces by ``model`` (trained on ``train``); also the rules and test traces."""
+def assist_fold(model: MovementModel, train: Sequence[Movement] | None,
+                test: Sequence[Movement], spec: RobotSpec, params: dict | None = None,
+                max_wrong: float = MAX_WRONG_PER_100, progress: Progress = None,
+                adapt: AdaptSpec | None = None) -> dict:
+    """One fold: the rules tuned on ``train``'s held-out traces (without ``train``: the
+    paper's and the default rules, untuned), then each policy's reaches on ``test``'s traces
+    by ``model`` (trained on ``train``). With ``adapt``, the model adapted to each test person
+    first (``adapted_evaluation.each_adapted``), and the base model's on the same scored
+    movements too. A dict: ``results`` (policy: reaches), ``unadapted`` (the same, or None),
+    ``rules`` (policy: rule), ``traces`` (the scored ones)."""
     scene = model_scene(model, spec)
-    rules = tuned_rules(held_out_traces(train, params, progress), scene, spec, max_wrong)
-    traces = movement_traces(model, [m for m in test if m.label in model.classes],
-                             (params or {}).get("default"))
-    return {p: run_policy(traces, rules[p], scene, spec) for p in POLICIES}, rules, traces
+    if train:
+        rules = tuned_rules(held_out_traces(train, params, progress), scene, spec, max_wrong)
+    else:
+        rules = default_rules(scene, spec)
+    method_params = (params or {}).get("default")
+    if adapt is None:
+        traces = movement_traces(model, [m for m in test if m.label in model.classes],
+                                 method_params)
+        return {"results": _run(traces, rules, scene, spec), "unadapted": None,
+                "rules": rules, "traces": traces}
+    traces, base = [], []
+    for _person, scored, adapted, _more, _info in each_adapted(model, test, adapt):
+        kept = [m for m in scored if m.label in model.classes]
+        traces += movement_traces(adapted, kept, method_params)
+        base += movement_traces(model, kept, method_params)
+    return {"results": _run(traces, rules, scene, spec),
+            "unadapted": _run(base, rules, scene, spec), "rules": rules, "traces": traces}
 
 
-def assist_lopo(movements: Sequence[Movement], spec: RobotSpec = RobotSpec(),
-                params: dict | None = None, max_wrong: float = MAX_WRONG_PER_100,
-                progress: Progress = None) -> dict:
-    """Leave one person out: per fold ``assist_fold``; the policies' scores pooled over every
-    test person (``scores.compared``), the rules each fold chose, and the robot."""
+def default_rules(scene: Scene, spec: RobotSpec) -> dict[str, object]:
+    """Without training data to tune on: the threshold rule at the paper's 0.8 and the
+    expected-gain rule's defaults (its ``travel`` the scene's)."""
+    return {"reactive": None, "paper": PAPER_RULE, "threshold": ThresholdRule(),
+            "commitment": ExpectedGainRule(travel=mean_travel(scene, spec))}
+
+
+def _run(traces: Sequence[Trace], rules: dict, scene: Scene, spec: RobotSpec
+         ) -> dict[str, list[ReachResult]]:
+    return {p: run_policy(traces, rules[p], scene, spec) for p in POLICIES}
+
+
+def assist_folds(folds: Iterable[tuple[str, list[Movement], list[Movement], MovementModel]],
+                 spec: RobotSpec = DEFAULT_ROBOT, params: dict | None = None,
+                 max_wrong: float = MAX_WRONG_PER_100, progress: Progress = None,
+                 adapt: AdaptSpec | None = None,
+                 advance: Callable[[int], None] | None = None) -> dict:
+    """``assist_fold`` of each fold (``evaluate.lopo_folds``'), pooled over every test person
+    (``assist_report``); ``advance(k)`` told of each fold's k test movements."""
     results: dict[str, list[ReachResult]] = {p: [] for p in POLICIES}
+    unadapted: dict[str, list[ReachResult]] = {p: [] for p in POLICIES}
     chosen = {}
-    for person, train, test, model in lopo_folds(movements, params, progress):
-        got, rules, _ = assist_fold(model, train, test, spec, params, max_wrong, progress)
+    for person, train, test, model in folds:
+        got = assist_fold(model, train, test, spec, params, max_wrong, progress, adapt)
         for p in POLICIES:
-            results[p] += got[p]
-        chosen[person] = {p: describe(r) for p, r in rules.items() if r is not None}
-    return assist_report(results, chosen, spec, max_wrong)
+            results[p] += got["results"][p]
+            if got["unadapted"] is not None:
+                unadapted[p] += got["unadapted"][p]
+        chosen[person] = {p: describe(r) for p, r in got["rules"].items() if r is not None}
+        if advance is not None:
+            advance(len(test))
+    report = assist_report(results, chosen, spec, max_wrong)
+    if adapt is not None:
+        report["unadapted"] = {"policies": compared({p: summarise(r)
+                                                     for p, r in unadapted.items()})}
+    return report
+
+
+def assist_lopo(movements: Sequence[Movement], spec: RobotSpec = DEFAULT_ROBOT,
+                params: dict | None = None, max_wrong: float = MAX_WRONG_PER_100,
+                progress: Progress = None, adapt: AdaptSpec | None = None) -> dict:
+    """Leave one person out (``assist_folds`` of ``evaluate.lopo_folds``)."""
+    return assist_folds(lopo_folds(movements, params, progress), spec, params, max_wrong,
+                        progress, adapt)
 
 
 def assist_report(results: dict[str, list[ReachResult]], rules: dict, spec: RobotSpec,

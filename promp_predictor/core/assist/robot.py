@@ -108,6 +108,9 @@ def travel_time(distance: float, spec: RobotSpec) -> float:
     return distance / v + v / a
 
 
+DEFAULT_ROBOT = RobotSpec()
+
+
 class PointArm:
     """The arm's tool point: position and velocity, stepped towards a goal (None: stop)."""
 

@@ -12,7 +12,7 @@ ends in a retraction (an ``Event`` of its own), which the scores count as a wron
 - ``ExpectedGainRule`` (ours): commit to the likeliest class ``c`` when acting now is worth
   more than it risks, ``p_c * min(r, travel) >= (1 - p_c) * price``: ``r`` the forecast time
   until the hand arrives, ``travel`` the robot's travel time to a target (the seconds it can
-  gain at most), ``price`` the seconds a wrong commitment costs; the criterion must hold for
+  gain at most), ``price`` the seconds a wrong commitment costs. The criterion must hold for
   ``hold`` s in a row for the same class. A standing commitment is retracted when its class's
   probability falls below ``retract_below``, or when no known reach is under way any more.
 """
@@ -100,10 +100,10 @@ class ThresholdRule:
 class ExpectedGainRule:
     """Ours: commit when ``p * min(remaining, travel) >= (1 - p) * price`` (module docstring)."""
 
-    price: float = 1.0
+    price: float = 4.0
     travel: float = 0.4
-    hold: float = 0.1
-    retract_below: float = 0.5
+    hold: float = 0.0
+    retract_below: float = 0.3
     name: str = "expected_gain"
 
     def __post_init__(self) -> None:
@@ -113,7 +113,8 @@ class ExpectedGainRule:
         _check("retract_below", self.retract_below, 0.0, 1.0)
 
     def needed(self, remaining: float) -> float:
-        """The probability a commitment needs with ``remaining`` s until the arrival."""
+        """The probability a commitment needs with ``remaining`` s until the arrival (NaN:
+        unknown, the whole ``travel`` to gain)."""
         gain = min(max(remaining, 0.0), self.travel) if math.isfinite(remaining) else \
             self.travel
         if gain <= 0:

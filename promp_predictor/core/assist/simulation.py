@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from promp_predictor.core.assist.rules import COMMIT, Event
 from promp_predictor.core.assist.robot import PointArm, RobotSpec, Scene
+from promp_predictor.core.assist.rules import COMMIT, Event
 
 MAX_WAIT_S = 10.0  # a handover later than this after the arrival: the arm never got there
 
@@ -90,7 +90,7 @@ def simulate_reach(hand: np.ndarray, rate_hz: float, events: Sequence[Event], sc
             i += 1
         if t + 1e-9 >= knows:
             goal = scene.targets[k]
-        h = hand[min(int(round(t * rate_hz)), len(hand) - 1)]
+        h = hand[min(round(t * rate_hz), len(hand) - 1)]
         at_target = np.linalg.norm(arm.position - scene.targets[k]) <= spec.tolerance
         if t + 1e-9 >= arrival and at_target and arm.speed == 0.0:
             handover = t

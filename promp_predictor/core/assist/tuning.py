@@ -18,7 +18,7 @@ MAX_WRONG_PER_100 = 3.0
 PRICES = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)  # s a wrong commitment costs
 HOLDS = (0.0, 0.1, 0.2, 0.3)  # s the criterion must hold
 RETRACT_BELOW = (0.3, 0.5)
-THRESHOLDS = tuple(round(0.5 + 0.05 * k, 2) for k in range(10)) + (0.97, 0.99)
+THRESHOLDS = (*(round(0.5 + 0.05 * k, 2) for k in range(10)), 0.97, 0.99)
 
 
 def candidates(rule: str, travel: float) -> list:

@@ -1,0 +1,186 @@
+"""``evaluate --assist`` and ``stream --assist``: the robot in the loop (``core.assist``), its
+policies' scores printed, in ``--json`` under ``"assist"`` and, with ``--plot``, drawn."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+
+from promp_predictor.cli import progress as bars
+from promp_predictor.core.dataset import Movement
+from promp_predictor.core.model import MovementModel
+
+
+def robot_spec(path: str | None):
+    """The ``RobotSpec`` of a YAML file of its fields (None: the defaults); ValueError naming
+    the file."""
+    from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec
+
+    if not path:
+        return DEFAULT_ROBOT
+    import yaml
+
+    from promp_predictor.yaml_unique import safe_load_unique
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            values = safe_load_unique(f.read())
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the robot file: {exc}") from None
+    if not isinstance(values, dict):
+        raise ValueError(f"{path}: expected a mapping of the robot's fields")
+    try:
+        return RobotSpec.from_dict(values.get("robot", values))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def add_robot_arguments(s: argparse.ArgumentParser) -> None:
+    """--robot and --max-wrong (evaluate --assist, stream --assist)."""
+    from promp_predictor.cli.arg_types import number_in
+    from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100
+
+    s.add_argument("--robot", metavar="YAML",
+                   help="with --assist: the simulated arm and the bench (core.assist.robot."
+                        "RobotSpec's fields; default: a Franka Panda's limits, docs/assist.md)")
+    s.add_argument("--max-wrong", type=number_in(0.0, 100.0), default=MAX_WRONG_PER_100,
+                   metavar="N", help="with --assist: the tuning keeps at most N wrong "
+                   f"commitments per 100 reaches (default {MAX_WRONG_PER_100:g})")
+
+
+def add_assist_arguments(s: argparse.ArgumentParser) -> None:
+    """evaluate's --assist."""
+    s.add_argument("--assist", action="store_true",
+                   help="also simulate a robot that brings the part to the target, acting on "
+                        "the predictions: reactive, the paper's rule and ours side by side "
+                        "(docs/assist.md); the rules tuned on the training persons")
+    add_robot_arguments(s)
+
+
+def check_assist_options(args) -> None:
+    from promp_predictor.cli.recording_commands import only_with
+
+    if not args.assist:
+        only_with((("--robot", bool(args.robot)),), "--assist", f"{args.command}: ")
+    elif getattr(args, "unknown", None):
+        raise ValueError("evaluate: --assist does not go with --unknown")
+
+
+def evaluate_assist(args, movements: Sequence[Movement], params: dict,
+                    say: Callable[[str], None], adapt, folds=None,
+                    model: MovementModel | None = None,
+                    train: Sequence[Movement] | None = None, title: str = "") -> dict:
+    """The policies' scores (of the lopo ``folds``, or of ``model`` learnt from ``train``),
+    printed; the JSON section (``evaluation.assist_folds``)."""
+    from promp_predictor.core.assist.evaluation import assist_folds
+    from promp_predictor.core.assist.report import format_assist
+
+    spec = robot_spec(args.robot)
+    if folds is None:
+        folds = [("test", list(train or []), list(movements), model)]
+        if not train:
+            say("assist: no --train to tune the rules on: the paper's rule and the "
+                "defaults")
+    say("assist: the robot in the loop, rules tuned on each fold's training persons")
+    with bars.bar(len(movements), "assist", "movements", args.quiet) as advance:
+        report = assist_folds(folds, spec, params, args.max_wrong, say, adapt, advance)
+    print("\n" + format_assist(report, f"{title}: the robot in the loop"))
+    if "unadapted" in report:
+        base = {**report, **report["unadapted"], "rules": {}}
+        print("\n" + format_assist(base, f"{title}: unadapted (the same scored movements)"))
+    return report
+
+
+def assist_pictures(report: dict, plot_png: str, title: str,
+                    say: Callable[[str], None]) -> None:
+    """``P_assist_lead.png`` beside ``plot_png``: lead time against wrong commitments, one
+    point per policy (the tuning's curves: ``stream --assist --tune``)."""
+    from pathlib import Path
+
+    from promp_predictor.core.assist.plots import lead_vs_wrong
+
+    path = Path(plot_png)
+    out = path.with_name(f"{path.stem}_assist_lead.png")
+    curves = {p: [s] for p, s in report["policies"].items() if s.get("reaches")}
+    lead_vs_wrong(out, curves, title=f"{title}: the robot in the loop")
+    say(f"wrote {out}")
+
+
+def add_stream_assist_arguments(s: argparse.ArgumentParser) -> None:
+    """stream's --assist and --tune."""
+    s.add_argument("--assist", action="store_true",
+                   help="simulate the robot that brings the part, acting on what the node "
+                        "would publish: reactive, the paper's rule (the first label) and the "
+                        "commitment (the commitment_* parameters), side by side")
+    s.add_argument("--tune", action="store_true",
+                   help="with --assist: try every commitment rule of the tuning's grid on "
+                        "the recording and propose the one with the lowest task time under "
+                        "--max-wrong (--write-params writes it)")
+    add_robot_arguments(s)
+
+
+def check_stream_assist_options(args) -> None:
+    from promp_predictor.cli.recording_commands import only_with
+
+    if not args.assist:
+        only_with((("--tune", args.tune), ("--robot", bool(args.robot))), "--assist",
+                  "stream: ")
+    elif args.sweep or args.forecast:
+        raise ValueError("stream: --assist does not go with --sweep or --forecast")
+
+
+def stream_assist(args, params: dict) -> None:
+    """stream --assist [--tune]: the policies on a recording, and the proposed rule."""
+    from promp_predictor.core.assist.report import format_assist
+    from promp_predictor.core.dataset import atomic_write_json
+    from promp_predictor.recordings.bag_assist import assist_bag
+
+    report = assist_bag(args.bag, args.model, params, args.topic, robot_spec(args.robot),
+                        args.tune, args.max_wrong)
+    print(format_assist(report, f"{args.bag}: the robot in the loop"))
+    print(f"({report['returns']} returns and {report['rests']} rests between the reaches; "
+          "a commitment there is a false one)")
+    if args.tune:
+        print("\n" + format_tuning(report["tuning"], args.max_wrong))
+    if args.json:
+        atomic_write_json(args.json, report)
+    if args.plot:
+        from pathlib import Path
+
+        from promp_predictor.core.assist.plots import lead_vs_wrong
+
+        out = Path(args.plot) / "assist_lead.png"
+        curves = {p: [s] for p, s in report["policies"].items() if s.get("reaches")}
+        if args.tune:
+            curves["commitment (candidates)"] = report["tuning"]
+        lead_vs_wrong(out, curves, title=f"{Path(args.bag).name}: the robot in the loop")
+        print(f"wrote {out}")
+    if args.write_params:
+        from promp_predictor.online.sweep import write_parameters
+
+        values = commitment_parameters(report["proposed"])
+        write_parameters(args.write_params, values)
+        shown = ", ".join(f"{k} {v}" for k, v in values.items())
+        print(f"wrote {shown} into {args.write_params}")
+
+
+def commitment_parameters(rule: dict) -> dict:
+    """The node's ``commitment_*`` parameters of a rule's description."""
+    out = {"commitment_rule": rule["rule"]}
+    for key, value in rule.items():
+        if key != "rule":
+            out[f"commitment_{key}"] = float(round(value, 6))
+    return out
+
+
+def format_tuning(rows: Sequence[dict], max_wrong: float, top: int = 8) -> str:
+    """The best ``top`` candidates of the tuning, and the one proposed."""
+    from promp_predictor.core.tables import format_rows
+
+    table = [["price s", "hold s", "retract below", "task s", "lead s", "wrong /100"]]
+    for r in rows[:top]:
+        table.append([f"{r['price']:g}", f"{r['hold']:g}", f"{r['retract_below']:g}",
+                      f"{r['task_s']:.1f}", f"{r['lead_median_s']:.2f}",
+                      f"{r['wrong_per_100']:.1f}"])
+    return (f"tuning: {len(rows)} candidates, the lowest task time with at most "
+            f"{max_wrong:g} wrong commitments per 100 reaches first\n" + format_rows(table))
