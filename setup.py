@@ -1,8 +1,8 @@
 """ament_python package promp_predictor.
 
-The ROS executable ``node`` goes to ``lib/promp_predictor``, where ``ros2 run`` finds it and where
-it cannot shadow Node.js on the user's PATH. The ``promp-predictor`` command is the
-offline/online tool.
+The ROS executables ``node`` and ``assist`` (the robot node) go to ``lib/promp_predictor``, where
+``ros2 run`` finds them and where ``node`` cannot shadow Node.js on the user's PATH. The
+``promp-predictor`` command is the offline/online tool.
 """
 
 import sys
@@ -18,12 +18,13 @@ package_name = "promp_predictor"
 # develop command still has that option (setuptools < 80, which colcon-core requires for
 # --symlink-install; newer setuptools reject it, even for ``pip install -e .``). pip builds a
 # wheel, whose scripts land on the user's PATH: there an executable named ``node`` would shadow
-# Node.js, so a wheel carries only ``promp-predictor``.
+# Node.js (and ``assist`` is as generic a name), so a wheel carries only ``promp-predictor``.
 WHEEL_COMMANDS = {"bdist_wheel", "editable_wheel", "dist_info", "egg_info_for_wheel"}
 building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
 console_scripts = ["promp-predictor = promp_predictor.cli:main"]
 if not building_wheel:
-    console_scripts.append("node = promp_predictor.ros.node_entry:main")
+    console_scripts += ["node = promp_predictor.ros.node_entry:main",
+                        "assist = promp_predictor.ros.assist:main"]
 
 
 def develop_options() -> dict:

@@ -57,3 +57,23 @@ promp_predictor:
     # Targets file (YAML, as `promp-predictor extract --targets` takes): a movement is labelled
     # by the nearest target within the labelling radius. Empty: labels from the model itself.
     targets_path: ""
+    # --- the commitment a robot acts on (~/commitment, docs/ros.md) ---
+    # A change applies from the next movement on.
+    # When the node commits to a class on ~/commitment (latched): expected_gain (ours: commit
+    # when p * min(arrival, commitment_travel) >= (1 - p) * commitment_price, p the likeliest
+    # class's probability, arrival the forecast's time until the hand stops), threshold (the
+    # first class at commitment_threshold), label (the first ~/label, the paper's) or none
+    # (never). While it is not none, the node forecasts every forecast_period even when nobody
+    # subscribes to ~/forecast/*.
+    commitment_rule: "expected_gain"
+    # With commitment_rule threshold: the probability a class needs (in [0, 1]).
+    commitment_threshold: 0.8
+    # expected_gain: the seconds a wrong commitment costs (in [0, 100]; higher: later, surer).
+    commitment_price: 4.0
+    # expected_gain: the robot's travel time to a target (s, in [0, 10]): the most it gains.
+    commitment_travel: 0.37
+    # Seconds the rule's criterion must hold for the same class before it commits (in [0, 10]).
+    commitment_hold: 0.0
+    # expected_gain: a standing commitment is retracted when its class's probability falls
+    # below this (in [0, 1]).
+    commitment_retract_below: 0.3

@@ -36,6 +36,7 @@ FORECAST_GOAL_TOPIC = "~/forecast/goal"
 FORECAST_PATH_TOPIC = "~/forecast/path"
 FORECAST_UNCERTAINTY_TOPIC = "~/forecast/uncertainty"
 FORECAST_ARRIVAL_TOPIC = "~/forecast/arrival"
+COMMITMENT_TOPIC = "~/commitment"  # what a robot acts on (online.commitment), latched
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
 NONE_LABEL = "None"

@@ -74,6 +74,7 @@ LONGEST_S = {
     "test_node_faults.py::test_a_30_minute_movement_without_rest": 23,
     "test_recordings.py::test_stream_of_a_user_topic_with_pictures": 23,
     "test_node.py::test_bag_replay_through_the_node": 20,
+    "test_assist_ros.py::test_the_node_commits_and_the_robot_acts_on_it": 18,
     "test_recordings.py::test_bench_e2e_over_a_recording": 17,
     "test_adaptation.py::test_stream_adapts_on_each_reach_and_refuses_the_returns": 17,
     "test_node.py::test_a_replay_played_again_is_a_time_reset": 15,

@@ -56,7 +56,8 @@ def colcon_build(tmp_path: Path, base: Path, *flags: str, env: dict) -> Path:
          "--build-base", tmp_path / "B", "--install-base", tmp_path / "I"],
         timeout=600, cwd=tmp_path, env=env)
     prefix = tmp_path / "I" / "promp_predictor"
-    node = prefix / "lib" / "promp_predictor" / "node"
-    assert node.is_file() and os.access(node, os.X_OK)
-    assert not (prefix / "bin" / "node").exists()
+    for name in ("node", "assist"):  # the node and the robot node
+        script = prefix / "lib" / "promp_predictor" / name
+        assert script.is_file() and os.access(script, os.X_OK), name
+        assert not (prefix / "bin" / name).exists()
     return prefix

@@ -95,6 +95,27 @@ def test_colcon_build_installs_a_working_node(tmp_path: Path, domain_id: int) ->
     if installed_demo.exists():  # the default model is found inside the install
         _, log = start_and_stop([node], run_env, tmp_path, tmp_path / "demo.log", domain)
         assert str(installed_demo) in log
+    assert_the_robot_node_runs(prefix / "lib" / "promp_predictor" / "assist", model, run_env,
+                               tmp_path / "assist.log")
+
+
+def assert_the_robot_node_runs(assist: Path, model: Path, env: dict, log: Path) -> None:
+    """``ros2 run promp_predictor assist``: it starts with the model, and SIGINT ends it with
+    exit code 0 and its summary on stdout."""
+    with log.open("wb") as out:
+        proc = subprocess.Popen([str(assist), "--ros-args", "-p", f"model_path:={model}"],
+                                env=env, stdin=subprocess.DEVNULL, stdout=out,
+                                stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60.0
+        while "policies reactive" not in log.read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+    finally:
+        code = stop(proc, log=log.read_text())
+    text = log.read_text()
+    assert code == 0 and "Traceback" not in text, text
+    assert '"policies"' in text and f"model {model}" in text
 
 
 def test_wheel_has_no_node_script(tmp_path: Path) -> None:
@@ -105,7 +126,7 @@ def test_wheel_has_no_node_script(tmp_path: Path) -> None:
         parser = configparser.ConfigParser()
         parser.read_string(zf.read(entry).decode())
     scripts = dict(parser["console_scripts"])
-    assert "node" not in scripts, scripts
+    assert "node" not in scripts and "assist" not in scripts, scripts
     assert scripts.get("promp-predictor") == "promp_predictor.cli:main"
-    assert not [n for n in names if "/scripts/" in n and n.endswith("/node")]
+    assert not [n for n in names if "/scripts/" in n and n.endswith(("/node", "/assist"))]
     assert "promp_predictor/ros/node.py" in names  # the module is there, only the script is not

@@ -255,11 +255,12 @@ def test_forecasts_are_rate_limited_and_only_for_listeners(
         domain_id: int, start_node) -> None:  # noqa: F811
     """The default forecast_period (0.05 s): fewer forecasts than predictions, at least one per
     movement, no more than the time allows; their ellipsoids on ~/markers, for RViz alone.
-    forecast_period 0 at run time: one per prediction. Nobody listening: none, while ~/goal
-    goes on as before. Out-of-range periods are refused."""
+    forecast_period 0 at run time: one per prediction. Nobody listening (and the commitment
+    rule off, which forecasts for itself: test_assist_ros.py): none, while ~/goal goes on as
+    before. Out-of-range periods are refused."""
     client = ForecastClient(domain_id, topics=False, markers=True)
     try:
-        node = start_node()
+        node = start_node("-p", "commitment_rule:=none")
         client.wait_ready(node)
         client.wait_for_publishers(node)
         assert client.get_param("forecast_period") == 0.05

@@ -289,7 +289,7 @@ def test_editable_install_with_the_setuptools_pip_picks(package_index: None, tmp
                 timeout=60, cwd=tmp_path, env=clean_env()).stdout.strip()
     assert Path(where) == src / "promp_predictor"
     scripts = {p.name for p in (tmp_path / "venv" / "bin").iterdir()}
-    assert "promp-predictor" in scripts and "node" not in scripts
+    assert "promp-predictor" in scripts and not {"node", "assist"} & scripts
 
 
 @pytest.mark.skipif(not COLCON.exists(), reason=f"no colcon next to {sys.executable}")

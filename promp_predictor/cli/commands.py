@@ -258,15 +258,20 @@ def cmd_evaluate(args) -> None:
                                       "calibration": calibration, "results": results, **extra})
         say(f"wrote {args.json}")
     if args.plot:
-        from promp_predictor.core.plots import plot_accuracy, plot_reliability, reliability_path
+        _evaluate_pictures(args, results, extra, title, say)
 
-        plot_accuracy(results, args.plot, title)
-        plot_reliability(results, reliability_path(args.plot), title)
-        say(f"wrote {args.plot} and {reliability_path(args.plot)}")
-        if args.forecast:
-            fc.forecast_pictures(extra["forecast"], args.plot, title, say)
-        if args.assist:
-            ac.assist_pictures(extra["assist"], args.plot, title, say)
+
+def _evaluate_pictures(args, results: dict, extra: dict, title: str, say) -> None:
+    """evaluate --plot: accuracy, reliability, and the forecasts' and the robot's pictures."""
+    from promp_predictor.core.plots import plot_accuracy, plot_reliability, reliability_path
+
+    plot_accuracy(results, args.plot, title)
+    plot_reliability(results, reliability_path(args.plot), title)
+    say(f"wrote {args.plot} and {reliability_path(args.plot)}")
+    if args.forecast:
+        fc.forecast_pictures(extra["forecast"], args.plot, title, say)
+    if args.assist:
+        ac.assist_pictures(extra["assist"], args.plot, title, say)
 
 
 def _evaluate_model(args, movements, params, say, total, adapt):

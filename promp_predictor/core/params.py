@@ -64,6 +64,8 @@ class ParamSpec:
 # The shortest reset_time and max_gap: several frames of a 20-100 Hz sensor (shorter, every pose
 # is a gap or a rest, and nothing is ever predicted).
 MIN_WINDOW_S = 0.05
+# ~/commitment's rules (core.assist.rules.RULES) and "none"
+COMMITMENT_RULES = ("expected_gain", "threshold", "label", "none")
 # ROS's own parameters of every node: the node and the parameter files leave them to ROS.
 ROS_OWN = frozenset({"use_sim_time", "start_type_description_service"})
 
@@ -99,6 +101,21 @@ _SPECS = (
               "the model's prediction at a movement's end needs to label it", 0.5, 1.0),
     ParamSpec("targets_path", "", "targets file (YAML, as extract takes): with adapt, a "
               "movement is labelled by the nearest target within its radius; empty: none"),
+    # The commitment a robot acts on (~/commitment, docs/ros.md); each from the next movement
+    ParamSpec("commitment_rule", "expected_gain", "when ~/commitment commits: expected_gain "
+              "(ours: p * min(arrival, travel) >= (1 - p) * price), threshold (a class at "
+              "commitment_threshold), label (the first ~/label) or off (never; no forecast "
+              "made for it)", choices=lambda: COMMITMENT_RULES),
+    ParamSpec("commitment_threshold", 0.8, "with commitment_rule threshold: the probability "
+              "a class needs", 0.0, 1.0),
+    ParamSpec("commitment_price", 4.0, "s a wrong commitment costs (expected_gain)", 0.0,
+              100.0),
+    ParamSpec("commitment_travel", 0.37, "s: the robot's travel time to a target, the most a "
+              "commitment gains (expected_gain)", 0.0, 10.0),
+    ParamSpec("commitment_hold", 0.0, "s the rule's criterion must hold for the same class "
+              "before it commits", 0.0, 10.0),
+    ParamSpec("commitment_retract_below", 0.3, "a commitment is retracted when its class's "
+              "probability falls below this (expected_gain)", 0.0, 1.0),
 )
 PARAMS: dict[str, ParamSpec] = {spec.name: spec for spec in _SPECS}
 DEFAULT_PARAMS: dict = {spec.name: spec.default for spec in _SPECS}

@@ -59,6 +59,11 @@ class RobotLoop:
         self.results = LoopResults({p: [] for p in self.policies},
                                    {p: 0 for p in self.policies})
 
+    @property
+    def movement(self) -> tuple[int, int] | None:
+        """(id, start stamp ns) of the movement under way, once it is ready (else None)."""
+        return None if self._current is None else self._current[:2]
+
     def message(self, policy: str, message: dict) -> None:
         """A message of ``policy`` (``state`` commit/retract/release, ``target``, ``stamp``)."""
         if message.get("state") in (COMMIT, RETRACT):

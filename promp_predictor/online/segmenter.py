@@ -173,7 +173,7 @@ class Segmenter:
         self._n = 0
         self._exposed = False  # a view of the buffer was handed out
         self._shown = False  # the movement was ready after a push
-        self._origin_ns = 0  # stamp of the movement's first grid sample
+        self.start_ns = 0  # stamp of the movement's first grid sample
         self._next_k = 0  # index of the next grid sample to emit
 
     # ----- public -----
@@ -217,11 +217,6 @@ class Segmenter:
         view.flags.writeable = False
         self._exposed = True
         return view
-
-    @property
-    def start_ns(self) -> int:
-        """The stamp of the current movement's first grid sample."""
-        return self._origin_ns
 
     @property
     def frame_id(self) -> str:
@@ -278,7 +273,7 @@ class Segmenter:
     def _extend(self, t0_ns: int, p0: np.ndarray, t1_ns: int, p1: np.ndarray,
                 count: bool) -> None:
         """Emit the grid samples in (t0, t1], interpolated between poses p0 and p1."""
-        a, b = t0_ns - self._origin_ns, t1_ns - self._origin_ns
+        a, b = t0_ns - self.start_ns, t1_ns - self.start_ns
         emitted = 0
         while self._next_k * self._period_ns <= b + _TOLERANCE_NS:
             w = (self._next_k * self._period_ns - a) / (b - a)
@@ -299,7 +294,7 @@ class Segmenter:
             self._buf = np.empty((_INITIAL_CAPACITY, 3))
             self._exposed = False
         self._n = 0
-        self._origin_ns = stamp_ns
+        self.start_ns = stamp_ns
         self._append(p)
         self._next_k = 1
 
@@ -328,7 +323,7 @@ class Segmenter:
                 closer = np.flatnonzero(dist2[: j + 1] <= inner**2)
                 if len(closer):
                     j = int(closer[-1])
-        if self._hist_t[j] == self._origin_ns or (left and self._hist_t[j] > self._origin_ns):
+        if self._hist_t[j] == self.start_ns or (left and self._hist_t[j] > self.start_ns):
             # The movement already starts there, or earlier: an onset estimate that jitters
             # later by a sample or two must not restart (and re-feed) a movement under way.
             return

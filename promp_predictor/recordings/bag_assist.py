@@ -15,33 +15,19 @@ from pathlib import Path
 from promp_predictor.constants import NS
 from promp_predictor.core.assist.policies import mean_travel, model_scene
 from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec
-from promp_predictor.core.assist.rules import LabelRule, describe, rule_from
+from promp_predictor.core.assist.rules import LabelRule, describe
 from promp_predictor.core.assist.scores import compared, summarise
 from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ranked
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
-from promp_predictor.online.commitment import OnlineCommitment
+from promp_predictor.online.commitment import OnlineCommitment, commitment_rule
 from promp_predictor.online.pipeline import OnlinePrediction
 from promp_predictor.online.robot_loop import RobotLoop, replayed
 from promp_predictor.online.segmenter import segmenter_config
 from promp_predictor.recordings.bag_stream import stream_poses
 from promp_predictor.recordings.bagfile import read_bag
 
-ASSIST_POLICIES = ("reactive", "paper", "commitment")
-
-
-def commitment_rule(params: dict):
-    """The node's commitment rule from its ``commitment_*`` parameters (None: ``off``)."""
-    name = params.get("commitment_rule", "expected_gain")
-    if name == "off":
-        return None
-    values = {"rule": name}
-    keys = {"threshold": ("threshold", "hold"), "label": ("hold",),
-            "expected_gain": ("price", "travel", "hold", "retract_below")}[name]
-    for key in keys:
-        if f"commitment_{key}" in params:
-            values[key] = params[f"commitment_{key}"]
-    return rule_from(values)
+ASSIST_POLICIES = ("reactive", "first_label", "commitment")
 
 
 def forecast_every(period_s: float) -> Callable[[int], bool]:
@@ -88,7 +74,8 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
     predictions, _, _ = stream_poses(iter(poses), {**checked, "threshold": 0.8}, model, None,
                                      forecast_every(checked["forecast_period"]))
     scene = model_scene(model, spec)
-    rules = {"paper": LabelRule(), "commitment": commitment_rule({**checked, **(params or {})})}
+    rules = {"first_label": LabelRule(),
+             "commitment": commitment_rule({**checked, **(params or {})})}
     if tune:
         for k, cand in enumerate(candidates("expected_gain", mean_travel(scene, spec))):
             rules[f"candidate_{k}"] = cand
@@ -98,7 +85,7 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
         if rule is None:
             continue
         for message in messages_of(predictions, rule, model.classes, model.rate_hz,
-                                   forecast_only=name != "paper"):
+                                   forecast_only=name != "first_label"):
             loop.message(name, message)
     replayed(loop, poses)
     results = loop.results

@@ -1,12 +1,15 @@
 """The ROS 2 side, the only layer that imports rclpy: the node (``ros2 run promp_predictor node``),
-its outputs, parameters and diagnostics, the replay of a bag over DDS, the benchmarks and the
-soak. Importing this package imports no rclpy; its names do, when first used."""
+its outputs, parameters and diagnostics, the robot node (``assist``), the replay of a bag over
+DDS, the benchmarks and the soak. Importing this package imports no rclpy; its names do, when
+first used."""
 
 from __future__ import annotations
 
 from promp_predictor.lazy_exports import lazy_exports
 
 _EXPORTS = {
+    "AssistNode": "assist",
+    "run_assist": "assist",
     "PredictorNode": "node",
     "main": "node",
     "ReplayError": "replay",

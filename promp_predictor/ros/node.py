@@ -47,6 +47,13 @@ Forecasts are counted in ``/diagnostics`` (``forecasts``, ``forecast_skipped``: 
 the thread was busy, ``forecast_errors``); a failing one is logged (throttled) and the node
 goes on.
 
+The forecast thread also decides what a robot may act on (``online.commitment``, the rule of
+``commitment_rule``): ``~/commitment`` (``std_msgs/msg/String``, latched: transient local,
+depth 1) carries each ``commit``, ``retract`` and ``release`` as JSON; a movement's end (the
+``rest`` reason, a new movement) and a model swap release the commitment standing. While a
+rule is on, the forecasts are made every ``forecast_period`` even with nobody listening to
+``~/forecast/*``. Counted as ``commitments``, ``retractions`` and ``releases``.
+
 Stamped outputs carry the header stamp of the newest pose used, so a label can be matched to the
 goal published just before it. ``~/classes`` (``std_msgs/msg/String``, a JSON list) is latched
 (transient local) and republished when the model changes. ``/diagnostics`` reports rates,
@@ -55,14 +62,14 @@ prediction``; trouble (the input gone, snapshots left unclassified, movements cu
 ``max_points``) is also logged, one throttled line per kind (``fault_log``).
 
 Parameters (see ``config/params.yaml``) are validated when set; ``threshold`` takes effect at the
-next prediction; a new ``model_path`` or ``method`` is read and checked in the parameter call,
-built off the executor thread while the old model keeps predicting (``model_swap``), and swapped
-in whole, for the next pose (setting ``model_path`` to its current value reloads the file; a
-model that fails to load is refused with the reason and the old one keeps running); a change of
-a segmentation parameter reconfigures the segmenter in place at once: the movement under way is
-dropped and the next onset starts a movement under the new settings, with a new movement id (the
-counters carry on). The parameters, their types, defaults and ranges are those of
-``params.PARAMS``.
+next prediction, the ``commitment_*`` parameters at the next movement; a new ``model_path`` or
+``method`` is read and checked in the parameter call, built off the executor thread while the
+old model keeps predicting (``model_swap``), and swapped in whole, for the next pose (setting
+``model_path`` to its current value reloads the file; a model that fails to load is refused with
+the reason and the old one keeps running); a change of a segmentation parameter reconfigures the
+segmenter in place at once: the movement under way is dropped and the next onset starts a
+movement under the new settings, with a new movement id (the counters carry on). The parameters,
+their types, defaults and ranges are those of ``params.PARAMS``.
 
 Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
 install) or ``python -m promp_predictor.ros.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
@@ -177,7 +184,7 @@ class PredictorNode(Node):
         self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
         self._publish = Publishers(self, self._stats)
         self._outputs = WorkerOutputs(self._publish, self._latched, self._stats, self._error,
-                                      lambda: self._active.method, self.context)
+                                      lambda: self._active.method, self.context, self._values)
         self._adaptation = NodeAdaptation(self, self._values, self._active)
         self._log_model("using")
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -286,6 +293,7 @@ class PredictorNode(Node):
         if any(self._values[n] != old[n] for n in SEGMENTER_PARAMS):
             self._reconfigure()
         self._adaptation.configure(self._values, old)
+        self._outputs.configure(self._values)  # the commitment rule of the next movement
         if self._values["threshold"] != old["threshold"]:
             self.get_logger().info(f"threshold {self._values['threshold']}")
 

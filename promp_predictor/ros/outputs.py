@@ -1,6 +1,6 @@
 """The node's output topics and their messages: goal, predicted path, probabilities, label and
 reason and markers of each prediction (reliable), the forecast of a prediction (``~/forecast/*``,
-rate-limited: ``ForecastClock``), the latched class list, and /diagnostics."""
+rate-limited: ``ForecastClock``), the latched class list and commitment, and /diagnostics."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ from visualization_msgs.msg import MarkerArray
 
 from promp_predictor.constants import (
     CLASSES_TOPIC,
+    COMMITMENT_TOPIC,
     DIAGNOSTICS_TOPIC,
     FORECAST_ARRIVAL_TOPIC,
     FORECAST_GOAL_TOPIC,
@@ -207,7 +208,8 @@ class ForecastClock:
 
 class Publishers:
     """The node's publishers. ``prediction`` is called by the worker only, ``forecast`` by the
-    forecast thread only (``forecaster.Forecaster``), the others by the executor thread. The
+    forecast thread only (``forecaster.Forecaster``; ``commitment`` too), the others by the
+    executor thread (``on_rest``, set by the forecaster, is called there too). The
     reasons published are counted in ``stats`` (``reason_counter``). Predictions go to
     ``~/markers`` too while the node's (declared) parameter ``markers`` is true and the topic
     has a subscriber; set false, the markers are cleared (none goes out after that). A
@@ -217,12 +219,15 @@ class Publishers:
     def __init__(self, node: Node, stats: NodeStats | None = None) -> None:
         self._stats = stats
         self._rest = RestWatch()
+        self._ready_id: int | None = None  # the movement predicted last
+        self.on_rest: Callable[[int], None] | None = None  # (the movement that ended)
         self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
         self._path = node.create_publisher(PathMsg, PATH_TOPIC, RELIABLE)
         self._proba = node.create_publisher(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
         self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
         self._reason = node.create_publisher(String, REASON_TOPIC, RELIABLE)
         self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
+        self._commitment = node.create_publisher(String, COMMITMENT_TOPIC, LATCHED)
         self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
         self._markers = node.create_publisher(MarkerArray, MARKERS_TOPIC, RELIABLE)
         self._forecasts = [  # in the order they are published
@@ -301,6 +306,10 @@ class Publishers:
                 if self._marker_classes == tuple(snap.method.model_.classes):
                     self._pending = markers
 
+    def commitment(self, text: str) -> None:
+        """One ``~/commitment`` message (``online.commitment.encode``'s JSON), latched."""
+        self._commitment.publish(String(data=text))
+
     def reason(self, reason: str) -> None:
         """Why the label is None (``silence.REASONS``), or ``KNOWN_REACH`` with a class label;
         alone (``silence.REST``) when a movement has ended and the hand is at rest."""
@@ -310,9 +319,14 @@ class Publishers:
 
     def at_pose(self, movement_id: int, ready: bool) -> bool:
         """After each accepted pose: ``ready`` (whether to predict), and ``silence.REST`` on
-        ``~/reason`` once a movement that was predicted has ended (``handoff.RestWatch``)."""
+        ``~/reason`` once a movement that was predicted has ended (``handoff.RestWatch``), and
+        ``on_rest`` of that movement's id."""
+        if ready:
+            self._ready_id = movement_id
         if self._rest.update(movement_id, ready):
             self.reason(REST)
+            if self.on_rest is not None and self._ready_id is not None:
+                self.on_rest(self._ready_id)
         return ready
 
     def classes(self, classes: Sequence[str]) -> None:
@@ -345,12 +359,16 @@ class LatchedClasses:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._classes: tuple[str, ...] = ()
+        self.on_latch: Callable[[], None] | None = None  # after each latch (a model swap)
 
     def latch(self, classes: Sequence[str], publish: Callable[[], None]) -> None:
-        """``publish`` the new classes; from then on only predictions of them go out."""
+        """``publish`` the new classes; from then on only predictions of them go out. Then
+        ``on_latch``."""
         with self._lock:
             publish()
             self._classes = tuple(classes)
+        if self.on_latch is not None:
+            self.on_latch()
 
     def current(self, classes: Sequence[str]) -> bool:
         """Whether ``classes`` are the latched ones (no lock: the forecast thread's check)."""
@@ -430,7 +448,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "slot_overwrites": slot_overwrites,
         **{k: stats.totals.get(k, 0)
            for k in ("predictions", "stale_predictions", "model_swaps", "forecasts",
-                     *ERRORS)},
+                     "commitments", "retractions", "releases", *ERRORS)},
         **{reason_counter(r): stats.totals.get(reason_counter(r), 0) for r in REASONS},
         "movement_id": segmenter.movement_id,
         "followed_frame": segmenter.frame_id,  # the frame poses are taken in ("": none yet)
@@ -440,10 +458,10 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
 
 
 def diagnostic_array(name: str, level_message: tuple[bytes, str], values: dict,
-                     stamp) -> DiagnosticArray:
-    """One status ``<name>: prediction`` (``name``: the node's namespace and name, so that two
+                     stamp, what: str = "prediction") -> DiagnosticArray:
+    """One status ``<name>: <what>`` (``name``: the node's namespace and name, so that two
     nodes in a domain report apart), its level and message, and ``values`` as text."""
-    status = DiagnosticStatus(name=f"{name}: prediction", hardware_id=name)
+    status = DiagnosticStatus(name=f"{name}: {what}", hardware_id=name)
     status.level, status.message = level_message
     status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
                      for k, v in values.items()]

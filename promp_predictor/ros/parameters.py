@@ -10,6 +10,7 @@ from rclpy.parameter import Parameter
 
 from promp_predictor.core.model_loading import ActiveModel, ModelChange, load_model
 from promp_predictor.core.params import PARAMS, ROS_OWN, ParamSpec, check_values
+from promp_predictor.online.commitment import commitment_rule
 from promp_predictor.online.segmenter import segmenter_config
 
 
@@ -67,6 +68,7 @@ def prepare_change(values: dict, new: dict, names: set[str],
     elif new["method"] != values["method"]:
         change = ModelChange(active.path, active.model, new["method"], active.model_path)
     segmenter_config(new, (change or active).model.rate_hz)
+    commitment_rule(new)  # ValueError for a rule its parameters cannot make
     if "targets_path" in names:
         check_targets(new)
     return change

@@ -9,6 +9,7 @@ from collections.abc import Callable, Iterable, Sequence
 
 from promp_predictor.core.adapted_evaluation import AdaptSpec, each_adapted
 from promp_predictor.core.assist.policies import (
+    METHOD_OF,
     PAPER_RULE,
     POLICIES,
     mean_travel,
@@ -54,8 +55,8 @@ def tuned_rules(traces: Sequence[Trace], scene: Scene, spec: RobotSpec,
     travel = mean_travel(scene, spec)
     threshold, _ = tune(traces, scene, spec, "threshold", travel, max_wrong)
     commitment, _ = tune(traces, scene, spec, "expected_gain", travel, max_wrong)
-    return {"reactive": None, "paper": PAPER_RULE, "threshold": threshold,
-            "commitment": commitment}
+    return {"reactive": None, "paper": PAPER_RULE, "first_label": PAPER_RULE,
+            "threshold": threshold, "commitment": commitment}
 
 
 def assist_fold(model: MovementModel, train: Sequence[Movement] | None,
@@ -73,31 +74,42 @@ def assist_fold(model: MovementModel, train: Sequence[Movement] | None,
         rules = tuned_rules(held_out_traces(train, params, progress), scene, spec, max_wrong)
     else:
         rules = default_rules(scene, spec)
-    method_params = (params or {}).get("default")
     if adapt is None:
-        traces = movement_traces(model, [m for m in test if m.label in model.classes],
-                                 method_params)
+        traces = policy_traces(model, test, params)
         return {"results": _run(traces, rules, scene, spec), "unadapted": None,
-                "rules": rules, "traces": traces}
-    traces, base = [], []
+                "rules": rules, "traces": traces["default"]}
+    traces: dict[str, list[Trace]] = {}
+    base: dict[str, list[Trace]] = {}
     for _person, scored, adapted, _more, _info in each_adapted(model, test, adapt):
-        kept = [m for m in scored if m.label in model.classes]
-        traces += movement_traces(adapted, kept, method_params)
-        base += movement_traces(model, kept, method_params)
+        for name, got in policy_traces(adapted, scored, params).items():
+            traces.setdefault(name, []).extend(got)
+        for name, got in policy_traces(model, scored, params).items():
+            base.setdefault(name, []).extend(got)
     return {"results": _run(traces, rules, scene, spec),
-            "unadapted": _run(base, rules, scene, spec), "rules": rules, "traces": traces}
+            "unadapted": _run(base, rules, scene, spec), "rules": rules,
+            "traces": traces["default"]}
 
 
 def default_rules(scene: Scene, spec: RobotSpec) -> dict[str, object]:
     """Without training data to tune on: the threshold rule at the paper's 0.8 and the
     expected-gain rule's defaults (its ``travel`` the scene's)."""
-    return {"reactive": None, "paper": PAPER_RULE, "threshold": ThresholdRule(),
+    return {"reactive": None, "paper": PAPER_RULE, "first_label": PAPER_RULE,
+            "threshold": ThresholdRule(),
             "commitment": ExpectedGainRule(travel=mean_travel(scene, spec))}
 
 
-def _run(traces: Sequence[Trace], rules: dict, scene: Scene, spec: RobotSpec
+def policy_traces(model: MovementModel, movements: Sequence[Movement],
+                  params: dict | None) -> dict[str, list[Trace]]:
+    """The traces each method's policies act on (``policies.METHOD_OF``), by method name."""
+    kept = [m for m in movements if m.label in model.classes]
+    return {name: movement_traces(model, kept, (params or {}).get(name), method=name)
+            for name in {"default", *METHOD_OF.values()}}
+
+
+def _run(traces: dict[str, list[Trace]], rules: dict, scene: Scene, spec: RobotSpec
          ) -> dict[str, list[ReachResult]]:
-    return {p: run_policy(traces, rules[p], scene, spec) for p in POLICIES}
+    return {p: run_policy(traces[METHOD_OF.get(p, "default")], rules[p], scene, spec)
+            for p in POLICIES}
 
 
 def assist_folds(folds: Iterable[tuple[str, list[Movement], list[Movement], MovementModel]],

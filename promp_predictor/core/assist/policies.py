@@ -1,7 +1,9 @@
-"""The robot's policies side by side, on the same traces: ``reactive`` (no prediction: it goes
-when the hand has stopped), ``paper`` (the paper's rule: act on the first label above 0.8),
-``threshold`` (that rule with its threshold and hold tuned by the task) and ``commitment``
-(ours: ``rules.ExpectedGainRule``, tuned)."""
+"""The robot's policies side by side, on the same movements: ``reactive`` (no prediction: it
+goes when the hand has stopped), ``paper`` (the paper's system: its method, and its rule, act on
+the first label above 0.8), ``first_label`` (the paper's rule on ``default``'s labels: what the
+node's ``~/label`` gives), ``threshold`` (a threshold on ``default``'s probability, it and its
+hold tuned by the task) and ``commitment`` (ours: ``rules.ExpectedGainRule`` on ``default``'s
+probabilities and forecast, tuned). ``METHOD_OF``: whose predictions each acts on."""
 
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ from promp_predictor.core.assist.traces import Trace, events_of
 from promp_predictor.core.model import MovementModel
 
 PAPER_RULE = LabelRule()  # on labels at traces.PAPER_THRESHOLD
-POLICIES = ("reactive", "paper", "threshold", "commitment")
+POLICIES = ("reactive", "paper", "first_label", "threshold", "commitment")
+METHOD_OF = {"paper": "paper"}  # the others: default's
 
 
 def model_scene(model: MovementModel, spec: RobotSpec) -> Scene:

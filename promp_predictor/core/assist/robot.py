@@ -139,8 +139,11 @@ class PointArm:
             if d <= s.tolerance and self.speed <= s.max_accel * dt:
                 self.position, self.velocity = np.asarray(goal, float).copy(), np.zeros(3)
                 return
-            # the speed from which it still stops at the goal, braking at max_accel
-            v = min(limit, math.sqrt(2.0 * s.max_accel * d), d / dt) if d > 0 else 0.0
+            # the speed from which it still stops at the goal in whole steps of dt, braking at
+            # max_accel (the discrete form of sqrt(2 a d), which overshoots)
+            a_dt = s.max_accel * dt
+            v = min(limit, a_dt * (math.sqrt(0.25 + 2.0 * d / (a_dt * dt)) - 0.5), d / dt) \
+                if d > 0 else 0.0
             desired = to_goal / d * v if d > 0 else np.zeros(3)
         change = desired - self.velocity
         n = float(np.linalg.norm(change))

@@ -68,6 +68,9 @@ class LabelRule:
     hold: float = 0.0
     name: str = "label"
 
+    def __post_init__(self) -> None:
+        _check("hold", self.hold, 0.0, 10.0)
+
     def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
         return label
 
@@ -122,8 +125,8 @@ class ExpectedGainRule:
         return self.price / (self.price + gain)
 
     def wants(self, proba: np.ndarray, remaining: float, label: int | None) -> int | None:
-        k = int(np.argmax(proba))
-        return k if proba[k] >= self.needed(remaining) else None
+        k = int(np.argmax(proba))  # never below retract_below: it would retract at once
+        return k if proba[k] >= max(self.needed(remaining), self.retract_below) else None
 
     def keeps(self, target: int, proba: np.ndarray, label: int | None) -> bool:
         return proba[target] >= self.retract_below

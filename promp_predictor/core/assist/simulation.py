@@ -59,6 +59,7 @@ def count_commitments(events: Sequence[Event], target: int, arrival: float
     """(commitments, wrong ones, lead) of ``events`` for a hand arriving at ``target`` at
     ``arrival``: a commitment is wrong when retracted or to another target; the lead is the
     correct standing commitment's time before the arrival (0 without one)."""
+    events = sorted(events, key=lambda e: e.t)  # stable: a retraction before its re-commit
     made = [e for e in events if e.kind == COMMIT and e.t <= arrival]
     retracted = len([e for e in events if e.kind != COMMIT and e.t <= arrival])
     standing = made[-1] if made and len(made) > retracted else None

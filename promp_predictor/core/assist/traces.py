@@ -54,27 +54,28 @@ def events_of(trace: Trace, rule) -> list[Event]:
 
 
 def movement_traces(model: MovementModel, movements: Sequence[Movement],
-                    params: dict | None = None, step_s: float = STEP_S) -> list[Trace]:
-    """The trace of each of ``movements`` under ``model``'s ``default`` method (``params``:
-    its parameters; its threshold, deciding the labels, ``PAPER_THRESHOLD`` unless given): a
-    prediction and its forecast every ``step_s`` s, from the first sample a node predicts from
-    to the last."""
-    method = make_method("default", model, **({"threshold": PAPER_THRESHOLD} | (params or {})))
+                    params: dict | None = None, step_s: float = STEP_S,
+                    method: str = "default") -> list[Trace]:
+    """The trace of each of ``movements`` under ``model``'s ``method`` (``params``: its
+    parameters; its threshold, deciding the labels, ``PAPER_THRESHOLD`` unless given): a
+    prediction (and ``default``'s forecast: the others have no arrival) every ``step_s`` s,
+    from the first sample a node predicts from to the last."""
+    decider = make_method(method, model, **({"threshold": PAPER_THRESHOLD} | (params or {})))
     rate = model.rate_hz
     step = max(1, round(step_s * rate))
     out = []
     for m in movements:
         x = resample(m.t, m.xyz, rate)
-        stream = method.new_stream()
+        stream = decider.new_stream()
         rows_t, rows_p, rows_k, rows_r, rows_l = [], [], [], [], []
         for n in range(min(PARAMS["min_points"].default, len(x)), len(x) + 1, step):
             stream.extend(x[len(stream):n])
             prediction = stream.predict()
-            forecast = stream.forecast()
+            arrival = stream.forecast().arrival if method == "default" else math.nan
             rows_t.append((n - 1) / rate)
             rows_p.append(prediction.proba)
             rows_k.append(prediction.reason not in NOT_A_KNOWN_REACH)
-            rows_r.append(forecast.arrival if math.isfinite(forecast.arrival) else math.nan)
+            rows_r.append(arrival if math.isfinite(arrival) else math.nan)
             rows_l.append(-1 if prediction.label is None else model.index(prediction.label))
         out.append(Trace(x, rate, np.array(rows_t), np.array(rows_p), np.array(rows_k),
                          np.array(rows_r), np.array(rows_l, dtype=int), m.label, m.person))
