@@ -184,3 +184,39 @@ def format_tuning(rows: Sequence[dict], max_wrong: float, top: int = 8) -> str:
                       f"{r['wrong_per_100']:.1f}"])
     return (f"tuning: {len(rows)} candidates, the lowest task time with at most "
             f"{max_wrong:g} wrong commitments per 100 reaches first\n" + format_rows(table))
+
+
+def robot_beside(args, domain_id: int):
+    """replay --assist: the robot node, started in ``domain_id`` before the replay, with the
+    node's model and the segmentation and robot parameters of ``--params`` / ``--robot``."""
+    from dataclasses import asdict
+
+    from promp_predictor.online.param_file import load_params
+    from promp_predictor.online.segmenter import SEGMENTER_PARAMS
+    from promp_predictor.ros.assist import RobotBeside
+
+    if args.passes > 1:
+        raise ValueError("replay --assist: one pass (the robot's movements are cut by stamps)")
+    params = load_params(args.params) if args.params else {}
+    values = {k: v for k, v in params.items() if k in SEGMENTER_PARAMS}
+    values |= {f"robot.{k}": v for k, v in asdict(robot_spec(args.robot)).items()
+               if k != "arm"}
+    return RobotBeside(domain_id, args.model or params.get("model_path") or None, values,
+                       until_idle_s=max(2.0, 2.0 / args.rate))
+
+
+def replay_assist(args, robot, report: dict) -> None:
+    """Print (and add to ``--json``) the robot node's summary once the replay is over."""
+    from promp_predictor.core.assist.report import format_assist
+    from promp_predictor.core.dataset import atomic_write_json
+
+    summary = robot.summary()
+    print("\n" + format_assist(summary, f"{args.bag}: the robot node over DDS"))
+    print(f"({summary.get('returns', 0)} returns and {summary.get('rests', 0)} rests between "
+          "the reaches)")
+    if args.json:
+        import json
+
+        with open(args.json, encoding="utf-8") as f:
+            written = json.load(f)
+        atomic_write_json(args.json, {**written, "assist": summary})

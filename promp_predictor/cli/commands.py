@@ -428,14 +428,19 @@ def cmd_stream(args) -> None:
 def cmd_replay(args) -> None:
     from promp_predictor.online.trace import OnlineTrace
     from promp_predictor.ros.replay import format_replay_summary, replay_bag
+    from promp_predictor.ros.ros_env import default_domain_id
 
+    domain = default_domain_id() if args.domain_id is None else args.domain_id
+    robot = ac.robot_beside(args, domain) if args.assist else None
     trace = OnlineTrace() if args.plot else None
     report = rec.run_online(args, lambda tr, adv: replay_bag(
         args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
         method=args.method, pose_topic=args.topic, trace=tr, advance=adv,
-        domain_id=args.domain_id, passes=args.passes, forecast=args.forecast), trace)
+        domain_id=domain, passes=args.passes, forecast=args.forecast), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
+    if robot is not None:
+        ac.replay_assist(args, robot, report)
     if args.plot:
         rec.online_pictures(args, report, trace)
 
@@ -601,6 +606,12 @@ def build_parser() -> argparse.ArgumentParser:
         rec.add_online(s, sweep=name == "stream")
         if name == "stream":
             ac.add_stream_assist_arguments(s)
+        else:
+            s.add_argument("--assist", action="store_true",
+                           help="run the robot node beside the node (ros/assist.py): its "
+                                "three policies' scores on the replayed reaches; one pass")
+            s.add_argument("--robot", metavar="YAML",
+                           help="with --assist: the simulated arm (docs/assist.md)")
         s.set_defaults(func=func)
 
     s = sub.add_parser("bench", help="per-update classification latency benchmark")

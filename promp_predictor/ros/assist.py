@@ -432,3 +432,39 @@ def main(args: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+class RobotBeside:
+    """``run_assist`` in a thread of this process beside a replay (``replay --assist``): the
+    robot listens on the node's pose topic in ``domain_id`` before the replay starts;
+    ``summary`` waits for it to finish (no pose for ``until_idle_s`` s) and returns its
+    summary, or raises what it raised."""
+
+    def __init__(self, domain_id: int, model_path: str | None, params: dict | None = None,
+                 until_idle_s: float = 3.0, timeout_s: float = 3600.0) -> None:
+        self._started, self._result = threading.Event(), {}
+
+        def run() -> None:
+            try:
+                self._result["summary"] = run_assist(
+                    model_path, domain_id, until_idle_s, pose_topic=node_topic(POSE_TOPIC),
+                    params=params, timeout_s=timeout_s, started=self._started)
+            except BaseException as exc:  # handed to the caller
+                self._result["error"] = exc
+                self._started.set()
+
+        self._thread = threading.Thread(target=run, name="robot", daemon=True)
+        self._thread.start()
+        if not self._started.wait(60.0):
+            raise RuntimeError("the robot node did not start within 60 s")
+        if "error" in self._result:
+            raise self._result["error"]
+
+    def summary(self, timeout_s: float = 120.0) -> dict:
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            raise RuntimeError(f"the robot node did not finish within {timeout_s:g} s of the "
+                               "replay's end")
+        if "error" in self._result:
+            raise self._result["error"]
+        return self._result["summary"]

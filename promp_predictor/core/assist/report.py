@@ -24,13 +24,15 @@ def format_assist(report: dict, title: str = "") -> str:
                      f"{s['idle_s']:.1f}{_change(s, 'idle_change')}", f"{s['wait_s']:.1f}",
                      f"{s['safety_s']:.1f}",
                      f"{s['lead_median_s']:.2f} ({s['lead_median_committed_s']:.2f})",
-                     f"{s['wrong_per_100']:.1f}", str(s.get("false_commitments", "-"))])
+                     f"{s['wrong_per_100']:.1f}", _false(report, name, s)])
     robot = report.get("robot", {})
+    cap = report.get("max_wrong_per_100")
     head = (f"{title}\n" if title else "") + (
         f"robot: {robot.get('arm', '?')}, {robot.get('max_speed', '?')} m/s, "
         f"{robot.get('max_accel', '?')} m/s², {robot.get('reduced_speed', '?')} m/s within "
-        f"{robot.get('safety_distance', '?')} m of the hand; rules tuned for at most "
-        f"{report.get('max_wrong_per_100', '?')} wrong commitments per 100 reaches\n")
+        f"{robot.get('safety_distance', '?')} m of the hand"
+        + (f"; rules tuned for at most {cap:g} wrong commitments per 100 reaches"
+           if cap is not None else "") + "\n")
     lines = [head + format_rows(rows)]
     for person, rules in (report.get("rules") or {}).items():
         if isinstance(rules, dict) and "rule" not in rules:
@@ -39,6 +41,12 @@ def format_assist(report: dict, title: str = "") -> str:
         elif isinstance(rules, dict):
             lines.append(f"  {person}: {_params(rules)}")
     return "\n".join(lines)
+
+
+def _false(report: dict, name: str, s: dict) -> str:
+    """The commitments made in returns and rests (not measured offline: "-")."""
+    false = s.get("false_commitments", (report.get("false_commitments") or {}).get(name))
+    return "-" if false is None else str(false)
 
 
 def _params(rule: dict) -> str:
