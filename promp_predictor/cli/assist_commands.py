@@ -93,16 +93,18 @@ def evaluate_assist(args, movements: Sequence[Movement], params: dict,
 
 def assist_pictures(report: dict, plot_png: str, title: str,
                     say: Callable[[str], None]) -> None:
-    """``P_assist_lead.png`` beside ``plot_png``: lead time against wrong commitments, one
-    point per policy (the tuning's curves: ``stream --assist --tune``)."""
+    """``P_assist_lead.png`` beside ``plot_png``: lead time against wrong commitments, a
+    curve per tuned policy over its rule's parameters (on the scored persons: the picture
+    only), the point of each policy as tuned on the training persons marked."""
     from pathlib import Path
 
     from promp_predictor.core.assist.plots import lead_vs_wrong
 
     path = Path(plot_png)
     out = path.with_name(f"{path.stem}_assist_lead.png")
-    curves = {p: [s] for p, s in report["policies"].items() if s.get("reaches")}
-    lead_vs_wrong(out, curves, title=f"{title}: the robot in the loop")
+    scored = {p: s for p, s in report["policies"].items() if s.get("reaches")}
+    curves = {p: [s] for p, s in scored.items()} | dict(report.get("curves") or {})
+    lead_vs_wrong(out, curves, tuned=scored, title=f"{title}: the robot in the loop")
     say(f"wrote {out}")
 
 
@@ -142,19 +144,30 @@ def stream_assist(args, params: dict) -> None:
           "a commitment there is a false one)")
     if args.tune:
         print("\n" + format_tuning(report["tuning"], args.max_wrong))
+    timeline = report.pop("timeline")
     if args.json:
         atomic_write_json(args.json, report)
     if args.plot:
         from pathlib import Path
 
         from promp_predictor.core.assist.plots import lead_vs_wrong
+        from promp_predictor.core.assist.plots import timeline as draw_timeline
+        from promp_predictor.core.assist.policies import model_scene
+        from promp_predictor.core.model_loading import load_model
 
+        name = Path(args.bag).name
         out = Path(args.plot) / "assist_lead.png"
         curves = {p: [s] for p, s in report["policies"].items() if s.get("reaches")}
         if args.tune:
             curves["commitment (candidates)"] = report["tuning"]
-        lead_vs_wrong(out, curves, title=f"{Path(args.bag).name}: the robot in the loop")
+        lead_vs_wrong(out, curves, title=f"{name}: the robot in the loop")
         print(f"wrote {out}")
+        if timeline:
+            _, model = load_model(report["model"])
+            path = draw_timeline(Path(args.plot) / "assist_timeline.png", timeline[:6],
+                                 model_scene(model, robot_spec(args.robot)),
+                                 title=f"{name}: the hand and the robot, the first reaches")
+            print(f"wrote {path}")
     if args.write_params:
         from promp_predictor.online.sweep import write_parameters
 

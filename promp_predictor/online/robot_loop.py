@@ -25,6 +25,7 @@ from promp_predictor.online.commitment import COMMIT, RETRACT
 from promp_predictor.online.segmenter import Segmenter, SegmenterConfig
 
 GRACE_S = 1.0
+KEPT_REACHES = 8
 
 
 @dataclass
@@ -36,12 +37,15 @@ class _Movement:
 
 @dataclass
 class LoopResults:
-    """Per policy its reaches' results, and per policy the commitments made in returns."""
+    """Per policy its reaches' results and the commitments made in returns and rests; the
+    first ``KEPT_REACHES`` reaches as ``plots.timeline`` draws them (points, rate, results,
+    events per policy)."""
 
     reaches: dict[str, list[ReachResult]] = field(default_factory=dict)
     false_commitments: dict[str, int] = field(default_factory=dict)
     returns: int = 0
     rests: int = 0
+    kept: list = field(default_factory=list)
 
 
 class RobotLoop:
@@ -116,8 +120,9 @@ class RobotLoop:
             self.results.rests += 1
         elif not reach:
             self.results.returns += 1
+        results, events_of = {}, {}
         for policy in self.policies:
-            events = self.events(policy, m.start_ns, m.end_ns)
+            events = events_of[policy] = self.events(policy, m.start_ns, m.end_ns)
             if not reach:
                 made = sum(e.kind == COMMIT for e in events)
                 self.results.false_commitments[policy] += made
@@ -125,9 +130,12 @@ class RobotLoop:
                 continue
             result = simulate_reach(m.points, self._rate, events, self.scene, self.spec)
             self.results.reaches[policy].append(result)
+            results[policy] = result
             row[policy] = {"handover": result.handover, "wait": result.wait,
                            "lead": result.lead, "wrong": result.wrong,
                            "target": self.scene.classes[result.target]}
+        if reach and len(self.results.kept) < KEPT_REACHES:
+            self.results.kept.append((m.points, self._rate, results, events_of))
         self._messages = {p: [x for x in v if x["stamp"] > m.end_ns]
                           for p, v in self._messages.items()}
         return row

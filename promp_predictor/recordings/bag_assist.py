@@ -63,8 +63,8 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
                pose_topic: str | None = None, spec: RobotSpec = DEFAULT_ROBOT,
                tune: bool = False, max_wrong: float = MAX_WRONG_PER_100) -> dict:
     """The policies' scores on a recording (``scores.compared``, the ``false_commitments``
-    made in returns, the rules used), and with ``tune`` the candidates' table and the
-    proposed rule."""
+    made in returns, the rules used), the first reaches for ``plots.timeline`` (``timeline``,
+    not JSON), and with ``tune`` the candidates' table and the proposed rule."""
     checked = check_params(dict(params or {}), "stream_bag parameters")
     path, model = load_model(model_path or checked["model_path"])
     bag = read_bag(bag_path, pose_topic)
@@ -97,6 +97,9 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
            "rules": {p: describe(r) for p, r in rules.items() if r is not None
                      and not p.startswith("candidate_")},
            "policies": compared({p: summaries[p] for p in ASSIST_POLICIES})}
+    out["timeline"] = [(points, rate, {p: r[p] for p in ASSIST_POLICIES if p in r},
+                        {p: e[p] for p in ASSIST_POLICIES if p in e})
+                       for points, rate, r, e in results.kept]
     if tune:
         table = [describe(rules[p]) | summaries[p] for p in rules if p.startswith("candidate_")]
         out["tuning"] = ranked(table, max_wrong)

@@ -21,7 +21,7 @@ from promp_predictor.core.assist.rules import ExpectedGainRule, ThresholdRule, d
 from promp_predictor.core.assist.scores import compared, summarise
 from promp_predictor.core.assist.simulation import ReachResult
 from promp_predictor.core.assist.traces import Trace, movement_traces
-from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, tune
+from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, tune
 from promp_predictor.core.calibration import held_out_folds
 from promp_predictor.core.dataset import Movement
 from promp_predictor.core.evaluate import lopo_folds
@@ -77,7 +77,8 @@ def assist_fold(model: MovementModel, train: Sequence[Movement] | None,
     if adapt is None:
         traces = policy_traces(model, test, params)
         return {"results": _run(traces, rules, scene, spec), "unadapted": None,
-                "rules": rules, "traces": traces["default"]}
+                "rules": rules, "traces": traces["default"],
+                "curves": curve_results(traces["default"], scene, spec)}
     traces: dict[str, list[Trace]] = {}
     base: dict[str, list[Trace]] = {}
     for _person, scored, adapted, _more, _info in each_adapted(model, test, adapt):
@@ -87,7 +88,24 @@ def assist_fold(model: MovementModel, train: Sequence[Movement] | None,
             base.setdefault(name, []).extend(got)
     return {"results": _run(traces, rules, scene, spec),
             "unadapted": _run(base, rules, scene, spec), "rules": rules,
-            "traces": traces["default"]}
+            "traces": traces["default"], "curves": curve_results(traces["default"], scene, spec)}
+
+
+CURVES = {"threshold": "threshold", "commitment": "expected_gain"}  # policy: its rule's grid
+
+
+def curve_results(traces: Sequence[Trace], scene: Scene, spec: RobotSpec
+                  ) -> dict[str, dict[tuple, list[ReachResult]]]:
+    """For the picture of lead against wrong commitments (never for a choice): every candidate
+    of the tuned policies' grids on the scored traces, keyed by its parameters (without the
+    scene's ``travel``)."""
+    travel = mean_travel(scene, spec)
+    out: dict[str, dict[tuple, list[ReachResult]]] = {}
+    for policy, rule in CURVES.items():
+        for cand in candidates(rule, travel):
+            key = tuple(sorted((k, v) for k, v in describe(cand).items() if k != "travel"))
+            out.setdefault(policy, {})[key] = run_policy(traces, cand, scene, spec)
+    return out
 
 
 def default_rules(scene: Scene, spec: RobotSpec) -> dict[str, object]:
@@ -122,8 +140,12 @@ def assist_folds(folds: Iterable[tuple[str, list[Movement], list[Movement], Move
     results: dict[str, list[ReachResult]] = {p: [] for p in POLICIES}
     unadapted: dict[str, list[ReachResult]] = {p: [] for p in POLICIES}
     chosen = {}
+    curves: dict[str, dict[tuple, list[ReachResult]]] = {}
     for person, train, test, model in folds:
         got = assist_fold(model, train, test, spec, params, max_wrong, progress, adapt)
+        for policy, by_key in got["curves"].items():
+            for key, reaches in by_key.items():
+                curves.setdefault(policy, {}).setdefault(key, []).extend(reaches)
         for p in POLICIES:
             results[p] += got["results"][p]
             if got["unadapted"] is not None:
@@ -132,6 +154,8 @@ def assist_folds(folds: Iterable[tuple[str, list[Movement], list[Movement], Move
         if advance is not None:
             advance(len(test))
     report = assist_report(results, chosen, spec, max_wrong)
+    report["curves"] = {policy: [dict(key) | summarise(r) for key, r in by_key.items()]
+                        for policy, by_key in curves.items()}
     if adapt is not None:
         report["unadapted"] = {"policies": compared({p: summarise(r)
                                                      for p, r in unadapted.items()})}
