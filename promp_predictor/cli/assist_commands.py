@@ -127,8 +127,11 @@ def check_stream_assist_options(args) -> None:
     if not args.assist:
         only_with((("--tune", args.tune), ("--robot", bool(args.robot))), "--assist",
                   "stream: ")
-    elif args.sweep or args.forecast:
-        raise ValueError("stream: --assist does not go with --sweep or --forecast")
+    elif args.forecast:
+        raise ValueError("stream: --assist does not go with --forecast")
+    elif args.sweep and args.tune:
+        raise ValueError("stream: --sweep --assist tunes the threshold rule by the task; "
+                         "--tune tunes ours: one or the other")
 
 
 def stream_assist(args, params: dict) -> None:
@@ -169,12 +172,49 @@ def stream_assist(args, params: dict) -> None:
                                  title=f"{name}: the hand and the robot, the first reaches")
             print(f"wrote {path}")
     if args.write_params:
-        from promp_predictor.online.sweep import write_parameters
+        write_commitment(args.write_params, report["proposed"])
 
-        values = commitment_parameters(report["proposed"])
-        write_parameters(args.write_params, values)
-        shown = ", ".join(f"{k} {v}" for k, v in values.items())
-        print(f"wrote {shown} into {args.write_params}")
+
+def write_commitment(path: str, rule: dict) -> None:
+    """Write ``rule`` (a description) into the parameter file as ``commitment_*``."""
+    from promp_predictor.online.sweep import write_parameters
+
+    values = commitment_parameters(rule)
+    write_parameters(path, values)
+    shown = ", ".join(f"{k} {v}" for k, v in values.items())
+    print(f"wrote {shown} into {path}")
+
+
+def sweep_by_task(args, params: dict) -> dict:
+    """stream --sweep --assist: the robot on the recording with the threshold rule at each of
+    the sweep's thresholds; the table, and the rule with the lowest task time under
+    --max-wrong (returned)."""
+    from promp_predictor.recordings.bag_assist import assist_bag
+
+    report = assist_bag(args.bag, args.model, params, args.topic, robot_spec(args.robot),
+                        True, args.max_wrong, thresholds=args.sweep)
+    table = [["threshold", "task s", "robot idle s", "lead s", "wrong /100", "false"]]
+    for r in report["tuning"]:
+        table.append([f"{r['threshold']:g}", f"{r['task_s']:.1f}", f"{r['idle_s']:.1f}",
+                      f"{r['lead_median_s']:.2f}", f"{r['wrong_per_100']:.1f}",
+                      str(r.get("false_commitments", 0))])
+    from promp_predictor.core.tables import format_rows
+
+    best = report["proposed"]
+    print("\nby the robot's task (stream --assist: the part brought to the target, "
+          f"{report['policies']['reactive']['reaches']} reaches), best first\n"
+          + format_rows(table) + f"\nproposed by the task: commitment_rule threshold, "
+          f"commitment_threshold {best['threshold']:g} ("
+          + why_proposed(report["tuning"][0], args.max_wrong) + ")")
+    return best
+
+
+def why_proposed(row: dict, max_wrong: float) -> str:
+    """Why the tuning's first row is the one proposed."""
+    if row["wrong_per_100"] <= max_wrong + 1e-9:
+        return f"the lowest task time with at most {max_wrong:g} wrong commitments per 100 reaches"
+    return (f"none has at most {max_wrong:g} wrong commitments per 100 reaches: the fewest "
+            f"wrong, {row['wrong_per_100']:.1f}, then the lowest task time")
 
 
 def commitment_parameters(rule: dict) -> dict:
@@ -196,7 +236,8 @@ def format_tuning(rows: Sequence[dict], max_wrong: float, top: int = 8) -> str:
                       f"{r['task_s']:.1f}", f"{r['lead_median_s']:.2f}",
                       f"{r['wrong_per_100']:.1f}"])
     return (f"tuning: {len(rows)} candidates, the lowest task time with at most "
-            f"{max_wrong:g} wrong commitments per 100 reaches first\n" + format_rows(table))
+            f"{max_wrong:g} wrong commitments per 100 reaches first\n" + format_rows(table)
+            + f"\nproposed: the first ({why_proposed(rows[0], max_wrong)})")
 
 
 def robot_beside(args, domain_id: int):

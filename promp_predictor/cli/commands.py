@@ -409,7 +409,7 @@ def cmd_stream(args) -> None:
                           "--sweep or --assist --tune", "stream: ")
     params = _params(args)
     ac.check_stream_assist_options(args)
-    if args.assist:
+    if args.assist and not args.sweep:
         ac.stream_assist(args, params)
         return
     if args.sweep:

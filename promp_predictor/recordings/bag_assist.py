@@ -15,7 +15,7 @@ from pathlib import Path
 from promp_predictor.constants import NS
 from promp_predictor.core.assist.policies import mean_travel, model_scene
 from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec
-from promp_predictor.core.assist.rules import LabelRule, describe
+from promp_predictor.core.assist.rules import LabelRule, ThresholdRule, describe
 from promp_predictor.core.assist.scores import compared, summarise
 from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ranked
 from promp_predictor.core.model_loading import load_model
@@ -61,10 +61,13 @@ def messages_of(predictions: Sequence[OnlinePrediction], rule, classes, rate_hz:
 
 def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict | None = None,
                pose_topic: str | None = None, spec: RobotSpec = DEFAULT_ROBOT,
-               tune: bool = False, max_wrong: float = MAX_WRONG_PER_100) -> dict:
+               tune: bool = False, max_wrong: float = MAX_WRONG_PER_100,
+               thresholds: Sequence[float] | None = None) -> dict:
     """The policies' scores on a recording (``scores.compared``, the ``false_commitments``
     made in returns, the rules used), the first reaches for ``plots.timeline`` (``timeline``,
-    not JSON), and with ``tune`` the candidates' table and the proposed rule."""
+    not JSON), and with ``tune`` the candidates' table and the proposed rule: of
+    ``tuning.candidates("expected_gain")``, or with ``thresholds`` (``stream --sweep``'s) the
+    threshold rule at each of them."""
     checked = check_params(dict(params or {}), "stream_bag parameters")
     path, model = load_model(model_path or checked["model_path"])
     bag = read_bag(bag_path, pose_topic)
@@ -77,7 +80,9 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
     rules = {"first_label": LabelRule(),
              "commitment": commitment_rule({**checked, **(params or {})})}
     if tune:
-        for k, cand in enumerate(candidates("expected_gain", mean_travel(scene, spec))):
+        tried = ([ThresholdRule(float(t)) for t in thresholds] if thresholds is not None
+                 else candidates("expected_gain", mean_travel(scene, spec)))
+        for k, cand in enumerate(tried):
             rules[f"candidate_{k}"] = cand
     loop = RobotLoop(scene, spec, segmenter_config(checked, model.rate_hz),
                      ("reactive", *rules))
