@@ -167,9 +167,10 @@ def stream_assist(args, params: dict) -> None:
         print(f"wrote {out}")
         if timeline:
             _, model = load_model(report["model"])
-            path = draw_timeline(Path(args.plot) / "assist_timeline.png", timeline[:6],
+            path = draw_timeline(Path(args.plot) / "assist_timeline.png", timeline,
                                  model_scene(model, robot_spec(args.robot)),
-                                 title=f"{name}: the hand and the robot, the first reaches")
+                                 title=f"{name}: the first reaches, and the first wrong "
+                                       "commitments")
             print(f"wrote {path}")
     if args.write_params:
         write_commitment(args.write_params, report["proposed"])

@@ -25,7 +25,8 @@ from promp_predictor.online.commitment import COMMIT, RETRACT
 from promp_predictor.online.segmenter import Segmenter, SegmenterConfig
 
 GRACE_S = 1.0
-KEPT_REACHES = 8
+KEPT_REACHES = 4  # the first reaches kept for the timeline, and later ones with a wrong
+KEPT_WRONG = 2  # commitment until this many of those kept had one
 
 
 @dataclass
@@ -38,7 +39,8 @@ class _Movement:
 @dataclass
 class LoopResults:
     """Per policy its reaches' results and the commitments made in returns and rests; the
-    first ``KEPT_REACHES`` reaches as ``plots.timeline`` draws them (points, rate, results,
+    first ``KEPT_REACHES`` reaches and the first with a wrong commitment (``KEPT_WRONG``) as
+    ``plots.timeline`` draws them (points, rate, results,
     events per policy)."""
 
     reaches: dict[str, list[ReachResult]] = field(default_factory=dict)
@@ -134,11 +136,19 @@ class RobotLoop:
             row[policy] = {"handover": result.handover, "wait": result.wait,
                            "lead": result.lead, "wrong": result.wrong,
                            "target": self.scene.classes[result.target]}
-        if reach and len(self.results.kept) < KEPT_REACHES:
+        if reach and self._keep(results):
             self.results.kept.append((m.points, self._rate, results, events_of))
         self._messages = {p: [x for x in v if x["stamp"] > m.end_ns]
                           for p, v in self._messages.items()}
         return row
+
+    def _keep(self, results: dict[str, ReachResult]) -> bool:
+        """Whether a reach goes to ``LoopResults.kept``."""
+        kept = self.results.kept
+        if len(kept) < KEPT_REACHES:
+            return True
+        wrong = sum(any(r.wrong for r in k[2].values()) for k in kept)
+        return any(r.wrong for r in results.values()) and wrong < KEPT_WRONG
 
 
 def replayed(loop: RobotLoop, poses: Iterable[tuple[int, str, Sequence[float]]]) -> list[dict]:
