@@ -103,8 +103,10 @@ def assist_pictures(report: dict, plot_png: str, title: str,
     path = Path(plot_png)
     out = path.with_name(f"{path.stem}_assist_lead.png")
     scored = {p: s for p, s in report["policies"].items() if s.get("reaches")}
-    curves = {p: [s] for p, s in scored.items()} | dict(report.get("curves") or {})
-    lead_vs_wrong(out, curves, tuned=scored, title=f"{title}: the robot in the loop")
+    curves = dict(report.get("curves") or {})  # the tuned policies': a curve and their point
+    points = {p: [s] for p, s in scored.items() if p not in curves}
+    lead_vs_wrong(out, points | curves, tuned={p: scored[p] for p in curves if p in scored},
+                  title=title)
     say(f"wrote {out}")
 
 
