@@ -139,3 +139,18 @@ def test_a_bad_robot_file_names_itself(sets: dict[str, Path], tmp_path: Path) ->
                          "--assist", "--robot", str(robot), "--methods", "euclidean",
                          "--fractions", "0.5"])
     assert rc != 0 and str(robot) in stderr and "max_speed" in stderr
+
+
+def test_stream_assist_refuses_a_recording_played_twice(tmp_path: Path) -> None:
+    """Stamps that go back (a bag of a replay played twice): one pass only, said so."""
+    from promp_predictor.constants import NS, POSE_TOPIC, STAMP0_NS
+
+    stream = synth.continuous_stream(9, 1, person="ben")
+    stamps = [STAMP0_NS + round(t * NS) for t in stream.t]
+    span = stamps[-1] - stamps[0] + NS
+    poses = [(bag + k * span, bagfile.pose_bytes(s, x)) for k in range(2)
+             for bag, s, x in zip(stamps, stamps, stream.xyz)]
+    bag = tmp_path / "twice"
+    bagfile._write_atomic(bag, False, "sqlite3", POSE_TOPIC, poses, None)
+    rc, _, stderr = run(["stream", str(bag), "--assist"])
+    assert rc == 1 and "played more than once" in stderr, stderr

@@ -21,6 +21,7 @@ from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ra
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
 from promp_predictor.online.commitment import OnlineCommitment, commitment_rule
+from promp_predictor.online.passes import pass_starts
 from promp_predictor.online.pipeline import OnlinePrediction
 from promp_predictor.online.robot_loop import RobotLoop, replayed
 from promp_predictor.online.segmenter import segmenter_config
@@ -73,6 +74,11 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
     bag = read_bag(bag_path, pose_topic)
     if not bag.poses:
         raise ValueError(f"{bag_path}: no poses to stream (topic {bag.pose_topic})")
+    passes = pass_starts(bag.stamps_ns.tolist(), round(checked["max_gap"] * NS),
+                         bag.counted(checked["frame_id"]))
+    if len(passes) > 1:
+        raise ValueError(f"{bag_path}: its stamps go back {len(passes) - 1} time(s) (played "
+                         "more than once): the robot's movements are cut by stamps, one pass")
     poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
     predictions, _, _ = stream_poses(iter(poses), {**checked, "threshold": 0.8}, model, None,
                                      forecast_every(checked["forecast_period"]))

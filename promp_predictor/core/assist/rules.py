@@ -80,7 +80,8 @@ class LabelRule:
 
 @dataclass(frozen=True)
 class ThresholdRule:
-    """The paper's: the first class whose probability reaches ``threshold``."""
+    """The first class whose probability reaches ``threshold`` (the paper's rule on the
+    probabilities instead of the labels)."""
 
     threshold: float = 0.8
     hold: float = 0.0
