@@ -416,6 +416,10 @@ def cmd_stream(args) -> None:
         if args.forecast:
             raise CommandError("stream: --forecast does not go with --sweep")
         rec.cmd_sweep(args, params)
+        if args.assist:  # the same thresholds by the robot's task
+            task = ac.sweep_by_task(args, params)
+            if args.write_params:
+                ac.write_commitment(args.write_params, task)
         return
     trace = OnlineTrace() if args.plot else None
     report = rec.run_online(args, lambda tr, adv: stream_bag(

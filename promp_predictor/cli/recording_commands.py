@@ -266,18 +266,9 @@ def cmd_sweep(args, params: dict) -> None:
         path = plot_threshold(rows, Path(args.plot) / "threshold.png", chosen,
                               args.min_precision, f"Threshold sweep, {Path(args.bag).name}")
         _say(args, f"wrote {path}")
-    task = None
-    if getattr(args, "assist", False):  # the same thresholds by the robot's task
-        from promp_predictor.cli.assist_commands import sweep_by_task
-
-        task = sweep_by_task(args, params)
     if args.write_params:
         if chosen is None:
             raise ValueError(f"no threshold to write: none reaches precision "
                                f"{args.min_precision:g}; {args.write_params} left unchanged")
         write_threshold(args.write_params, chosen["threshold"])
         print(f"wrote threshold {chosen['threshold']:g} into {args.write_params}")
-        if task is not None:
-            from promp_predictor.cli.assist_commands import write_commitment
-
-            write_commitment(args.write_params, task)
