@@ -842,3 +842,40 @@ def test_lead_vs_wrong_writes_a_png(tmp_path):
                         tuned={"commitment": curve[2] | {"lead_median_s": 0.6}})
     assert out.stat().st_size > 1000 and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert lead_vs_wrong(tmp_path / "plain.png", curves).stat().st_size > 1000
+
+
+def test_the_robot_loop_tells_reaches_returns_rests_and_unknown_targets():
+    """A scripted pose stream at 100 Hz: a reach to a known target, the way back, a reach to
+    a point 0.3 m from every target, and back; each still for 0.5 s. The loop scores the one
+    known reach, counts the two returns, the one reach for an unknown target and the
+    rests; a commitment in the unknown reach is a false one."""
+    from promp_predictor.online.robot_loop import RobotLoop, replayed
+    from promp_predictor.online.segmenter import SegmenterConfig
+
+    start = np.zeros(3)
+    targets = np.array([[0.3, 0.0, 0.0], [0.0, 0.3, 0.0]])
+    scene = Scene(("a", "b"), targets, np.array([0.2, 0.2, 0.4]), start)
+    far = np.array([0.3, 0.3, 0.3])  # 0.3 m from both targets, nearer them than the start
+    legs = [(start, targets[0]), (targets[0], start), (start, far), (far, start)]
+    poses, t = [], 0.0
+    for a, b in legs:
+        for _k in range(50):  # still
+            poses.append((round(t * NS) + NS, "w", a.tolist()))
+            t += 0.01
+        for k in range(1, 101):  # 1 s, minimum jerk
+            s = k / 100
+            poses.append((round(t * NS) + NS, "w", (a + (b - a) * (10 * s**3 - 15 * s**4
+                                                                   + 6 * s**5)).tolist()))
+            t += 0.01
+    for _k in range(50):
+        poses.append((round(t * NS) + NS, "w", start.tolist()))
+        t += 0.01
+    loop = RobotLoop(scene, RobotSpec(), SegmenterConfig(rate_hz=100.0), ("reactive", "c"))
+    in_far = NS + round(4.0 * NS)  # a stamp during the reach for the unknown target
+    loop.message("c", {"state": "commit", "target": "a", "stamp": in_far, "probability": 0.9})
+    rows = replayed(loop, poses)
+    r = loop.results
+    assert len(r.reaches["reactive"]) == 1 and r.reaches["reactive"][0].target == 0
+    assert r.unknown == 1 and r.returns == 2, rows
+    assert r.false_commitments == {"reactive": 0, "c": 1}
+    assert sum(row["unknown"] for row in rows) == 1

@@ -145,8 +145,9 @@ def stream_assist(args, params: dict) -> None:
     report = assist_bag(args.bag, args.model, params, args.topic, robot_spec(args.robot),
                         args.tune, args.max_wrong)
     print(format_assist(report, f"{args.bag}: the robot in the loop"))
-    print(f"({report['returns']} returns and {report['rests']} rests between the reaches; "
-          "a commitment there is a false one)")
+    print(f"({report['returns']} returns and {report['rests']} rests between the reaches, and "
+          f"{report['unknown']} reaches for a target the model does not know; a commitment "
+          "there is a false one)")
     if args.tune:
         print("\n" + format_tuning(report["tuning"], args.max_wrong))
     timeline = report.pop("timeline")
@@ -270,7 +271,7 @@ def replay_assist(args, robot, report: dict) -> None:
     summary = robot.summary()
     print("\n" + format_assist(summary, f"{args.bag}: the robot node over DDS"))
     print(f"({summary.get('returns', 0)} returns and {summary.get('rests', 0)} rests between "
-          "the reaches)")
+          f"the reaches, {summary.get('unknown', 0)} reaches for an unknown target)")
     if args.json:
         import json
 

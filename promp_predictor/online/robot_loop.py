@@ -6,8 +6,11 @@ movements are the node's). Each policy's messages (``online.commitment``'s dicts
 ``target``, ``stamp``) are kept by stamp; a movement's events are those stamped within it, timed
 from its start. A movement is simulated ``GRACE_S`` of stamps after it ended (messages stamped
 in it may still be on their way) or at ``finish``: a reach when it stops nearer a target than
-the start (``Scene.is_reach``), else a return, where every commitment is a false one. The ROS
-node ``ros.assist`` and ``stream --assist`` both run this.
+the start (``Scene.is_reach``), else a return; one whose hand stays within the segmenter's
+``reset_distance`` of its first sample is a rest; a reach that stops farther than
+``RobotSpec.target_radius`` from every target is one for a target the model does not know. In a
+return, a rest or a reach for an unknown target every commitment is a false one. The ROS node
+``ros.assist`` and ``stream --assist`` both run this.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ class LoopResults:
     false_commitments: dict[str, int] = field(default_factory=dict)
     returns: int = 0
     rests: int = 0
+    unknown: int = 0
     kept: list = field(default_factory=list)
 
 
@@ -117,9 +121,15 @@ class RobotLoop:
     def _one(self, m: _Movement) -> dict:
         rest = float(np.max(np.linalg.norm(m.points - m.points[0], axis=1))) < self._still
         reach = not rest and self.scene.is_reach(m.points[-1])
-        row: dict = {"start": m.start_ns, "end": m.end_ns, "reach": reach, "rest": rest}
+        unknown = reach and float(np.min(np.linalg.norm(
+            self.scene.targets - m.points[-1], axis=1))) > self.spec.target_radius
+        reach = reach and not unknown
+        row: dict = {"start": m.start_ns, "end": m.end_ns, "reach": reach, "rest": rest,
+                     "unknown": unknown}
         if rest:
             self.results.rests += 1
+        elif unknown:
+            self.results.unknown += 1
         elif not reach:
             self.results.returns += 1
         results, events_of = {}, {}

@@ -104,7 +104,7 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
         "false_commitments": results.false_commitments[p]} for p in ("reactive", *rules)}
     out = {"bag": str(bag_path), "model": path, "robot": spec.as_dict(),
            "max_wrong_per_100": max_wrong,
-           "returns": results.returns, "rests": results.rests,
+           "returns": results.returns, "rests": results.rests, "unknown": results.unknown,
            "rules": {p: describe(r) for p, r in rules.items() if r is not None
                      and not p.startswith("candidate_")},
            "policies": compared({p: summaries[p] for p in ASSIST_POLICIES})}

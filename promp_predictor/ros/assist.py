@@ -318,7 +318,8 @@ class AssistNode(Node):
             self.summary = {
                 "policies": compared({p: summarise(r.reaches[p]) for p in POLICIES}),
                 "false_commitments": dict(r.false_commitments), "returns": r.returns,
-                "rests": r.rests, "model": self._model_path, "robot": self._spec.as_dict(),
+                "rests": r.rests, "unknown": r.unknown, "model": self._model_path,
+                "robot": self._spec.as_dict(),
                 "counts": self._counts()}
         for row in rows:
             self._row(row)

@@ -27,7 +27,8 @@ class RobotSpec:
     on a message this long after its stamp (all policies alike); ``stop_detect``: the reactive
     robot learns where the hand stopped this long after it arrived (a speed-based stop
     detector's delay); ``arrival_radius``: the hand has arrived once it stays within this of
-    where it stops.
+    where it stops; ``target_radius``: over a recording, a reach that stops farther than this
+    from every target the model knows is for a target it does not.
     """
 
     arm: str = "Franka Emika Panda"
@@ -39,6 +40,7 @@ class RobotSpec:
     latency: float = 0.05
     stop_detect: float = 0.1
     arrival_radius: float = 0.02
+    target_radius: float = 0.1
     tolerance: float = 0.002  # at the target: within this, and (nearly) at rest
 
     def __post_init__(self) -> None:
