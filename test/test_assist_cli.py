@@ -4,28 +4,19 @@ and a small synthetic recording, called in-process."""
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from pathlib import Path
 
 import pytest
 from test_cli import PNG_MAGIC
+from test_forecast_cli import run
 
-from promp_predictor.cli import main
 from promp_predictor.core import synth, write_dataset
 from promp_predictor.core.assist.policies import POLICIES
 from promp_predictor.recordings import bagfile
 
 SCORES = {"reaches", "task_s", "idle_s", "wait_s", "safety_s", "lead_median_s",
           "lead_median_committed_s", "committed_share", "commitments_per_100", "wrong_per_100"}
-
-
-def run(argv: list[str]) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    return rc, out.getvalue(), err.getvalue()
 
 
 @pytest.fixture(scope="module")

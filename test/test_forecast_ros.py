@@ -26,14 +26,13 @@ from promp_predictor.core import synth
 from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.model_loading import load_active
 from promp_predictor.core.params import DEFAULT_PARAMS
-from promp_predictor.online.handoff import Predictor, Snapshot
+from promp_predictor.online.handoff import ForecastClock, Predictor, Snapshot
 from promp_predictor.online.segmenter import Segmenter, segmenter_config
 from promp_predictor.ros.markers import CLASS_NS, FORECAST_GOAL_NS, FORECAST_PATH_NS
 from promp_predictor.ros.outputs import (
     ARRIVAL_FIELDS,
     UNCERTAINTY_COLUMNS,
     UNKNOWN_ROTATION_VARIANCE,
-    ForecastClock,
     ForecastOutputs,
 )
 

@@ -247,8 +247,6 @@ def format_tuning(rows: Sequence[dict], max_wrong: float, top: int = 8) -> str:
 def robot_beside(args, domain_id: int):
     """replay --assist: the robot node, started in ``domain_id`` before the replay, with the
     node's model and the segmentation and robot parameters of ``--params`` / ``--robot``."""
-    from dataclasses import asdict
-
     from promp_predictor.online.param_file import load_params
     from promp_predictor.online.segmenter import SEGMENTER_PARAMS
     from promp_predictor.ros.assist import RobotBeside
@@ -257,7 +255,7 @@ def robot_beside(args, domain_id: int):
         raise ValueError("replay --assist: one pass (the robot's movements are cut by stamps)")
     params = load_params(args.params) if args.params else {}
     values = {k: v for k, v in params.items() if k in SEGMENTER_PARAMS}
-    values |= {f"robot.{k}": v for k, v in asdict(robot_spec(args.robot)).items()
+    values |= {f"robot.{k}": v for k, v in robot_spec(args.robot).as_dict().items()
                if k != "arm"}
     return RobotBeside(domain_id, args.model or params.get("model_path") or None, values,
                        until_idle_s=max(2.0, 2.0 / args.rate))

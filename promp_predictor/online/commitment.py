@@ -18,11 +18,12 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import fields
 
 import numpy as np
 
 from promp_predictor.constants import NS
-from promp_predictor.core.assist.rules import Commitment, Event, describe, rule_from
+from promp_predictor.core.assist.rules import RULES, Commitment, Event, describe, rule_from
 from promp_predictor.core.methods import Prediction
 from promp_predictor.core.silence import RETURN, UNKNOWN
 
@@ -153,10 +154,6 @@ def commitment_rule(params: dict):
     name = params.get("commitment_rule", "expected_gain")
     if name == NO_RULE:
         return None
-    values = {"rule": name}
-    keys = {"threshold": ("threshold", "hold"), "label": ("hold",),
-            "expected_gain": ("price", "travel", "hold", "retract_below")}[name]
-    for key in keys:
-        if f"commitment_{key}" in params:
-            values[key] = params[f"commitment_{key}"]
-    return rule_from(values)
+    keys = [f.name for f in fields(RULES[name]) if f.name != "name"] if name in RULES else []
+    return rule_from({"rule": name} | {k: params[f"commitment_{k}"] for k in keys
+                                       if f"commitment_{k}" in params})

@@ -108,6 +108,23 @@ class Predictor:
         return entry
 
 
+class ForecastClock:
+    """When the next forecast is due: ``period`` after the last one (0: at every prediction),
+    in the unit of ``now``: the node's worker reads ``time.monotonic`` s, ``stream --assist``
+    the poses' stamps in ns. Not at once for a new movement: its first forecasts are the
+    costliest (the longest horizon: docs/ros.md)."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None  # the time of the last forecast
+
+    def due(self, now: float, period: float) -> bool:
+        return period <= 0.0 or self._last is None or now - self._last >= period
+
+    def mark(self, now: float) -> None:
+        """A forecast was made (or tried) at ``now``."""
+        self._last = now
+
+
 class RestWatch:
     """Tells when a movement that was predicted has ended and the hand is at rest (the
     segmenter restarted it and the new one is not ready): once per movement."""

@@ -27,6 +27,7 @@ from promp_predictor.core.assist.simulation import ReachResult, simulate_reach
 from promp_predictor.online.commitment import COMMIT, RETRACT
 from promp_predictor.online.segmenter import Segmenter, SegmenterConfig
 
+ONLINE_POLICIES = ("reactive", "first_label", "commitment")  # the robot node's, stream's
 GRACE_S = 1.0
 KEPT_REACHES = 4  # the first reaches kept for the timeline, and later ones with a wrong
 KEPT_WRONG = 2  # commitment until this many of those kept had one
@@ -85,10 +86,7 @@ class RobotLoop:
         if seg.push(stamp_ns, frame_id, xyz) is not None:
             return []
         if self._current is not None and seg.movement_id != self._current[0]:
-            _, start, points = self._current
-            self._done.append(_Movement(start, start + round((len(points) - 1) / self._rate
-                                                             * NS), points))
-            self._current = None
+            self._end_current()
         if seg.ready:
             self._current = (seg.movement_id, seg.start_ns, seg.points())
         return self._simulate(lambda m: m.end_ns + GRACE_S * NS <= stamp_ns)
@@ -96,11 +94,15 @@ class RobotLoop:
     def finish(self) -> list[dict]:
         """The stream has ended: the movement under way ends, every movement is simulated."""
         if self._current is not None:
-            _, start, points = self._current
-            self._done.append(_Movement(start, start + round((len(points) - 1) / self._rate
-                                                             * NS), points))
-            self._current = None
+            self._end_current()
         return self._simulate(lambda m: True)
+
+    def _end_current(self) -> None:
+        """The movement under way has ended: it waits to be simulated."""
+        _, start, points = self._current
+        self._done.append(_Movement(start, start + round((len(points) - 1) / self._rate * NS),
+                                    points))
+        self._current = None
 
     def _simulate(self, due) -> list[dict]:
         rows = []

@@ -17,29 +17,28 @@ from promp_predictor.core.assist.policies import mean_travel, model_scene
 from promp_predictor.core.assist.robot import DEFAULT_ROBOT, RobotSpec
 from promp_predictor.core.assist.rules import LabelRule, ThresholdRule, describe
 from promp_predictor.core.assist.scores import compared, summarise
+from promp_predictor.core.assist.traces import PAPER_THRESHOLD
 from promp_predictor.core.assist.tuning import MAX_WRONG_PER_100, candidates, ranked
 from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import check_params
 from promp_predictor.online.commitment import OnlineCommitment, commitment_rule
+from promp_predictor.online.handoff import ForecastClock
 from promp_predictor.online.passes import pass_starts
 from promp_predictor.online.pipeline import OnlinePrediction
-from promp_predictor.online.robot_loop import RobotLoop, replayed
+from promp_predictor.online.robot_loop import ONLINE_POLICIES, RobotLoop, replayed
 from promp_predictor.online.segmenter import segmenter_config
 from promp_predictor.recordings.bag_stream import stream_poses
 from promp_predictor.recordings.bagfile import read_bag
 
-ASSIST_POLICIES = ("reactive", "first_label", "commitment")
-
 
 def forecast_every(period_s: float) -> Callable[[int], bool]:
-    """Which stamps get a forecast: one ``period_s`` s of stamps after the last (the node's
-    ``forecast_period``, by stamps instead of its wall clock)."""
-    last: list[int] = []
+    """Which stamps get a forecast: the node's ``ForecastClock`` at ``forecast_period``, by
+    the poses' stamps instead of its wall clock (one pass: ``assist_bag`` refuses more)."""
+    clock, period_ns = ForecastClock(), period_s * NS
 
     def wants(stamp_ns: int) -> bool:
-        if period_s <= 0 or not last or stamp_ns - last[0] >= period_s * NS \
-                or stamp_ns < last[0]:
-            last[:] = [stamp_ns]
+        if clock.due(stamp_ns, period_ns):
+            clock.mark(stamp_ns)
             return True
         return False
     return wants
@@ -80,11 +79,11 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
         raise ValueError(f"{bag_path}: its stamps go back {len(passes) - 1} time(s) (played "
                          "more than once): the robot's movements are cut by stamps, one pass")
     poses = [(p.stamp_ns, p.frame_id, p.xyz) for p in bag.poses]
-    predictions, _, _ = stream_poses(iter(poses), {**checked, "threshold": 0.8}, model, None,
+    predictions, _, _ = stream_poses(iter(poses), {**checked, "threshold": PAPER_THRESHOLD},
+                                     model, None,
                                      forecast_every(checked["forecast_period"]))
     scene = model_scene(model, spec)
-    rules = {"first_label": LabelRule(),
-             "commitment": commitment_rule({**checked, **(params or {})})}
+    rules = {"first_label": LabelRule(), "commitment": commitment_rule(checked)}
     if tune:
         tried = ([ThresholdRule(float(t)) for t in thresholds] if thresholds is not None
                  else candidates("expected_gain", mean_travel(scene, spec)))
@@ -107,9 +106,9 @@ def assist_bag(bag_path: str | Path, model_path: str | Path | None, params: dict
            "returns": results.returns, "rests": results.rests, "unknown": results.unknown,
            "rules": {p: describe(r) for p, r in rules.items() if r is not None
                      and not p.startswith("candidate_")},
-           "policies": compared({p: summaries[p] for p in ASSIST_POLICIES})}
-    out["timeline"] = [(points, rate, {p: r[p] for p in ASSIST_POLICIES if p in r},
-                        {p: e[p] for p in ASSIST_POLICIES if p in e})
+           "policies": compared({p: summaries[p] for p in ONLINE_POLICIES})}
+    out["timeline"] = [(points, rate, {p: r[p] for p in ONLINE_POLICIES if p in r},
+                        {p: e[p] for p in ONLINE_POLICIES if p in e})
                        for points, rate, r, e in results.kept]
     if tune:
         table = [describe(rules[p]) | summaries[p] for p in rules if p.startswith("candidate_")]

@@ -80,7 +80,7 @@ from promp_predictor.core.model_loading import load_model
 from promp_predictor.core.params import PARAMS, SEGMENTER_PARAMS, check_values
 from promp_predictor.core.silence import REST, RETURN, UNKNOWN
 from promp_predictor.online.commitment import OnlineCommitment, decode
-from promp_predictor.online.robot_loop import RobotLoop
+from promp_predictor.online.robot_loop import ONLINE_POLICIES, RobotLoop
 from promp_predictor.online.segmenter import segmenter_config
 from promp_predictor.ros.fault_log import Throttle
 from promp_predictor.ros.node import LOG_THROTTLE_S, POSE_QOS, StartupError
@@ -94,7 +94,7 @@ ASSIST_NODE_NAME = "promp_predictor_assist"
 REACHES_TOPIC = "~/reaches"
 SUMMARY_TOPIC = "~/summary"
 FINISH_SERVICE = "~/finish"
-POLICIES = ("reactive", "first_label", "commitment")
+POLICIES = ONLINE_POLICIES
 INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # ~/commitment is latched (depth 1 at the node): transient local gets the message standing
 COMMITMENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,

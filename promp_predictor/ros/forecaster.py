@@ -26,8 +26,8 @@ from promp_predictor.online.commitment import (
     commitment_rule,
     encode,
 )
-from promp_predictor.online.handoff import Predictor, Snapshot
-from promp_predictor.ros.outputs import ForecastClock, LatchedClasses, Publishers
+from promp_predictor.online.handoff import ForecastClock, Predictor, Snapshot
+from promp_predictor.ros.outputs import LatchedClasses, Publishers
 from promp_predictor.ros.stats import NodeStats
 
 Error = Callable[[str, str, Exception], None]  # (what failed, its counter, the exception)

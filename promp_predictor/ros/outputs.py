@@ -190,22 +190,6 @@ class ForecastOutputs:
         self.arrival.data = array.array("d", [float(forecast.arrival), float(lo), float(hi)])
 
 
-class ForecastClock:
-    """When the worker's next forecast is due: ``period`` s (``time.monotonic``) after the last
-    one (0: at every prediction). Not at once for a new movement: its first forecasts are the
-    costliest (the longest horizon: docs/ros.md)."""
-
-    def __init__(self) -> None:
-        self._last: float | None = None  # the time of the last forecast
-
-    def due(self, now: float, period: float) -> bool:
-        return period <= 0.0 or self._last is None or now - self._last >= period
-
-    def mark(self, now: float) -> None:
-        """A forecast was made (or tried) at ``now``."""
-        self._last = now
-
-
 class Publishers:
     """The node's publishers. ``prediction`` is called by the worker only, ``forecast`` by the
     forecast thread only (``forecaster.Forecaster``; ``commitment`` too), the others by the
