@@ -24,6 +24,7 @@ building_wheel = any(arg in WHEEL_COMMANDS for arg in sys.argv[1:])
 console_scripts = ["promp-predictor = promp_predictor.cli:main"]
 if not building_wheel:
     console_scripts += ["node = promp_predictor.ros.node_entry:main",
+                        "lifecycle_node = promp_predictor.ros.node_entry:main_managed",
                         "assist = promp_predictor.ros.assist:main"]
 
 
@@ -66,6 +67,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.*")),
         ("share/" + package_name + "/bags/demo", glob("bags/demo/*")),
     ],
     package_data={package_name: ["data/*.npz"]},

@@ -2,7 +2,9 @@
 # --params-file params.yaml). Every value here is the default. All can be changed at run time
 # with `ros2 param set /promp_predictor NAME VALUE`; out-of-range values are refused.
 # Floating-point parameters need a decimal point (1.0, not 1).
-promp_predictor:
+# "/**/promp_predictor" is the node in any namespace (/left/promp_predictor too: two wrists);
+# a plain "promp_predictor:" would reach /promp_predictor only.
+/**/promp_predictor:
   ros__parameters:
     # Model file (.npz, from `promp-predictor train`). Empty: the demo model shipped with the
     # package. Changing it at run time loads the new model and swaps it in at the next pose; a

@@ -1,5 +1,6 @@
-"""The package as colcon builds it (the ``node`` executable in lib/promp_predictor) and as pip
-builds it (a wheel without ``node``, which would shadow Node.js on PATH).
+"""The package as colcon builds it (the ``node`` executable in lib/promp_predictor, the launch
+files in share/promp_predictor/launch) and as pip builds it (a wheel without ``node``, which
+would shadow Node.js on PATH).
 
 DDS stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a domain of its own).
 """
@@ -24,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from ros_helpers import node_env, stop
 from std_msgs.msg import String
+from test_launch import read_launch
 
 from promp_predictor.core import MovementModel, synth
 
@@ -79,6 +81,7 @@ def test_colcon_build_installs_a_working_node(tmp_path: Path, domain_id: int) ->
     node = prefix / "lib" / "promp_predictor" / "node"
     params = prefix / "share" / "promp_predictor" / "config" / "params.yaml"
     assert params.is_file()
+    assert_the_launch_files_are_installed(prefix)
 
     model = tmp_path / "model.npz"
     MovementModel.from_movements(
@@ -97,6 +100,24 @@ def test_colcon_build_installs_a_working_node(tmp_path: Path, domain_id: int) ->
         assert str(installed_demo) in log
     assert_the_robot_node_runs(prefix / "lib" / "promp_predictor" / "assist", model, run_env,
                                tmp_path / "assist.log")
+
+
+def assert_the_launch_files_are_installed(prefix: Path) -> None:
+    """share/promp_predictor/launch holds launch/'s files as they are, and every executable and
+    parameter file each names (read as test_launch.py reads them, the package's share directory
+    the install's) is in the install."""
+    share = prefix / "share" / "promp_predictor"
+    sources = sorted((REPO / "launch").glob("*.launch.*"))
+    installed = sorted((share / "launch").iterdir())
+    assert sources and [p.name for p in installed] == [p.name for p in sources]
+    for path, source in zip(installed, sources):
+        assert path.read_bytes() == source.read_bytes(), path.name
+        for node in read_launch(path, shares={"promp_predictor": share}).nodes:
+            executable = prefix / "lib" / "promp_predictor" / node.executable
+            assert executable.is_file() and os.access(executable, os.X_OK), (path.name, node)
+            assert node.param_files, (path.name, node)
+            for params in node.param_files:
+                assert params.is_file() and share in params.parents, (path.name, params)
 
 
 def assert_the_robot_node_runs(assist: Path, model: Path, env: dict, log: Path) -> None:

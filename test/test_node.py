@@ -612,10 +612,10 @@ def test_diagnostics_warn_of_poses_at_a_rate_the_model_does_not_count() -> None:
         assert level(*fine)[0] == DiagnosticStatus.OK, fine
     warn, text = level(20.0, mocap)
     assert warn == DiagnosticStatus.WARN and text.startswith(
-        "poses at 20 Hz; the model was learned from recordings at 100 Hz and its "
-        "probabilities are calibrated for that rate")
-    assert level(100.0, camera)[1].startswith("poses at 100 Hz; the model was learned from "
-                                              "recordings at 20 Hz")
+        "poses at 20 Hz, slower than the 100 Hz of the recordings the model was learned from; "
+        "its probabilities are calibrated for that rate")
+    assert level(100.0, camera)[1].startswith("poses at 100 Hz, faster than the 20 Hz of the "
+                                              "recordings")
     assert level(5.0, camera)[0] == DiagnosticStatus.WARN
     assert level(20.0, mocap, received=0) == (DiagnosticStatus.OK, "waiting for poses")
     # stamps that go back and forth (two players on one topic): a bag played again is one

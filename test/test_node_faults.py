@@ -29,7 +29,7 @@ from promp_predictor.ros.soak import Driver, vm_rss_mb
 
 start_node = test_node.start_node
 REPO = Path(__file__).resolve().parents[1]
-LOG_THROTTLE_S = 2.0  # node.LOG_THROTTLE_S: rejected poses
+LOG_THROTTLE_S = 2.0  # bring_up.LOG_THROTTLE_S: rejected poses
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
-"""The package's declared dependencies match what its code imports: package.xml (rosdep), the
-README's pip line for what rosdep cannot install, setup.py's install_requires; and the wheel,
-installed with its dependencies into a fresh venv, runs the offline commands.
+"""The package's declared dependencies match what its code and its launch files import:
+package.xml (rosdep), the README's pip line for what rosdep cannot install, setup.py's
+install_requires; and the wheel, installed with its dependencies into a fresh venv, runs the
+offline commands.
 
 The two tests that install into a fresh venv need a package index (the network one or the
 machine's local one); without one they skip and say so.
@@ -20,6 +21,7 @@ from install_helpers import COLCON, REPO, build_wheel, clean_env, colcon_build, 
 from packaging.requirements import Requirement
 
 PACKAGE = REPO / "promp_predictor"
+LAUNCH = REPO / "launch"
 
 # Import name -> rosdep key (apt-backed on Ubuntu 24.04, or a ROS package).
 ROSDEP_KEYS = {
@@ -38,6 +40,10 @@ ROSDEP_KEYS = {
     "diagnostic_msgs": "diagnostic_msgs",
     "std_srvs": "std_srvs",
     "visualization_msgs": "visualization_msgs",
+    "lifecycle_msgs": "lifecycle_msgs",
+    "rosgraph_msgs": "rosgraph_msgs",
+    "launch": "launch",  # the launch files' (launch/*.launch.py)
+    "launch_ros": "launch_ros",
     "numba": "python3-numba",
     "rosbags": "python3-rosbags-pip",  # rosdep installs it with pip
 }
@@ -56,12 +62,16 @@ ROS = {name for name, key in ROSDEP_KEYS.items() if not key.startswith("python3-
 # missing), scikit-learn for the methods' __sklearn_tags__ (only scikit-learn calls it).
 OPTIONAL = {"aeon": ("requirements-bench.txt", "aeon"),
             "sklearn": ("requirements-bench.txt", "scikit-learn")}
+# What a launch file needs besides its imports, by format: ``ros2 launch`` (ros2launch) runs
+# it; launch_xml reads launch XML, whose <node> and $(find-pkg-share) are launch_ros's.
+LAUNCH_NEEDS = {".py": {"ros2launch"}, ".xml": {"ros2launch", "launch", "launch_xml",
+                                                "launch_ros"}}
 
 
-def all_imports() -> dict[str, set[str]]:
-    """Top-level module -> the files of promp_predictor/ that import it (at any depth)."""
+def imports_of(paths: list[Path]) -> dict[str, set[str]]:
+    """Top-level module -> the files of ``paths`` that import it (at any depth)."""
     found: dict[str, set[str]] = {}
-    for path in sorted(PACKAGE.rglob("*.py")):
+    for path in paths:
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names = [alias.name for alias in node.names]
@@ -74,6 +84,30 @@ def all_imports() -> dict[str, set[str]]:
                 if top not in sys.stdlib_module_names and top != "promp_predictor":
                     found.setdefault(top, set()).add(str(path.relative_to(REPO)))
     return found
+
+
+def all_imports() -> dict[str, set[str]]:
+    """Top-level module -> the files of promp_predictor/ that import it."""
+    return imports_of(sorted(PACKAGE.rglob("*.py")))
+
+
+def launch_files() -> list[Path]:
+    """launch/*.launch.*, as setup.py installs them."""
+    return sorted(LAUNCH.glob("*.launch.*"))
+
+
+def launch_keys() -> dict[str, set[str]]:
+    """rosdep key -> the launch files that need it: their imports' keys and ``LAUNCH_NEEDS``."""
+    keys: dict[str, set[str]] = {}
+    imports = imports_of([p for p in launch_files() if p.suffix == ".py"])
+    for name, files in imports.items():
+        assert name in ROSDEP_KEYS, f"{files} import {name}, which has no rosdep key here"
+        keys.setdefault(ROSDEP_KEYS[name], set()).update(files)
+    for path in launch_files():
+        assert path.suffix in LAUNCH_NEEDS, f"{path.name}: a launch format unknown to this test"
+        for key in LAUNCH_NEEDS[path.suffix]:
+            keys.setdefault(key, set()).add(str(path.relative_to(REPO)))
+    return keys
 
 
 def module_level_imports(path: Path) -> set[str]:
@@ -121,6 +155,7 @@ def readme_ros_pip_lines() -> list[str]:
 def test_imports_are_known_to_this_test() -> None:
     imports = third_party_imports()
     assert {"numpy", "rclpy", "fastdtw", "numba", "rosbags"} <= set(imports)  # the scan works
+    assert {"launch", "launch_ros"} <= set(launch_keys())  # that of the launch files too
     unknown = {name: files for name, files in imports.items()
                if name not in ROSDEP_KEYS and name not in PIP_ONLY}
     assert not unknown, f"third-party imports with no declared dependency: {unknown}"
@@ -137,13 +172,23 @@ def test_optional_imports_are_lazy_and_pinned() -> None:
                 f"{requirements} lacks a {distribution} pin"
 
 
+def needed_keys() -> dict[str, set[str]]:
+    """rosdep key -> the files that need it: the package's imports and the launch files."""
+    needed = launch_keys()
+    for name, files in third_party_imports().items():
+        if name in ROSDEP_KEYS:
+            needed.setdefault(ROSDEP_KEYS[name], set()).update(files)
+    return needed
+
+
 def test_package_xml_declares_every_rosdep_key() -> None:
     declared = exec_depends()
-    missing = {ROSDEP_KEYS[name]: files for name, files in third_party_imports().items()
-               if name in ROSDEP_KEYS and ROSDEP_KEYS[name] not in declared}
+    needed = needed_keys()
+    missing = {key: files for key, files in needed.items() if key not in declared}
     assert not missing, f"package.xml lacks <exec_depend> for {missing}"
-    unused = declared - set(ROSDEP_KEYS.values()) - {"rmw_implementation"}
-    assert not unused, f"package.xml declares what the code does not import: {unused}"
+    unused = declared - set(needed) - {"rmw_implementation"}
+    assert not unused, f"package.xml declares what neither the code nor the launch files " \
+        f"need: {unused}"
 
 
 def test_readme_pip_line_installs_what_rosdep_cannot() -> None:

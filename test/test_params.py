@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 def test_params_yaml_is_the_schema() -> None:
     """config/params.yaml lists every parameter, in schema order, at its default and type."""
     data = yaml.safe_load((REPO / "config" / "params.yaml").read_text())
-    values = data[NODE_NAME]["ros__parameters"]
+    values = data[f"/**/{NODE_NAME}"]["ros__parameters"]
     assert list(values) == list(PARAMS)
     for name, spec in PARAMS.items():
         assert type(values[name]) is spec.type, name

@@ -3,8 +3,9 @@
 (copies in ``shared/rosdistro`` beside the repository) with a rule for ``ubuntu`` that covers
 noble (all releases, ``noble`` or ``*``), or a ROS package of the distribution (rclpy and the
 message packages, which rosdep finds in rosdistro's distribution file, not in those copies:
-checked against the ament index of the ROS this runs with). Without the copies, the test skips
-and says so.
+checked against the ament index of the ROS this runs with; the launch system, which only the
+launch files need and which is not installed here, against ``JAZZY_NOT_HERE``). Without the
+copies, the test skips and says so.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from test_packaging import launch_keys
 
 REPO = Path(__file__).resolve().parents[1]
 # shared/ lies beside the checkout (CI's clone, /work/main) or beside its worktrees' folder.
@@ -28,6 +30,12 @@ DEPEND_TAGS = ("depend", "build_depend", "buildtool_depend", "exec_depend", "tes
 # Keys whose rule must install this very package (with this installer): a pip key can name
 # another project than the one imported, as rosdistro's python-fastdtw-pip does.
 INSTALLS = {"python3-rosbags-pip": ("pip", "rosbags"), "python3-numba": ("apt", "python3-numba")}
+# ROS packages of Jazzy that ROS 2 from PyPI does not install here (it brings rclpy and the
+# messages, not the launch system), so no ament index here can vouch for them: rosdistro's
+# jazzy/distribution.yaml (at 8468e88, the commit of the copies) lists them, repository ->
+# packages. Taken only for keys that only the launch files need (test_packaging.launch_keys).
+JAZZY_NOT_HERE = {"ros2/launch": {"launch", "launch_xml", "launch_yaml"},
+                  "ros2/launch_ros": {"launch_ros", "ros2launch"}}
 
 
 def package_keys() -> set[str]:
@@ -88,12 +96,13 @@ def test_every_package_xml_key_resolves_on_noble(rules: dict) -> None:
     keys = package_keys()
     ros = ros_packages()
     assert "rclpy" in ros, "no ament index found (ROS 2 not installed?)"
+    elsewhere = set().union(*JAZZY_NOT_HERE.values()) & set(launch_keys())
     unresolved = {}
     for key in sorted(keys):
         if key in rules:
             if resolve(rules[key]) is None:
                 unresolved[key] = rules[key].get(OS)
-        elif key not in ros:
+        elif key not in ros and key not in elsewhere:
             unresolved[key] = "neither a rosdep key nor a ROS package"
     assert not unresolved, f"package.xml keys rosdep cannot install on {RELEASE}: {unresolved}"
     for key, wanted in INSTALLS.items():

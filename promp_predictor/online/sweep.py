@@ -149,8 +149,8 @@ def write_parameters(path: str | Path, values: dict, node_name: str = "promp_pre
         data = CommentedMap()
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of node names")
-    key = next((k for k in (node_name, f"/{node_name}", "/**") if isinstance(data.get(k), dict)),
-               node_name)
+    key = next((k for k in (f"/**/{node_name}", node_name, f"/{node_name}", "/**")
+                if isinstance(data.get(k), dict)), node_name)
     entry = data.setdefault(key, CommentedMap())
     params = entry.setdefault("ros__parameters", CommentedMap())
     if not isinstance(params, dict):

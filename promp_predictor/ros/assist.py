@@ -6,7 +6,7 @@ three policies at once, on the same poses: ``reactive`` (it waits until the hand
 
 Subscribes:
 
-- ``~/pose`` (``geometry_msgs/msg/PoseStamped``, the node's QoS: ``node.POSE_QOS``); remap it
+- ``~/pose`` (``geometry_msgs/msg/PoseStamped``, the node's QoS: ``pose_input.POSE_QOS``); remap it
   to the node's input, as the node's own (``-r '~/pose:=/vrpn_mocap/wrist/pose'``);
 - ``<predictor>/commitment`` (``std_msgs/msg/String``, transient local: the latched message
   too), decoded with ``online.commitment.decode``; a bad message is counted and logged
@@ -82,10 +82,11 @@ from promp_predictor.core.silence import REST, RETURN, UNKNOWN
 from promp_predictor.online.commitment import OnlineCommitment, decode
 from promp_predictor.online.robot_loop import ONLINE_POLICIES, RobotLoop
 from promp_predictor.online.segmenter import segmenter_config
+from promp_predictor.ros.bring_up import LOG_THROTTLE_S, StartupError
 from promp_predictor.ros.fault_log import Throttle
-from promp_predictor.ros.node import LOG_THROTTLE_S, POSE_QOS, StartupError
 from promp_predictor.ros.outputs import LATCHED, RELIABLE, diagnostic_array
 from promp_predictor.ros.parameters import descriptor
+from promp_predictor.ros.pose_input import POSE_QOS
 from promp_predictor.ros.replay import _environ
 from promp_predictor.ros.ros_env import ros_env
 from promp_predictor.ros.stats import NodeStats

@@ -1,7 +1,7 @@
 """The floor of ``bench --e2e``: a bare rclpy echo node, the least any rclpy node can do per pose.
 
 It subscribes ``/promp_echo/pose`` (``geometry_msgs/msg/PoseStamped``) with the predictor node's
-QoS (``node.POSE_QOS``) and, in the callback, publishes at once on ``/promp_echo/echo``
+QoS (``pose_input.POSE_QOS``) and, in the callback, publishes at once on ``/promp_echo/echo``
 (``std_msgs/msg/String``, reliable) the pose's header stamp in ns as text: one message in, one out,
 ``SingleThreadedExecutor`` (``rclpy.spin``), nothing else. ``bench --e2e`` drives it with the
 same poses, rate and driver as the node, so that the node's latency and CPU time per pose can be
@@ -20,8 +20,8 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from promp_predictor.constants import NS
-from promp_predictor.ros.node import POSE_QOS
 from promp_predictor.ros.outputs import RELIABLE
+from promp_predictor.ros.pose_input import POSE_QOS
 
 ECHO_NODE = "promp_echo"
 ECHO_POSE_TOPIC = f"/{ECHO_NODE}/pose"

@@ -45,6 +45,7 @@ class Inbox:
         self._ends: list[int | None] = []
         self._closed = False
         self.overwritten = 0
+        self.ends_in = 0
 
     def put(self, snap: Snapshot) -> None:
         with self._cond:
@@ -53,10 +54,14 @@ class Inbox:
             self._snap = snap
             self._cond.notify()
 
-    def end(self, movement_id: int | None) -> None:
+    def end(self, movement_id: int | None) -> int:
+        """Hand in the end of a movement; the number of ends handed in so far, this one
+        included (they are taken in that order)."""
         with self._cond:
             self._ends.append(movement_id)
+            self.ends_in += 1
             self._cond.notify()
+            return self.ends_in
 
     def take(self, timeout: float) -> tuple[list[int | None], Snapshot | None]:
         """The ends and the snapshot handed in since the last take (waiting up to ``timeout``
@@ -101,6 +106,8 @@ class Forecaster:
         self._rule = commitment_rule(values)  # for the next movement (set by the executor)
         self._commitment = OnlineCommitment(self._rule)  # this thread's
         publish.on_rest, latched.on_latch = self._slot.end, lambda: self._slot.end(None)
+        self._ends_sent = 0  # ends taken and handled (released if need be), in order
+        self._sent = threading.Condition()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"{NODE_NAME}_forecast",
                                         daemon=True)
@@ -135,6 +142,9 @@ class Forecaster:
             try:
                 for movement in ends:  # a movement ended, a model swapped in: released
                     self._send(self._commitment.end(movement))
+                with self._sent:
+                    self._ends_sent += len(ends)
+                    self._sent.notify_all()
                 if snap is None:  # idle (or closed): let a swapped-out model go
                     self._predictor.retain(self._active())
                     continue
@@ -143,6 +153,15 @@ class Forecaster:
                 if self._stop.is_set() or not self._context.ok():
                     return
                 self._error("forecast", "forecast_errors", exc)
+
+    def release(self, timeout: float = 1.0) -> bool:
+        """End the movement under way and wait until its commitment, if one stands, is released
+        on ``~/commitment`` (a lifecycle node deactivating); False if that took over
+        ``timeout`` s."""
+        wanted = self._slot.end(None)
+        with self._sent:
+            return self._sent.wait_for(lambda: self._ends_sent >= wanted or self._stop.is_set(),
+                                       timeout)
 
     def _forecast(self, snap: Snapshot) -> None:
         prediction = self._predictor.predict(snap)  # this thread's stream, to snap's points

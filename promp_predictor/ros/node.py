@@ -86,20 +86,20 @@ import warnings
 from itertools import chain
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, qos_profile_sensor_data
 
-from promp_predictor.constants import NODE_NAME, NS, POSE_TOPIC
+from promp_predictor.constants import NODE_NAME, NS
 from promp_predictor.core.library_warnings import library_warnings_to
 from promp_predictor.core.model import ModelError
-from promp_predictor.core.model_loading import ActiveModel, ModelChange, load_active
+from promp_predictor.core.model_loading import ModelChange
 from promp_predictor.core.params import PARAMS
-from promp_predictor.online.handoff import LatestSlot, Predictor, Snapshot
+from promp_predictor.online.handoff import Snapshot
 from promp_predictor.online.segmenter import (
     REJECTIONS,
     SEGMENTER_PARAMS,
@@ -107,96 +107,52 @@ from promp_predictor.online.segmenter import (
     SegmenterConfig,
     segmenter_config,
 )
-from promp_predictor.ros.fault_log import FaultLog, Throttle
-from promp_predictor.ros.forecaster import WorkerOutputs
-from promp_predictor.ros.model_swap import ModelSwap, pin_mmap_threshold, waker
+from promp_predictor.online.self_check import problems
+from promp_predictor.ros.bring_up import BringUp, StartupError
+from promp_predictor.ros.model_swap import pin_mmap_threshold
 from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import (
-    LatchedClasses,
-    Publishers,
     diagnostic_array,
     diagnostic_values,
     health,
     model_rates,
 )
-from promp_predictor.ros.parameters import declare_parameters, prepare_change, proposed
+from promp_predictor.ros.parameters import prepare_change, proposed
 from promp_predictor.ros.queued import queued
-from promp_predictor.ros.stats import NodeStats
+from promp_predictor.ros.self_check import check_values
 
-LOG_THROTTLE_S = 2.0
-# Sensor-data QoS (best effort, volatile: reliable publishers and bag players connect too) but
-# with a queue of 1 s at 100 Hz instead of 5 samples: the segmenter wants every pose, and a short
-# stall of the executor thread (the GIL held by the worker) must not drop them.
-POSE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=qos_profile_sensor_data.reliability,
-                      durability=qos_profile_sensor_data.durability)
-# When the worker is behind: a burst of poses queued in DDS while the process was stalled on a
-# busy machine (up to SNAPSHOT_CAPACITY snapshots younger than SNAPSHOT_MAX_WAIT_S) still gets a
-# prediction each; a worker behind for good (1000 Hz, a slow method) is latest-wins, the newest
-# PENDING_SNAPSHOTS kept (the others skipped, counted in /diagnostics as slot_overwrites).
-# (10 ms instead of 0.5 s answered fresher at 1000 Hz but lost predictions in the soak on a
-# machine with one core busy: docs/performance.md.)
-PENDING_SNAPSHOTS = 2
-SNAPSHOT_MAX_WAIT_S = 0.5
-SNAPSHOT_CAPACITY = 256
 # The pose callback waits up to this long for an idle worker to take the snapshot it put: the
 # worker then starts at once instead of after the executor's bookkeeping (docs/performance.md).
 HANDOFF_S = 0.001
 
 
+class PredictorNode(BringUp, Node):
+    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs.
 
+    Brought up in two steps, which the managed node (``managed_node``) takes as its lifecycle
+    transitions: ``configure`` (parameters, model, publishers, threads) and ``activate`` (the
+    pose subscription and the diagnostics); ``deactivate`` and ``cleanup`` undo them."""
 
-class StartupError(Exception):
-    """A problem at start-up, reported as one line and a non-zero exit."""
-
-
-class PredictorNode(Node):
-    """pose -> segmenter -> snapshot -> slot -> predictor (worker thread) -> outputs."""
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__(NODE_NAME, **kwargs)
+    def __init__(self, node_name: str = NODE_NAME, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
         self._stop = threading.Event()
         self._worker: threading.Thread | None = None
-        self._latched = LatchedClasses()  # ~/classes, and no prediction of others after it
-        self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
-        self._stats = NodeStats()
-        self._predictor = Predictor(max_methods=1)  # only the active model's stream
-        self._prepared: ModelChange | None = None
-        self._reverting = False  # True while the node sets its parameters back itself
-        # built off this thread; a guard condition brings it to the executor as soon as built
-        self._swap = ModelSwap(waker(self.create_guard_condition(self._swap_in)))
-        self._diag_time = time.monotonic()
         self._adaptation: NodeAdaptation | None = None
-        self._throttle = Throttle(LOG_THROTTLE_S)  # the pose path's and the worker's lines
+        self._sub = self._diag_timer = None
+        self._made: dict[str, list] = {}  # the entities configure made, for cleanup
+        self._callbacks_added = False
+        self._reverting = False  # True while the node sets its parameters back itself
+        self._prepared: ModelChange | None = None
 
     # ----- start-up -----
     def start(self) -> None:
-        """Declare parameters, load the model, create the interfaces, start the worker (or
-        raise StartupError with one clear line)."""
-        try:
-            self._values = declare_parameters(self)
-            self._active = load_active(self._values["model_path"], self._values["method"])
-            self._segmenter = Segmenter(self._segmenter_config())
-        except (ModelError, OSError) as exc:
-            raise StartupError(f"cannot load the model: {exc}") from None
-        except ValueError as exc:
-            raise StartupError(str(exc)) from None
-        self._target: ActiveModel | ModelChange = self._active  # the newest model asked for
-        self._publish = Publishers(self, self._stats)
-        self._outputs = WorkerOutputs(self._publish, self._latched, self._stats, self._error,
-                                      lambda: self._active.method, self.context, self._values)
-        self._adaptation = NodeAdaptation(self, self._values, self._active)
-        self._log_model("using")
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._post_set_parameters)
-        self._sub = self.create_subscription(PoseStamped, POSE_TOPIC, self._on_pose, POSE_QOS)
-        self._fault_log = FaultLog(self._sub.topic_name)
-        self.create_timer(1.0, self._publish_diagnostics)
-        self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
-                                        daemon=True)
-        self._worker.start()
-        self.get_logger().info(
-            f"listening on {self._sub.topic_name}; threshold {self._values['threshold']}")
+        """Configure and activate (or raise StartupError with one clear line)."""
+        self.configure()
+        self.activate()
+
+    def bring_up(self) -> None:
+        """What ``main`` does once the node is made: here, ``start``."""
+        self.start()
 
     def _segmenter_config(self) -> SegmenterConfig:
         return segmenter_config(self._values, self._active.model.rate_hz)
@@ -225,6 +181,8 @@ class PredictorNode(Node):
         reason = seg.push(stamp_ns, frame_id, (p.x, p.y, p.z))
         if reason is not None:
             self._stats.add("rejected")
+            if reason == "frame_id":
+                self._check.refused_frame = frame_id
             if self._throttle.due("rejected", received):
                 self.get_logger().warning(rejected_line(reason, stamp_ns, frame_id, p, seg))
             return
@@ -270,7 +228,8 @@ class PredictorNode(Node):
         """Validate; load a new model here so that a bad one is refused. Nothing is applied."""
         self._prepared = None
         names = {p.name for p in params if p.name in PARAMS}  # e.g. use_sim_time: not ours
-        if not names or self._reverting:
+        if not names or self._reverting or self._adaptation is None:  # (not configured: read
+            # and checked by the next configure)
             return SetParametersResult(successful=True)
         try:  # a method change applies to the newest model asked for, swapped in yet or not
             self._prepared = prepare_change(self._values, proposed(self._values, params),
@@ -286,6 +245,8 @@ class PredictorNode(Node):
 
     def _post_set_parameters(self, params: list[Parameter]) -> None:
         """Apply accepted values: threshold (next snapshot), model swap, segmenter settings."""
+        if self._adaptation is None:  # not configured: configure reads them
+            return
         old, self._values = self._values, proposed(self._values, params)
         if self._prepared is not None:
             self._target = self._prepared
@@ -323,21 +284,33 @@ class PredictorNode(Node):
         values = diagnostic_values(stats, elapsed, self._segmenter, self._slot.overwritten,
                                    self._active, self._values["threshold"])
         values |= self._adaptation.values() | self._outputs.values()
+        values |= {"incompatible_qos": stats.totals.get("incompatible_qos", 0),
+                   "expected_frame": self._values["frame_id"]}
+        rates = model_rates(self._active.model)
+        findings = self._check.findings(values, rates)
+        values |= check_values(findings)
         for line in self._fault_log.update(now, values):
             self.get_logger().warning(line)
+        for problem, line in self._check.changes(findings, now):
+            if problem:
+                self.get_logger().warning(line)
+            else:
+                self.get_logger().info(line)
+        level = health(stats, elapsed, self._segmenter.frame_rate_hz, rates)
+        if level[0] == DiagnosticStatus.OK and problems(findings):
+            level = DiagnosticStatus.WARN, problems(findings)[0].message
         self._publish.diagnostics(diagnostic_array(
-            self.get_fully_qualified_name().lstrip("/"),
-            health(stats, elapsed, self._segmenter.frame_rate_hz,
-                   model_rates(self._active.model)), values,
+            self.get_fully_qualified_name().lstrip("/"), level, values,
             self.get_clock().now().to_msg()))
 
     # ----- shutdown -----
     def stop(self) -> None:
         """Close the slot and join the worker, then the forecast thread (idempotent)."""
         self._stop.set()
+        if self._adaptation is None:  # not configured
+            return
         self._swap.close()
-        if self._adaptation is not None:
-            self._adaptation.close()
+        self._adaptation.close()
         self._slot.close()
         if self._worker is not None:
             try:
@@ -387,10 +360,11 @@ class QuietExecutor(SingleThreadedExecutor):
     _sigint_gc = None
 
 
-def main(args: list[str] | None = None, interrupted: list | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 1 on a start-up error, 130 if
-    ``interrupted`` (``node_entry``'s note of a SIGINT before rclpy took it over) is not empty
-    once rclpy's handler is in place."""
+def main(args: list[str] | None = None, interrupted: list | None = None,
+         make_node: type[PredictorNode] = PredictorNode) -> int:
+    """Run the node (``make_node``: the plain one or the managed one) until SIGINT/SIGTERM; 0
+    on a clean stop, 1 on a start-up error, 130 if ``interrupted`` (``node_entry``'s note of a
+    SIGINT before rclpy took it over) is not empty once rclpy's handler is in place."""
     code = 0
     node: PredictorNode | None = None
     try:
@@ -401,11 +375,11 @@ def main(args: list[str] | None = None, interrupted: list | None = None) -> int:
             return 130
         executor = QuietExecutor()  # not rclpy.spin's global one, made as SIGINT may come
         try:
-            node = PredictorNode()
+            node = make_node()
             # The package's warnings (a model calibrated for other parameters) go to the log.
             warnings.showwarning = library_warnings_to(node.get_logger().warning,
                                                        warnings.showwarning)
-            node.start()
+            node.bring_up()
             # Everything allocated so far (modules, model, compiled code) lives as long as the
             # node: keep it out of the garbage collector's full passes, which otherwise stall
             # both threads for tens of milliseconds now and then.

@@ -43,13 +43,12 @@ from promp_predictor.core.forecast.forecast import Forecast
 from promp_predictor.core.methods import Prediction
 from promp_predictor.core.silence import REASONS, REST
 from promp_predictor.online.handoff import RestWatch, Snapshot
+from promp_predictor.online.self_check import rate_finding
 from promp_predictor.ros.markers import ForecastMarkers, Markers, delete_all
 from promp_predictor.ros.stats import NodeStats, StatsWindow
 
 if TYPE_CHECKING:
     from promp_predictor.core.model import MovementModel
-
-RATE_BAND = (0.5, 2.0)  # pose rate / the model's recordings' rate that counts as the same sensor
 
 ERRORS = ("callback_errors", "prediction_errors", "publish_errors", "model_errors",
           "adaptation_errors", "forecast_errors")
@@ -205,20 +204,22 @@ class Publishers:
         self._rest = RestWatch()
         self._ready_id: int | None = None  # the movement predicted last
         self.on_rest: Callable[[int], None] | None = None  # (the movement that ended)
-        self._goal = node.create_publisher(PointStamped, GOAL_TOPIC, RELIABLE)
-        self._path = node.create_publisher(PathMsg, PATH_TOPIC, RELIABLE)
-        self._proba = node.create_publisher(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
-        self._label = node.create_publisher(String, LABEL_TOPIC, RELIABLE)
-        self._reason = node.create_publisher(String, REASON_TOPIC, RELIABLE)
-        self._classes = node.create_publisher(String, CLASSES_TOPIC, LATCHED)
-        self._commitment = node.create_publisher(String, COMMITMENT_TOPIC, LATCHED)
-        self._diagnostics = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
-        self._markers = node.create_publisher(MarkerArray, MARKERS_TOPIC, RELIABLE)
+        # a managed node's publishers publish only while it is active
+        create = getattr(node, "create_lifecycle_publisher", node.create_publisher)
+        self._goal = create(PointStamped, GOAL_TOPIC, RELIABLE)
+        self._path = create(PathMsg, PATH_TOPIC, RELIABLE)
+        self._proba = create(Float64MultiArray, PROBABILITIES_TOPIC, RELIABLE)
+        self._label = create(String, LABEL_TOPIC, RELIABLE)
+        self._reason = create(String, REASON_TOPIC, RELIABLE)
+        self._classes = create(String, CLASSES_TOPIC, LATCHED)
+        self._commitment = create(String, COMMITMENT_TOPIC, LATCHED)
+        self._diagnostics = create(DiagnosticArray, DIAGNOSTICS_TOPIC, RELIABLE)
+        self._markers = create(MarkerArray, MARKERS_TOPIC, RELIABLE)
         self._forecasts = [  # in the order they are published
-            node.create_publisher(PoseWithCovarianceStamped, FORECAST_GOAL_TOPIC, RELIABLE),
-            node.create_publisher(PathMsg, FORECAST_PATH_TOPIC, RELIABLE),
-            node.create_publisher(Float64MultiArray, FORECAST_UNCERTAINTY_TOPIC, RELIABLE),
-            node.create_publisher(Float64MultiArray, FORECAST_ARRIVAL_TOPIC, RELIABLE)]
+            create(PoseWithCovarianceStamped, FORECAST_GOAL_TOPIC, RELIABLE),
+            create(PathMsg, FORECAST_PATH_TOPIC, RELIABLE),
+            create(Float64MultiArray, FORECAST_UNCERTAINTY_TOPIC, RELIABLE),
+            create(Float64MultiArray, FORECAST_ARRIVAL_TOPIC, RELIABLE)]
         self._messages = Outputs()
         self._marker_messages = Markers(self._messages.header)
         self._forecast_messages = ForecastOutputs()
@@ -230,7 +231,7 @@ class Publishers:
         self._clock = node.get_clock()
         self._markers_lock = threading.Lock()  # orders a DELETEALL with the worker's markers
         self._markers_on = bool(node.get_parameter("markers").value)
-        node.add_post_set_parameters_callback(self._on_parameters)
+        node.add_post_set_parameters_callback(self.on_parameters)
 
     def prediction(self, snap: Snapshot, prediction: Prediction) -> None:
         """Goal, probabilities, label, then the path, all stamped with the snapshot's pose. The
@@ -324,7 +325,7 @@ class Publishers:
             self._pending, self._marker_classes = None, None
         self._markers.publish(delete_all(HeaderMsg(stamp=self._clock.now().to_msg())))
 
-    def _on_parameters(self, params: list) -> None:  # accepted changes, executor thread
+    def on_parameters(self, params: list) -> None:  # accepted changes, executor thread
         for param in params:
             if param.name == "markers" and param.value != self._markers_on:
                 with self._markers_lock:
@@ -394,13 +395,9 @@ def health(stats: StatsWindow, elapsed: float, pose_rate_hz: float | None = None
             f"{resets} time resets in the last {elapsed:.1f} s: the stamps go back and forth "
             "(two bag players or two clocks on one topic?); no movement lasts to be predicted")
     if pose_rate_hz is not None and rates is not None:
-        recorded_hz, grid_hz = rates
-        ratio = min(pose_rate_hz, grid_hz) / recorded_hz  # the grid takes at most grid_hz
-        if not RATE_BAND[0] <= ratio <= RATE_BAND[1]:
-            return DiagnosticStatus.WARN, (
-                f"poses at {pose_rate_hz:.0f} Hz; the model was learned from recordings at "
-                f"{recorded_hz:.0f} Hz and its probabilities are calibrated for that rate: "
-                "train it on this sensor's recordings")
+        rate = rate_finding(pose_rate_hz, rates)
+        if not rate.ok:
+            return DiagnosticStatus.WARN, rate.message
     return DiagnosticStatus.OK, "receiving poses"
 
 

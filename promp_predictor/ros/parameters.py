@@ -13,6 +13,8 @@ from promp_predictor.core.params import PARAMS, ROS_OWN, ParamSpec, check_values
 from promp_predictor.online.commitment import commitment_rule
 from promp_predictor.online.segmenter import segmenter_config
 
+QOS_OVERRIDES = "qos_overrides."  # rclpy's QoS override parameters: /<topic>.subscription.*
+
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """The ROS descriptor of a parameter of the schema: description, range, choices."""
@@ -28,11 +30,16 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def declare_parameters(node: Node) -> dict:
-    """Declare every parameter of the schema on ``node``; their values. Raises ValueError with
-    one line for a bad override, and warns about overrides that are not ours (a typo)."""
+def declare_parameters(node: Node, extra: set[str] = frozenset()) -> dict:
+    """Declare every parameter of the schema on ``node`` (those declared already are read: a
+    managed node configured again); their values. Raises ValueError with one line for a bad
+    value, and warns about overrides that are neither ours, nor ``extra`` (the node's own
+    beyond the schema), nor QoS overrides: a typo."""
     values = {}
     for name, spec in PARAMS.items():
+        if node.has_parameter(name):
+            values[name] = node.get_parameter(name).value
+            continue
         try:
             values[name] = node.declare_parameter(name, spec.default, descriptor(spec)).value
         except ParameterException as exc:  # out of range or wrong type in an override
@@ -41,7 +48,8 @@ def declare_parameters(node: Node) -> dict:
     if reason:
         raise ValueError(f"invalid parameters: {reason}")
     check_targets(values)
-    unknown = sorted(set(getattr(node, "_parameter_overrides", {})) - set(PARAMS) - ROS_OWN)
+    unknown = sorted(n for n in set(getattr(node, "_parameter_overrides", {})) - set(PARAMS)
+                     - ROS_OWN - extra if not n.startswith(QOS_OVERRIDES))
     if unknown:
         node.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}; "
                                   f"known: {', '.join(PARAMS)}")
