@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from promp_predictor.core.dtw import fastdtw_backend, fastdtw_backends
 from promp_predictor.ros import bench
@@ -123,3 +124,59 @@ def test_the_node_setup_of_an_end_to_end_run(tmp_path, monkeypatch) -> None:
     assert stream_stamps(bag, setup) == stream_stamps(bag)  # the same poses are answered
     assert made[0] is not None and made[0].counts["adapted"] >= 1  # with the file: adapting
     assert made[1] is None  # without: not
+
+
+def test_two_wrists_command_lines_and_table(tmp_path, capsys) -> None:
+    """``bench --e2e --wrists 2``: each node in its namespace on a pose topic of its own, its
+    driver's clients remapped to it; the table's rows and ratios; the options it refuses."""
+    from promp_predictor.cli import main
+    from promp_predictor.ros.bench_e2e import NodeSetup
+    from promp_predictor.ros.bench_wrists import driver_args, format_wrists, wrist_setup
+
+    cmd = wrist_setup(NodeSetup(), "left").command()
+    assert cmd[-4:] == ["-r", "__ns:=/left", "-r", "~/pose:=/wrists/left/pose"]
+    assert cmd.count("--ros-args") == 1
+    params = tmp_path / "wrists.yaml"  # a namespaced node reads the entries for its name
+    params.write_text("/**/promp_predictor:\n  ros__parameters:\n    method: euclidean\n"
+                      "/right/promp_predictor:\n  ros__parameters:\n    method: paper\n")
+    assert [wrist_setup(NodeSetup(params_path=params), w).params["method"]
+            for w in ("left", "right")] == ["euclidean", "paper"]
+    root_only = tmp_path / "root.yaml"
+    root_only.write_text("promp_predictor:\n  ros__parameters:\n    method: euclidean\n")
+    with pytest.raises(ValueError, match="no entry for node 'left/promp_predictor'"):
+        _ = wrist_setup(NodeSetup(params_path=root_only), "left").params
+    remaps = driver_args("right")
+    assert remaps[0] == "--ros-args" and driver_args(None) == []
+    assert "/promp_predictor/pose:=/wrists/right/pose" in remaps
+    assert "/promp_predictor/goal:=/right/promp_predictor/goal" in remaps
+    lat = {"p50": 1.0, "p99": 2.0, "max": 3.0}
+    echo = {"poses": 10, "answered": 10, "foreign": 0, "latency_ms": lat, "cpu_ms_per_pose": 0.1,
+            "driver_cpu_ms_per_pose": 0.2}
+    node = {"poses": 10, "answered": 7, "foreign": 0, "latency_ms": lat, "cpu_ms_per_pose": 0.5,
+            "driver_cpu_ms_per_pose": 0.3, "stream_predictions": 7, "missed": 0, "received": 10,
+            "skipped": 0}
+    slow = node | {"latency_ms": {"p50": 3.0, "p99": 8.0, "max": 9.0}, "missed": 1}
+    results = {"method": "default", "model": "demo", "duration_s": 6.0, "rate_hz": 100.0,
+               "load_before": (1.0, 1.0, 1.0), "load_after": (1.5, 1.0, 1.0), "echo": echo,
+               "single": node | {"vs_echo": compared(echo, node)},
+               "single_again": node | {"vs_single": compared(node, node),
+                                       "vs_echo": compared(echo, node)},
+               "side_by_side": {w: r | {"vs_single": compared(node, r),
+                                        "vs_echo": compared(echo, r)}
+                                for w, r in (("left", node), ("right", slow))}}
+    lines = format_wrists(results).splitlines()
+    assert "6 s at 100 Hz per stream" in lines[0] and lines[-1].endswith("1.00 -> 1.50")
+    assert [line.split()[:3] for line in lines[3:8]] == [
+        ["echo", "10", "1.00"], ["left", "alone", "10"], ["left", "beside", "right"],
+        ["right", "beside", "left"], ["left", "alone", "again"]]
+    assert "10/10" in lines[3] and "7/7" in lines[5] and "6/7" in lines[6]
+    assert "0.100 / 0.200" in lines[3] and "0.500 / 0.300" in lines[4]
+    assert lines[6].split()[-6:] == ["3.00x", "/", "4.00x", "3.00x", "/", "4.00x"]
+    assert lines[7].split()[-6:] == ["1.00x", "/", "1.00x", "1.00x", "/", "1.00x"]
+    for argv, message in (
+            (["--wrists", "2"], "bench: --wrists only go with --e2e"),
+            (["--e2e", "--wrists", "2", "--bag", "b"],
+             "bench: --wrists only go with --e2e without --bag"),
+            (["--e2e", "--wrists", "2", "--rate-hz", "100,200"], "takes one --rate-hz")):
+        assert main(["bench", *argv]) == 1
+        assert message in capsys.readouterr().err

@@ -21,7 +21,7 @@ SET_SIZES = {"train800": 800, "train200": 200, "test116": 116, "five_train": 100
              "five_test": 200}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SUBCOMMANDS = ("synth", "train", "evaluate", "plot", "extract", "label", "stream", "replay",
-               "bench", "soak", "build-demo-model", "demo")
+               "bench", "soak", "build-demo-model", "demo", "doctor")
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,11 @@ def test_a_snapshot_without_new_samples_gets_the_last_prediction(demo: MovementM
 
 
 def test_the_node_slot_answers_the_newest_when_behind() -> None:
-    from promp_predictor.ros.bring_up import PENDING_SNAPSHOTS, SNAPSHOT_CAPACITY, SNAPSHOT_MAX_WAIT_S
+    from promp_predictor.ros.bring_up import (
+        PENDING_SNAPSHOTS,
+        SNAPSHOT_CAPACITY,
+        SNAPSHOT_MAX_WAIT_S,
+    )
 
     slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
     snaps = [Snapshot(i, np.zeros((3, 3)), i, None, 0.5) for i in range(20)]  # type: ignore

@@ -1,5 +1,5 @@
 """The ``promp-predictor`` command: synth, train, evaluate, plot, extract, label, stream, replay,
-bench, soak, build-demo-model and demo."""
+bench, soak, build-demo-model, demo and doctor."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from promp_predictor.cli import assist_commands as ac
+from promp_predictor.cli import doctor_command as dc
 from promp_predictor.cli import forecast_commands as fc
 from promp_predictor.cli import recording_commands as rec
 from promp_predictor.cli.arg_types import (
@@ -440,7 +441,8 @@ def cmd_replay(args) -> None:
     report = rec.run_online(args, lambda tr, adv: replay_bag(
         args.bag, model_path=args.model, params_path=args.params, rate=args.rate,
         method=args.method, pose_topic=args.topic, trace=tr, advance=adv,
-        domain_id=domain, passes=args.passes, forecast=args.forecast), trace)
+        domain_id=domain, passes=args.passes, forecast=args.forecast,
+        clock_hz=args.clock), trace)
     _online_output(report, args)
     print("\n" + format_replay_summary(report))
     if robot is not None:
@@ -456,21 +458,37 @@ def _bench_options(args) -> None:
         ("--topic", args.topic), ("--params", args.params),
         ("--rate-hz", args.rate_hz is not None),
         ("--duration", args.duration is not None), ("--domain-id", args.domain_id is not None),
-        ("--quick", args.quick)) if on}
+        ("--quick", args.quick), ("--wrists", args.wrists is not None)) if on}
     kinds = ((not args.e2e, [o for o in given if o != "--quick"], "--e2e"),
-             (args.e2e and bool(args.bag), ["--rate-hz", "--duration", "--quick"],
+             (args.e2e and bool(args.bag), ["--rate-hz", "--duration", "--quick", "--wrists"],
               "--e2e without --bag"),
              (args.e2e and not args.bag, ["--topic"], "--e2e --bag"))
     for applies, options, kind in kinds:
         if applies:
             rec.only_with(((o, o in given) for o in options), kind, "bench: ")
+    if args.wrists and len(args.rate_hz or ()) > 1:
+        raise ValueError("bench: --wrists takes one --rate-hz (each wrist's stream)")
+
+
+def _bench_wrists(args) -> dict:
+    """``bench --e2e --wrists 2``: its table printed, its results."""
+    from promp_predictor.ros.bench_wrists import format_wrists, run_wrists
+
+    results = run_wrists(args.duration or (15.0 if args.quick else 60.0),
+                         rate_hz=(args.rate_hz or (100.0,))[0], method=args.method,
+                         progress=progress, domain_id=args.domain_id, model_path=args.model,
+                         params_path=args.params)
+    print(format_wrists(results))
+    return results
 
 
 def cmd_bench(args) -> None:
     from promp_predictor.ros import bench
 
     _bench_options(args)
-    if args.e2e:
+    if args.wrists:
+        results = _bench_wrists(args)
+    elif args.e2e:
         from promp_predictor.ros.bench_e2e import format_e2e, run_e2e, run_e2e_bag
 
         if args.bag:
@@ -602,6 +620,11 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--passes", type=whole_number(1, 1000), default=1, metavar="N",
                            help="play the bag N times in a row, as ros2 bag play again or "
                            "--loop (the same stamps again); each pass scored, and pooled")
+            s.add_argument("--clock", type=number_in(0.0, 1000.0, above_low=True), nargs="?",
+                           const=40.0, metavar="HZ",  # ros2 bag play --clock's default
+                           help="sim time: publish /clock at HZ (default 40), the bag's time at "
+                           "the replay rate, as ros2 bag play --clock does, and start the node "
+                           "with use_sim_time:=true")
             add_domain_id(s)
         s.add_argument("--forecast", action="store_true",
                        help="also score each prediction's forecast (as the node publishes it "
@@ -635,6 +658,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="input rates for --e2e, comma-separated (default 100,1000)")
     s.add_argument("--duration", type=number_in(0.0, 86400.0, above_low=True),
                    help="seconds per --e2e run (default 60)")
+    s.add_argument("--wrists", type=int, choices=(2,),
+                   help="--e2e: two nodes side by side (namespaces left and right), each fed "
+                   "its own stream at once (default 100 Hz), beside one node alone and the "
+                   "echo, in one run")
     add_domain_id(s)
     s.add_argument("--json", help="write the results as JSON")
     s.set_defaults(func=cmd_bench)
@@ -660,6 +687,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace an earlier demo's output")
     add_domain_id(s)
     s.set_defaults(func=cmd_demo)
+
+    dc.add_doctor(sub)
     return p
 
 

@@ -68,6 +68,8 @@ def topic_findings(topic: str, subscription: Endpoint, publishers: Sequence[Endp
         names = ", ".join(sorted({p.node for p in same}))
         findings.append(Finding("publishers", True, f"{len(same)} publisher(s) on {topic}: "
                                                     f"{names}"))
+    else:
+        findings.append(Finding("publishers", True, f"waiting for a publisher on {topic}"))
     if others:
         found = ", ".join(sorted({f"{p.topic_type} ({p.node})" for p in others}))
         findings.append(Finding("type", False, (

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from promp_predictor.constants import NS
+from promp_predictor.constants import NODE_NAME, NS
 from promp_predictor.core import synth
 from promp_predictor.core.dataset import interpolate
 from promp_predictor.core.model_loading import demo_model_path
@@ -48,18 +48,22 @@ TARGETS = ("echo", "node")
 class NodeSetup:
     """What the node runs with: ``model_path`` (None: the parameter file's, else the demo
     model), ``method`` (None: the parameter file's) and ``params_path`` (a ROS parameter file,
-    e.g. with ``adapt: true``; None: the defaults)."""
+    e.g. with ``adapt: true``; None: the defaults); ``namespace`` ("": the root; "left": the
+    node ``/left/promp_predictor``, which reads the file's entries for that name); ``ros_args``:
+    more ROS arguments of its command line (e.g. a remapped ``~/pose``: ``bench_wrists``)."""
 
     model_path: str | Path | None = None
     method: str | None = None
     params_path: str | Path | None = None
+    namespace: str = ""
+    ros_args: tuple[str, ...] = ()
 
     @cached_property
     def file_params(self) -> dict:
         """The parameter file's values over the defaults (read once)."""
         from promp_predictor.online.param_file import load_params
 
-        return load_params(self.params_path)
+        return load_params(self.params_path, "/".join(filter(None, (self.namespace, NODE_NAME))))
 
     @cached_property
     def params(self) -> dict:
@@ -69,9 +73,17 @@ class NodeSetup:
         return params | {"model_path": str(model), "method": self.method or params["method"]}
 
     def command(self) -> list[str]:
-        """The node's command line: the parameter file, and ``-p`` for the model and the method
-        given here (and for the demo model when neither names a model), which win over the
-        file's; what only the file names the node reads from it."""
+        """The node's command line (``_command``), then its namespace and ``ros_args``."""
+        cmd = self._command()
+        more = [*(("-r", f"__ns:=/{self.namespace}") if self.namespace else ()), *self.ros_args]
+        if not more:
+            return cmd
+        return [*cmd, *([] if "--ros-args" in cmd else ["--ros-args"]), *more]
+
+    def _command(self) -> list[str]:
+        """The parameter file, and ``-p`` for the model and the method given here (and for the
+        demo model when neither names a model), which win over the file's; what only the file
+        names the node reads from it."""
         if self.params_path is None:  # no file: both given, the demo model by default
             return node_command(None, None, self.params["model_path"], self.params["method"])
         named_by_file = bool(self.file_params["model_path"]) and not self.model_path
@@ -79,13 +91,14 @@ class NodeSetup:
                             None if named_by_file else self.params["model_path"], self.method)
 
 
-def stream_for(duration_s: float, rate_hz: float) -> synth.Recording:
-    """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops)."""
+def stream_for(duration_s: float, rate_hz: float, seed: int = SEED) -> synth.Recording:
+    """``duration_s`` of continuous synthetic wrist motion sampled at ``rate_hz`` (no drops),
+    the movements of ``seed``."""
     per_class = max(1, int(np.ceil(duration_s / 4.0 / len(synth.TABLE_LABELS))) + 1)
-    base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
+    base = synth.continuous_stream(seed, per_class, drop_prob=0.0)
     while base.t[-1] < duration_s:  # long runs: movements average under 4 s
         per_class = int(np.ceil(per_class * duration_s / base.t[-1])) + 1
-        base = synth.continuous_stream(SEED, per_class, drop_prob=0.0)
+        base = synth.continuous_stream(seed, per_class, drop_prob=0.0)
     t = np.arange(0.0, min(duration_s, base.t[-1]), 1.0 / rate_hz)
     xyz = interpolate(t, base.t, base.xyz)
     segments = [s for s in base.segments if s[1] <= t[-1]]
@@ -120,10 +133,11 @@ def restamped(bag: BagData, base_ns: int) -> BagData:
 
 
 def drive(target: str, bag: BagData, domain: int, setup: NodeSetup = NodeSetup(),
-          expected: list[int] | None = None) -> dict:
+          expected: list[int] | None = None, client: Callable | None = None) -> dict:
     """Publish ``bag`` (restamped to now) to ``target`` ("echo", or "node" run with ``setup``)
     and time its answers; ``expected``: the stamps the node should answer (of ``bag`` before
-    restamping)."""
+    restamping); ``client``: the DDS side (default ``EchoClient`` or ``GoalClient``). Counted
+    too: the answers to no pose sent (``foreign``: another's)."""
     from promp_predictor.ros.replay_client import EchoClient, GoalClient
 
     if target not in TARGETS:
@@ -134,7 +148,7 @@ def drive(target: str, bag: BagData, domain: int, setup: NodeSetup = NodeSetup()
     shift = sent.poses[0].stamp_ns - bag.poses[0].stamp_ns
     capture, usage, returncode, stderr = drive_process(
         cmd, _node_env(domain, None), domain, sent, 1.0,
-        client_type=EchoClient if echo else GoalClient)
+        client_type=client or (EchoClient if echo else GoalClient))
     published: dict[int, float] = {}
     for stamp, t in capture.published:
         published.setdefault(stamp, t)
@@ -142,6 +156,7 @@ def drive(target: str, bag: BagData, domain: int, setup: NodeSetup = NodeSetup()
     answered = {s for s, _ in capture.goals}
     counts = capture.diagnostics[-1][1] if capture.diagnostics else {}
     row = {"poses": len(capture.published), "answered": len(answered),
+           "foreign": len(answered.difference(published)),
            "latency_ms": latency_summary(latencies),
            "cpu_ms_per_pose": 1e3 * usage["node_cpu_s"] / max(len(capture.published), 1),
            "cpu_percent": usage["node_cpu_percent"], "rss_mb_end": usage["node_rss_mb_end"],
@@ -231,10 +246,10 @@ def _ms(lat: dict) -> str:
     return "-" if lat["p50"] is None else f"{lat['p50']:.2f} / {lat['p99']:.2f}"
 
 
-def _ratio(r: dict) -> str:
+def _ratio(r: dict, digits: int = 1) -> str:
     if r["p50_ratio"] is None or r["p99_ratio"] is None:
         return "-"
-    return f"{r['p50_ratio']:.1f}x / {r['p99_ratio']:.1f}x"
+    return f"{r['p50_ratio']:.{digits}f}x / {r['p99_ratio']:.{digits}f}x"
 
 
 def format_e2e(results: dict) -> str:

@@ -2,7 +2,12 @@
 
 Subscribes ``~/pose`` (``geometry_msgs/msg/PoseStamped``, best effort so that reliable publishers
 and bag players connect too, with a 1 s queue; remap it to the OptiTrack topic, e.g.
-``-r ~/pose:=/vrpn_mocap/wrist/pose``). The subscription callback only validates and appends
+``-r ~/pose:=/vrpn_mocap/wrist/pose``; its reliability, durability, history and depth are
+overridable with the standard ``qos_overrides./promp_predictor/pose.subscription.<policy>``
+parameters, and a publisher whose QoS it cannot take is logged once with the fix and counted as
+``incompatible_qos``: ``pose_input``). ``/diagnostics`` carries the self-check (``self_check``:
+``check_publishers``, ``check_type``, ``check_qos``, ``check_frame``, ``check_rate``), each
+problem also logged when it appears. The subscription callback only validates and appends
 the pose (``segmenter.Segmenter``), and the poses queued behind it (``queued``: one executor
 round per pose cannot keep up with 1000 Hz), and, while a movement is under way, hands the
 buffer to a worker thread through a latest-wins slot (waiting up to ``HANDOFF_S`` for an idle
@@ -72,8 +77,9 @@ movement under the new settings, with a new movement id (the counters carry on).
 their types, defaults and ranges are those of ``params.PARAMS``.
 
 Run it with ``ros2 run promp_predictor node --ros-args --params-file config/params.yaml`` (colcon
-install) or ``python -m promp_predictor.ros.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly
-(exit code 0); a missing or bad model at start-up is one error line and exit code 1.
+install; ``lifecycle_node`` is the managed variant: ``managed_node``) or ``python -m
+promp_predictor.ros.node --ros-args ...``; SIGINT or SIGTERM stop it cleanly (exit code 0); a
+missing or bad model at start-up is one error line and exit code 1.
 """
 
 from __future__ import annotations

@@ -17,7 +17,8 @@ def main(args: list[str] | None = None, module: str = "promp_predictor.ros.node"
     rclpy takes it over. SIGINT is held back while the imports run (where the signal mask
     exists, as on Linux) and then only noted, not raised, until ``rclpy.init`` installs
     rclpy's handler: raised as a KeyboardInterrupt it could land inside an import's own
-    machinery, where the interpreter prints "Exception ignored ... KeyboardInterrupt" and drops it (the node then ran on)."""
+    machinery, where the interpreter prints "Exception ignored ... KeyboardInterrupt" and drops
+    it (the node then ran on)."""
     interrupted: list[int] = []
     previous = signal.signal(signal.SIGINT, lambda signum, _frame: interrupted.append(signum))
     hold = hasattr(signal, "pthread_sigmask")

@@ -420,6 +420,7 @@ def diagnostic_values(stats: StatsWindow, elapsed: float, segmenter, slot_overwr
         "input_rate_hz": stats.window.get("received", 0) / elapsed,
         "pose_rate_hz": segmenter.frame_rate_hz or 0.0,  # by the stamps; 0: not yet known
         "model_frame_rate_hz": (model_rates(active.model) or (0.0,))[0],  # 0: not known
+        "model_rate_hz": active.model.rate_hz,  # its own grid's
         "prediction_rate_hz": stats.window.get("predictions", 0) / elapsed,
         "latency_mean_ms": sum(lat) / len(lat) if lat else 0.0,
         "latency_max_ms": max(lat) if lat else 0.0,

@@ -9,6 +9,16 @@ SIGINT and returns ``report.online_report`` with the end-to-end latency (pose pu
 received), paired and scored by ``replay_scoring``. ``passes`` N plays the bag N times in a row,
 as ``ros2 bag play`` run again or ``--loop`` does: the same stamps again (a time reset for the
 node), each pass scored on its own and all pooled.
+
+Sim time: ``clock_hz`` (``replay --clock [HZ]``) publishes ``/clock`` as ``ros2 bag play
+--clock`` does (``replay_client.BagClock``: the bag's time from its first pose, advancing at
+``rate``, at ``clock_hz``, rosbag2's QoS; each pass from the start again) and starts the node
+with ``use_sim_time:=true``: its ROS clock, so its diagnostics timer (1 s of bag time) and
+``/diagnostics`` stamp, follow the bag. The clock runs on through the settle time, for the
+node's last diagnostics. What the node decides is the same either way: the segmentation's
+timing rules (``reset_time``, ``max_gap``, ``max_speed``, the time reset) read the poses'
+header stamps, as do the outputs' stamps; only how fast it answers is on the wall clock
+(latency, the hand-off slot's staleness bound, ``forecast_period``, the diagnostics' rates).
 """
 
 from __future__ import annotations
@@ -45,9 +55,10 @@ class ReplayError(RuntimeError):
 
 
 def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str | None = None,
-                 model_path: str | None = None, method: str | None = None) -> list[str]:
+                 model_path: str | None = None, method: str | None = None,
+                 sim_time: bool = False) -> list[str]:
     """The node's command line: ``node_cmd`` (default: this Python running the module) plus
-    the ROS arguments for the parameter file, the model and the method."""
+    the ROS arguments for the parameter file, the model, the method and ``use_sim_time``."""
     if node_cmd is None:
         cmd = [sys.executable, "-m", "promp_predictor.ros.node"]
     elif isinstance(node_cmd, str | os.PathLike):
@@ -61,6 +72,8 @@ def node_command(node_cmd: Sequence[str] | str | None = None, params_path: str |
         ros += ["-p", f"model_path:={Path(model_path).expanduser().resolve()}"]
     if method is not None:
         ros += ["-p", f"method:={method}"]
+    if sim_time:
+        ros += ["-p", "use_sim_time:=true"]
     return [*cmd, "--ros-args", *ros] if ros else cmd
 
 
@@ -115,6 +128,37 @@ def _check_args(bag_path, model_path, params_path, rate: float, domain: int,
     return played_again(bag, passes), params
 
 
+def _check_options(passes: int, forecast: bool, clock_hz: float | None) -> None:
+    """The options beyond ``_check_args``'s: forecasts of one pass, a positive clock rate."""
+    if forecast and passes > 1:
+        raise ValueError(f"forecasts are scored over one pass (got {passes} passes): the "
+                         "passes' stamps repeat")
+    if clock_hz is not None and not (isinstance(clock_hz, int | float) and not isinstance(
+            clock_hz, bool) and math.isfinite(clock_hz) and clock_hz > 0):
+        raise ValueError(f"clock_hz must be a positive number, got {clock_hz!r}")
+
+
+def bag_clock(bag: BagData, rate: float, clock_hz: float | None, passes: int = 1):
+    """The ``replay_client.BagClock`` of replaying ``bag`` (``passes`` plays laid end to end by
+    ``played_again``) at ``rate`` with ``/clock`` at ``clock_hz``; None without."""
+    if clock_hz is None:
+        return None
+    from promp_predictor.ros.replay_client import BagClock  # rclpy: only for a replay
+
+    first = bag.poses[0].bag_ns
+    pass_ns = bag.poses[len(bag.poses) // passes].bag_ns - first if passes > 1 else 0
+    return BagClock(first, float(rate), float(clock_hz), pass_ns, passes)
+
+
+def _client_type(forecast: bool) -> type | None:
+    """The replay's DDS side: ``ForecastClient`` for ``forecast``, else the default."""
+    if not forecast:
+        return None
+    from promp_predictor.ros.replay_client import ForecastClient  # rclpy: only for a replay
+
+    return ForecastClient
+
+
 def _node_env(domain: int, node_cmd) -> dict:
     """The node's environment: loopback DDS in ``domain``; without ``node_cmd``, this very
     package first on PYTHONPATH (wherever it is imported from)."""
@@ -157,10 +201,11 @@ def _collection_paused() -> Iterator[None]:
 def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: float,
            startup_timeout: float, settle_s: float, probabilities: bool = False,
            advance: Callable[[int], None] | None = None,
-           client_type: type | None = None) -> tuple[ReplayCapture, dict]:
+           client_type: type | None = None, clock=None) -> tuple[ReplayCapture, dict]:
     """Wait for the node, publish the bag, collect the answers; the capture and the node's
     CPU and memory use while the poses went out. ``advance(k)``: k more poses published;
-    ``client_type``: the DDS side (default ``replay_client.ReplayClient``)."""
+    ``client_type``: the DDS side (default ``replay_client.ReplayClient``); ``clock``: a
+    ``replay_client.BagClock`` to publish on ``/clock`` (then ``usage["clock"]``)."""
     from promp_predictor.ros.replay_client import ReplayClient  # rclpy: only for a replay
 
     done = [0]
@@ -176,7 +221,10 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
         published()
 
     client = (client_type or ReplayClient)(domain, probabilities)
+    last_diagnostics_s = 3.0 if clock is None else 2.0 + 1.0 / rate  # 1 s of the node's time
     try:
+        if clock is not None:
+            client.start_clock(clock)
         deadline = time.monotonic() + startup_timeout
         client.spin_while(lambda: not client.connected(), node_alive, until=deadline)
         if not client.connected():
@@ -191,7 +239,8 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
         client.spin_while(lambda: True, until=last_pose + settle_s)  # stragglers
         diagnostics = client.capture.diagnostics
         client.spin_while(lambda: client.DIAGNOSTICS and not (
-            diagnostics and diagnostics[-1][0] > last_pose), until=time.monotonic() + 3.0)
+            diagnostics and diagnostics[-1][0] > last_pose),
+            until=time.monotonic() + last_diagnostics_s)
     finally:
         client.close()
     cpu_s = usage_end[0] - usage_start[0]
@@ -199,22 +248,25 @@ def _drive(proc: subprocess.Popen, err_file, domain: int, bag: BagData, rate: fl
     return client.capture, {"node_cpu_percent": cpu, "node_cpu_s": cpu_s,
                             "node_rss_mb_start": usage_start[1],
                             "node_rss_mb_end": usage_end[1],
-                            "duration_s": wall_end - wall_start}
+                            "duration_s": wall_end - wall_start,
+                            **({"clock": client.clock_report()} if clock is not None else {})}
 
 
 def drive_process(cmd: list[str], env: dict, domain: int, bag: BagData, rate: float,
                   startup_timeout: float = 60.0, settle_s: float = 1.0,
                   probabilities: bool = False, advance: Callable[[int], None] | None = None,
-                  client_type: type | None = None) -> tuple[ReplayCapture, dict, int, str]:
-    """Start ``cmd`` (a node) in ``env``, publish ``bag``'s poses to it at ``rate`` (``_drive``)
-    and stop it with SIGINT: the capture, the usage, its exit code and its stderr's tail."""
+                  client_type: type | None = None,
+                  clock=None) -> tuple[ReplayCapture, dict, int, str]:
+    """Start ``cmd`` (a node) in ``env``, publish ``bag``'s poses to it at ``rate`` (``_drive``,
+    and ``clock`` on ``/clock``) and stop it with SIGINT: the capture, the usage, its exit code
+    and its stderr's tail."""
     with (tempfile.TemporaryFile() as out_file, tempfile.TemporaryFile() as err_file,
           _environ(env, ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID"))):
         proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=out_file,
                                 stderr=err_file)
         try:
             capture, usage = _drive(proc, err_file, domain, bag, rate, startup_timeout, settle_s,
-                                    probabilities, advance, client_type)
+                                    probabilities, advance, client_type, clock)
         except ReplayError as exc:
             raise ReplayError(f"{exc} [{' '.join(cmd)}]") from None
         except RuntimeError as exc:  # the publisher thread failed
@@ -255,6 +307,7 @@ def replay_bag(
     advance: Callable[[int], None] | None = None,
     passes: int = 1,
     forecast: bool = False,
+    clock_hz: float | None = None,
 ) -> dict:
     """Replay ``bag_path`` through the node and score it (see the module docstring).
 
@@ -266,20 +319,18 @@ def replay_bag(
     ``trace`` (an ``OnlineTrace``) records every prediction with the probabilities the node
     published; ``advance(k)``: k more poses published; ``passes``: plays in a row.
     ``forecast``: the forecasts the node published (``~/forecast/*``) are captured and scored
-    against the recording's own future (``"forecast"``, as ``stream --forecast``'s)."""
+    against the recording's own future (``"forecast"``, as ``stream --forecast``'s).
+    ``clock_hz``: sim time (the module docstring), ``/clock`` published at that rate (``ros2
+    bag play --clock``'s default: 40) and the node started with ``use_sim_time:=true``;
+    ``replay["clock"]`` then holds ``ReplayClient.clock_report``."""
     domain = default_domain_id() if domain_id is None else int(domain_id)
     bag, params = _check_args(bag_path, model_path, params_path, rate, domain, pose_topic, passes)
-    if forecast and passes > 1:
-        raise ValueError(f"forecasts are scored over one pass (got {passes} passes): the "
-                         "passes' stamps repeat")
+    _check_options(passes, forecast, clock_hz)
     segments = labelled_segments(bag)
-    cmd = node_command(node_cmd, params_path, model_path, method)
-    client = None
-    if forecast:
-        from promp_predictor.ros.replay_client import ForecastClient as client
+    cmd = node_command(node_cmd, params_path, model_path, method, sim_time=clock_hz is not None)
     capture, usage, returncode, stderr_tail = drive_process(
         cmd, _node_env(domain, node_cmd), domain, bag, rate, startup_timeout, settle_s,
-        trace is not None, advance, client)
+        trace is not None, advance, _client_type(forecast), bag_clock(bag, rate, clock_hz, passes))
     stamps = [p.stamp_ns for p in bag.poses]
     timeline = bag.counted(params["frame_id"])
     report, figures = score(capture, stamps, segments, params["max_gap"], timeline)

@@ -1,9 +1,11 @@
 """The replay's DDS side: an rclpy context of its own that publishes poses to the node and
 records its goals, labels, class list and diagnostics (and forecasts: ``ForecastClient``) into a
-``ReplayCapture``."""
+``ReplayCapture``; with a ``BagClock``, it publishes ``/clock`` too, as ``ros2 bag play
+--clock`` does (``ClockPublisher``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -19,8 +21,9 @@ from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
 from promp_predictor.constants import (
@@ -40,6 +43,13 @@ from promp_predictor.constants import (
 from promp_predictor.online.replay_scoring import ReplayCapture
 
 TEXT_KEYS = ("model_path", "method", "classes", "followed_frame")  # values kept as text
+CLOCK_TOPIC = "/clock"
+# rosbag2's /clock QoS, rclcpp::ClockQoS: the sensor-data profile (best effort, volatile) at
+# depth 1; rclpy's time source subscribes best effort, depth 1.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+DEFAULT_CLOCK_HZ = 40.0  # ros2 bag play --clock without a value
 
 
 def diagnostic_value(text: str) -> int | float | str:
@@ -50,6 +60,69 @@ def diagnostic_value(text: str) -> int | float | str:
         except ValueError:
             pass
     return text
+
+
+@dataclasses.dataclass
+class BagClock:
+    """The clock ``ros2 bag play --clock`` publishes: the bag's time, from ``start_ns`` (its
+    first message) on, advancing at the playback ``rate`` on the monotonic clock from
+    ``begun`` (when the first pose is due; held at ``start_ns`` until then); published at
+    ``hz``. ``passes`` > 1 plays of ``pass_ns`` each (bag time): each starts at ``start_ns``
+    again, as ``--loop`` jumps the player's clock back to the bag's start."""
+
+    start_ns: int
+    rate: float = 1.0
+    hz: float = DEFAULT_CLOCK_HZ
+    pass_ns: int = 0
+    passes: int = 1
+    begun: float | None = None
+
+    def now_ns(self, wall_s: float) -> int:
+        """The clock at the monotonic time ``wall_s``."""
+        if self.begun is None or wall_s <= self.begun:
+            return self.start_ns
+        elapsed = round((wall_s - self.begun) * self.rate * NS)
+        if self.pass_ns > 0:  # past the last pass the clock runs on (the replay's settle)
+            elapsed -= min(elapsed // self.pass_ns, self.passes - 1) * self.pass_ns
+        return self.start_ns + elapsed
+
+
+class ClockPublisher:
+    """Publishes ``clock`` (``rosgraph_msgs/msg/Clock``) on ``/clock`` at ``clock.hz``, with
+    rosbag2's QoS (``CLOCK_QOS``), from a thread of its own on a monotonic schedule (rosbag2:
+    a wall timer) until ``close``. ``sent``: how many; ``first_ns``, ``last_ns``: their
+    times."""
+
+    def __init__(self, node, clock: BagClock) -> None:
+        self.clock = clock
+        self.sent, self.first_ns, self.last_ns = 0, None, None
+        self._pub = node.create_publisher(Clock, CLOCK_TOPIC, CLOCK_QOS)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="replay_clock", daemon=True)
+        self._thread.start()
+
+    def subscribed(self) -> bool:
+        """Whether a subscription (the node's time source) matched ``/clock``."""
+        return self._pub.get_subscription_count() > 0
+
+    def _run(self) -> None:
+        msg, period, due = Clock(), 1.0 / self.clock.hz, time.monotonic()
+        while not self._stop.wait(max(0.0, due - time.monotonic())):
+            now = time.monotonic()
+            ns = self.clock.now_ns(now)
+            msg.clock.sec, msg.clock.nanosec = divmod(ns, NS)
+            try:
+                self._pub.publish(msg)
+            except Exception:  # the context went down under us: the replay is over
+                return
+            self.sent += 1
+            self.first_ns = ns if self.first_ns is None else self.first_ns
+            self.last_ns = ns
+            due = max(due + period, now)  # behind: the next at once, no burst to catch up
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
 
 
 class OwnContext:
@@ -102,6 +175,8 @@ class ReplayClient(OwnContext):
         self._pose_pub = n.create_publisher(PoseStamped, pose_topic,
                                             QoSProfile(depth=100,
                                                        reliability=ReliabilityPolicy.RELIABLE))
+        self.diagnostic_stamps: list[int] = []  # header stamp (ns) of each capture.diagnostics
+        self.clock: ClockPublisher | None = None
 
     def _on_goal(self, msg: PointStamped) -> None:
         stamp = msg.header.stamp
@@ -113,12 +188,39 @@ class ReplayClient(OwnContext):
                 self.capture.diagnostics.append((time.monotonic(), {
                     kv.key: kv.value if kv.key in TEXT_KEYS else diagnostic_value(kv.value)
                     for kv in status.values}))
+                self.diagnostic_stamps.append(msg.header.stamp.sec * NS
+                                              + msg.header.stamp.nanosec)
+
+    def start_clock(self, clock: BagClock) -> None:
+        """Publish ``clock`` on ``/clock`` from now until ``close`` (``ClockPublisher``): held
+        at the bag's start until ``publish`` starts the poses' schedule."""
+        self.clock = ClockPublisher(self.node, clock)
 
     def connected(self) -> bool:
-        """The node's class list arrived and every topic is matched."""
+        """The node's class list arrived and every topic is matched (``/clock`` too, if
+        published)."""
         return bool(self.capture.classes and self._pose_pub.get_subscription_count() > 0
                     and self._goal_sub.get_publisher_count() > 0
-                    and (self._label_sub is None or self._label_sub.get_publisher_count() > 0))
+                    and (self._label_sub is None or self._label_sub.get_publisher_count() > 0)
+                    and (self.clock is None or self.clock.subscribed()))
+
+    def clock_report(self) -> dict | None:
+        """With a clock: its rate, start and the times it published, and per ``/diagnostics``
+        received ``[s after the first pose was due, its header stamp, the clock then]`` (ns);
+        the node on the bag's time has stamps just behind the clock (None without)."""
+        if self.clock is None:
+            return None
+        c = self.clock
+        origin = time.monotonic() if c.clock.begun is None else c.clock.begun
+        return {"hz": c.clock.hz, "start_ns": c.clock.start_ns, "first_ns": c.first_ns,
+                "last_ns": c.last_ns, "messages": c.sent,
+                "diagnostics": [[t - origin, stamp, c.clock.now_ns(t)] for (t, _), stamp
+                                in zip(self.capture.diagnostics, self.diagnostic_stamps)]}
+
+    def close(self) -> None:
+        if self.clock is not None:
+            self.clock.close()
+        super().close()
 
     def spin_while(self, cond: Callable[[], bool], check: Callable[[], None] = lambda: None,
                    until: float | None = None) -> None:
@@ -132,13 +234,16 @@ class ReplayClient(OwnContext):
                 check: Callable[[], None]) -> None:
         """Publish (bag time ns, header stamp ns, CDR bytes) at their recorded timing (bag time,
         as ``ros2 bag play`` does) scaled by ``rate``, on a monotonic schedule, from a thread,
-        while this one spins; ``check`` as in spin_while."""
+        while this one spins; ``check`` as in spin_while. A clock (``start_clock``) starts to
+        run with the schedule."""
         failure: list[BaseException] = []
         t0, published = poses[0][0], self.capture.published
 
         def run() -> None:
             try:
                 start = time.monotonic() + 0.1
+                if self.clock is not None:  # the bag's clock runs from the first pose on
+                    self.clock.clock.begun = start
                 for bag_ns, stamp, raw in poses:
                     delay = start + (bag_ns - t0) / NS / rate - time.monotonic()
                     if delay > 0:

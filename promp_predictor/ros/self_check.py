@@ -23,6 +23,7 @@ from promp_predictor.online.self_check import (
 from promp_predictor.ros.fault_log import Throttle
 
 LOG_EVERY_S = 30.0
+REFUSED_S = 5.0  # poses refused for their frame this recently are a finding
 
 
 def endpoint(node: str, topic_type: str, qos: QoSProfile) -> Endpoint:
@@ -33,8 +34,16 @@ def endpoint(node: str, topic_type: str, qos: QoSProfile) -> Endpoint:
 
 def publishers_on(node: Node, topic: str) -> list[Endpoint]:
     """Every publisher on ``topic`` the graph shows ``node``, of any type."""
-    return [endpoint(f"{info.node_namespace.rstrip('/')}/{info.node_name}", info.topic_type,
+    return [endpoint(node_of(info.node_namespace, info.node_name), info.topic_type,
                      info.qos_profile) for info in node.get_publishers_info_by_topic(topic)]
+
+
+def node_of(namespace: str, name: str) -> str:
+    """A node's fully qualified name, or "a publisher" while DDS does not yet know it (rclpy's
+    ``_NODE_NAME_UNKNOWN_``)."""
+    if name.startswith("_NODE_NAME_UNKNOWN_"):
+        return "a publisher (its node not known yet)"
+    return f"{namespace.rstrip('/')}/{name}"
 
 
 def check_values(findings: Sequence[Finding]) -> dict[str, str]:
@@ -53,6 +62,7 @@ class SelfCheck:
         self._throttle = Throttle(LOG_EVERY_S)
         self._qos_logged = False
         self.refused_frame = ""  # the frame of the newest pose refused for its frame
+        self._refused: list[tuple[float, int]] = []  # (when, total refused for their frame)
 
     def findings(self, values: dict, rates: tuple[float, float] | None) -> list[Finding]:
         """Every check now; ``values``: the node's diagnostics values (parameters and counts);
@@ -60,12 +70,22 @@ class SelfCheck:
         topic = self._sub.topic_name
         found = topic_findings(topic, self.subscription, publishers_on(self._node, topic),
                                time.monotonic() - self._since)
-        refused = int(values.get("frame_id", 0))
+        refused = self._recently_refused(int(values.get("frame_id", 0)))
         found.append(frame_finding(values["expected_frame"],
                                    self.refused_frame if refused else values["followed_frame"],
                                    refused))
         found.append(rate_finding(values["pose_rate_hz"] or None, rates))
         return found
+
+    def _recently_refused(self, total: int) -> int:
+        """The poses refused for their frame in the last ``REFUSED_S`` (0 once they stop)."""
+        now = time.monotonic()
+        self._refused = self._refused or [(now, total)]  # the count as the check starts
+        if total != self._refused[-1][1]:
+            self._refused.append((now, total))
+        while len(self._refused) > 1 and now - self._refused[1][0] > REFUSED_S:
+            self._refused.pop(0)
+        return total - self._refused[0][1] if now - self._refused[-1][0] <= REFUSED_S else 0
 
     def changes(self, findings: Sequence[Finding], now_s: float) -> list[tuple[bool, str]]:
         """The lines to log (is it a problem, the line): a check that became a problem, or was
