@@ -77,7 +77,7 @@ def test_a_silent_topic_is_a_problem_only_after_the_grace() -> None:
     assert late["publishers"].message == (
         "no geometry_msgs/msg/PoseStamped publisher on /promp_predictor/pose after 4 s: start "
         "the mocap driver, or remap the pose topic to the one it publishes (--ros-args -r "
-        "~/pose:=/vrpn_mocap/<rigid body>/pose)")
+        "'~/pose:=/vrpn_mocap/<rigid body>/pose')")
     assert not by_check(topic_findings(TOPIC, BEST_EFFORT, [], 0.5, grace_s=0.0))[
         "publishers"].ok  # the doctor: no grace
 

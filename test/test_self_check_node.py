@@ -72,7 +72,7 @@ def test_the_node_says_what_is_wrong_with_its_input(domain_id: int, start_node, 
     try:
         v = w.until("publishers", "problem", node)
         assert "no geometry_msgs/msg/PoseStamped publisher on /promp_predictor/pose" in \
-            v["check_publishers"] and "-r ~/pose:=" in v["check_publishers"]
+            v["check_publishers"] and "-r '~/pose:=" in v["check_publishers"]
         assert w.statuses[-1].level == DiagnosticStatus.WARN
         assert "self-check: no geometry_msgs/msg/PoseStamped publisher" in node.stderr()
 

@@ -63,7 +63,7 @@ def topic_findings(topic: str, subscription: Endpoint, publishers: Sequence[Endp
         findings.append(Finding("publishers", False, (
             f"no {subscription.topic_type} publisher on {topic} after {waited_s:.0f} s: start "
             f"the mocap driver, or remap the pose topic to the one it publishes "
-            f"(--ros-args -r ~/pose:=/vrpn_mocap/<rigid body>/pose)")))
+            f"(--ros-args -r '~/pose:=/vrpn_mocap/<rigid body>/pose')")))
     elif same:
         names = ", ".join(sorted({p.node for p in same}))
         findings.append(Finding("publishers", True, f"{len(same)} publisher(s) on {topic}: "
