@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -66,3 +67,13 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 30.0
     code, stopped = stop_process(proc, timeout, sig)
     assert stopped, f"the process did not stop on {sig!r}:\n{log}"
     return code
+
+
+def spin_until(executor, done, timeout: float, what: str, node) -> None:
+    """Spin ``executor`` until ``done()``; fail naming ``what``, with the log of ``node`` (a
+    test's node process: ``alive()``, ``stderr()``), if the node exits or ``timeout`` s pass."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        assert node.alive(), f"the node exited while waiting for {what}:\n{node.stderr()}"
+        assert time.monotonic() < deadline, f"no {what} in {timeout} s:\n{node.stderr()}"
+        executor.spin_once(timeout_sec=0.05)

@@ -9,7 +9,6 @@ import contextlib
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -18,7 +17,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from ros_helpers import REPO, node_env
+from ros_helpers import REPO, node_env, spin_until
 from test_node import NodeProcess
 
 from promp_predictor.cli import main
@@ -48,11 +47,7 @@ class Graph(OwnContext):
 
     def spin_until(self, done: Callable[[], bool], what: str, node: NodeProcess,
                    timeout: float = 60.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not done():
-            assert node.alive(), f"the node exited while waiting for {what}:\n{node.stderr()}"
-            assert time.monotonic() < deadline, f"no {what} in {timeout} s:\n{node.stderr()}"
-            self.executor.spin_once(timeout_sec=0.05)
+        spin_until(self.executor, done, timeout, what, node)
 
     def wait_ready(self, node: NodeProcess) -> None:
         """The node subscribes to its pose topic, reports and answers parameter calls."""

@@ -10,7 +10,11 @@ from pathlib import Path
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
 from test_node import NODE, Client, client, models, movement, start_node  # noqa: F401 (fixtures)
+
+from promp_predictor.online.commitment import decode
 
 MANAGED = [sys.executable, "-m", "promp_predictor.ros.managed_node"]
 
@@ -112,6 +116,11 @@ def test_a_bad_model_fails_configure_with_the_reason(client: Client, start_node,
     assert manager.set(Transition.TRANSITION_ACTIVATE, node)
     client.wait_ready(node)
     assert answered(client) > 0
+    for transition, state in ((Transition.TRANSITION_DEACTIVATE, "inactive"),
+                              (Transition.TRANSITION_CLEANUP, "unconfigured"),
+                              (Transition.TRANSITION_UNCONFIGURED_SHUTDOWN, "finalized")):
+        assert manager.set(transition, node), (transition, node.stderr())
+        assert manager.state(node) == state
     assert node.stop() == 0, node.stderr()
 
 
@@ -132,3 +141,29 @@ def test_autostart_brings_it_up_without_a_manager(client: Client, start_node,  #
     log = bad.stderr()
     errors = [line for line in log.splitlines() if "FATAL" in line or "ERROR" in line]
     assert len(errors) == 1 and "broken.npz" in errors[0], log
+
+
+def test_deactivate_releases_the_commitment_standing(client: Client, start_node,  # noqa: F811
+                                                     models: dict[str, Path]) -> None:  # noqa: F811
+    """A robot acting on ``~/commitment`` is told to stand down when the node deactivates in
+    the middle of a reach, and nothing of that reach is committed after."""
+    node = start_node("-p", f"model_path:={models['table']}", "-p", "autostart:=true",
+                      "-p", "commitment_rule:=threshold", "-p", "commitment_threshold:=0.0",
+                      cmd=MANAGED)
+    messages: list[dict] = []
+    latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    client.node.create_subscription(String, f"{NODE}/commitment",
+                                    lambda m: messages.append(decode(m.data)), latched)
+    client.wait_ready(node)
+    client.feed(movement(3, "LT")[:100])  # the rest, then the reach under way: no end
+    client.spin_until(lambda: any(m["state"] == "commit" for m in messages), 30.0,
+                      "a commitment", node)
+    manager = Manager(client)
+    manager.ready(node)
+    assert manager.set(Transition.TRANSITION_DEACTIVATE, node)
+    client.spin_until(lambda: messages[-1]["state"] == "release", 10.0, "the release", node)
+    client.spin_for(1.0)
+    assert messages[-1]["state"] == "release", messages
+    assert node.stop() == 0, node.stderr()
+

@@ -5,21 +5,24 @@ counted in ``/diagnostics``, and named by the self-check."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import PoseStamped
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from test_node import NODE, Client, client, models, start_node  # noqa: F401 (fixtures)
 
 OVERRIDE = f"qos_overrides.{NODE}/pose.subscription"
 POSES = 40
 
 
-def poses_arrive(side: Client, node, reliability: ReliabilityPolicy) -> bool:
-    """Publish POSES poses with a publisher of ``reliability``; did the node receive them?"""
-    pub = side.node.create_publisher(PoseStamped, f"{NODE}/pose",
-                                     QoSProfile(depth=100, reliability=reliability))
+def poses_arrive(side: Client, node, reliability: ReliabilityPolicy,
+                 durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> bool:
+    """Publish POSES poses with a publisher of ``reliability`` and ``durability``; did the node
+    receive them?"""
+    pub = side.node.create_publisher(PoseStamped, f"{NODE}/pose", QoSProfile(
+        depth=100, reliability=reliability, durability=durability))
     side.spin_until(lambda: pub.get_subscription_count() > 0
                     or "incompatible QoS" in node.stderr(), 30.0, "the publisher matched", node)
     side.spin_for(0.5)
@@ -64,6 +67,39 @@ def test_publishers_against_each_subscription_setting(setting: str, client: Clie
     assert len(lines) == 1, log
     assert f"{OVERRIDE}.reliability:=best_effort" in lines[0]
     assert int(values["incompatible_qos"]) >= 1
+    assert node.stop() == 0, node.stderr()
+
+
+def test_a_transient_local_subscription_takes_only_transient_local(
+        client: Client, start_node, models: dict[str, Path]) -> None:  # noqa: F811
+    node = start_node("-p", f"model_path:={models['table']}",
+                      "-p", f"{OVERRIDE}.reliability:=reliable",
+                      "-p", f"{OVERRIDE}.durability:=transient_local")
+    # the client's own pose publisher (reliable, volatile) is one it cannot take: said at once
+    client.spin_until(lambda: bool(client.classes) and "incompatible QoS" in node.stderr(),
+                      60.0, "the classes and the incompatible-QoS line", node)
+    line = next(x for x in node.stderr().splitlines() if "incompatible QoS" in x)
+    assert f"{OVERRIDE}.durability:=volatile" in line, line
+    assert "reliable, transient_local, depth 100" in node.stderr()
+    assert poses_arrive(client, node, ReliabilityPolicy.RELIABLE,
+                        DurabilityPolicy.TRANSIENT_LOCAL)
+    assert int(client.diagnostics[-1]["incompatible_qos"]) >= 1
+    assert client.diagnostics[-1]["check_qos"].startswith("problem"), client.diagnostics[-1]
+    assert node.stop() == 0, node.stderr()
+
+
+def test_an_override_for_the_topic_before_remapping_is_said(start_node,  # noqa: F811
+                                                           models: dict[str, Path]) -> None:  # noqa: F811
+    node = start_node("-p", f"model_path:={models['table']}", "-r", "~/pose:=/vrpn/wrist/pose",
+                      "-p", f"{OVERRIDE}.reliability:=reliable")
+    deadline = time.monotonic() + 60.0
+    while "listening on" not in node.stderr() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    log = node.stderr()
+    assert "listening on /vrpn/wrist/pose (best_effort" in log, log
+    assert (f"ignoring {OVERRIDE}.reliability: the pose subscription is on /vrpn/wrist/pose"
+            in log), log
+    assert "qos_overrides./vrpn/wrist/pose.subscription.<policy>" in log
     assert node.stop() == 0, node.stderr()
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import spin_until
 from test_node import NODE, NS, models, start_node  # noqa: F401 (fixtures)
 
 from promp_predictor.ros.replay_client import OwnContext
@@ -32,11 +33,7 @@ class Watcher(OwnContext):
         self.statuses += [s for s in msg.status if s.name.startswith("promp_predictor:")]
 
     def spin_until(self, cond, timeout: float, what: str, node) -> None:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert node.alive(), f"node exited while waiting for {what}:\n{node.stderr()}"
-            assert time.monotonic() < deadline, f"no {what} in {timeout} s:\n{node.stderr()}"
-            self.executor.spin_once(timeout_sec=0.05)
+        spin_until(self.executor, cond, timeout, what, node)
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds

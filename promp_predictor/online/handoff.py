@@ -226,6 +226,11 @@ class LatestSlot:
                     self.overwritten += 1
             return self._pending.popleft()[1]
 
+    def clear(self) -> None:
+        """Drop the snapshots not taken yet (a node deactivated: their movement is over)."""
+        with self._cond:
+            self._pending.clear()
+
     def close(self) -> None:
         """Wake every waiting ``take``; from now on it returns None."""
         with self._cond:

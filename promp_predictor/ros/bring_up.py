@@ -13,6 +13,7 @@ from promp_predictor.core.model import ModelError
 from promp_predictor.core.model_loading import ActiveModel, ModelChange, load_active
 from promp_predictor.online.handoff import LatestSlot, Predictor
 from promp_predictor.online.segmenter import Segmenter
+from promp_predictor.online.self_check import POSE_TYPE
 from promp_predictor.ros.entities import destroy, entities, made_since
 from promp_predictor.ros.fault_log import FaultLog, Throttle
 from promp_predictor.ros.forecaster import WorkerOutputs
@@ -20,7 +21,7 @@ from promp_predictor.ros.model_swap import ModelSwap, waker
 from promp_predictor.ros.node_adaptation import NodeAdaptation
 from promp_predictor.ros.outputs import LatchedClasses, Publishers
 from promp_predictor.ros.parameters import declare_parameters
-from promp_predictor.ros.pose_input import POSE_TYPE, subscribe_poses
+from promp_predictor.ros.pose_input import stray_overrides, subscribe_poses
 from promp_predictor.ros.self_check import SelfCheck
 from promp_predictor.ros.stats import NodeStats
 
@@ -55,6 +56,24 @@ class BringUp:
         except ValueError as exc:
             raise StartupError(str(exc)) from None
         before = entities(self)
+        try:
+            self._make_parts()
+        except BaseException:  # all or nothing: what was made is undone
+            self._made = made_since(self, before)
+            self.cleanup()
+            raise
+        self._made = made_since(self, before)
+        self._log_model("using")
+        if not self._callbacks_added:
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+            self.add_post_set_parameters_callback(self._post_set_parameters)
+            self._callbacks_added = True
+        self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
+                                        daemon=True)
+        self._worker.start()
+
+    def _make_parts(self) -> None:
+        """The slot, the model swap, the publishers, the forecast thread and the adaptation."""
         self._stop = threading.Event()
         self._latched = LatchedClasses()  # ~/classes, and no prediction of others after it
         self._slot = LatestSlot(PENDING_SNAPSHOTS, SNAPSHOT_MAX_WAIT_S, SNAPSHOT_CAPACITY)
@@ -69,15 +88,6 @@ class BringUp:
         self._outputs = WorkerOutputs(self._publish, self._latched, self._stats, self._error,
                                       lambda: self._active.method, self.context, self._values)
         self._adaptation = NodeAdaptation(self, self._values, self._active)
-        self._made = made_since(self, before)
-        self._log_model("using")
-        if not self._callbacks_added:
-            self.add_on_set_parameters_callback(self._on_set_parameters)
-            self.add_post_set_parameters_callback(self._post_set_parameters)
-            self._callbacks_added = True
-        self._worker = threading.Thread(target=self._work, name=f"{NODE_NAME}_worker",
-                                        daemon=True)
-        self._worker.start()
 
     def activate(self) -> None:
         """Subscribe to the poses (QoS overridable: ``qos_overrides.<topic>.subscription.*``)
@@ -87,6 +97,12 @@ class BringUp:
                                         self._on_incompatible_qos)
         except ValueError as exc:
             raise StartupError(str(exc)) from None
+        stray = stray_overrides(getattr(self, "_parameter_overrides", {}), self._sub.topic_name)
+        if stray:
+            self.get_logger().warning(
+                f"ignoring {', '.join(stray)}: the pose subscription is on "
+                f"{self._sub.topic_name} (the topic after remapping), so its overrides are "
+                f"qos_overrides.{self._sub.topic_name}.subscription.<policy>")
         self._fault_log = FaultLog(self._sub.topic_name)
         self._check = SelfCheck(self, self._sub, POSE_TYPE)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
@@ -99,21 +115,26 @@ class BringUp:
     def deactivate(self) -> None:
         """Stop listening and reporting; the movement under way is dropped and its commitment
         released."""
+        movement = self._segmenter.movement_id
         if self._sub is not None:
             self.destroy_subscription(self._sub)
         if self._diag_timer is not None:
             self.destroy_timer(self._diag_timer)
         self._sub = self._diag_timer = None
-        self._segmenter.reconfigure(self._segmenter_config())
-        self._outputs.forecaster.release()
+        self._segmenter.reconfigure(self._segmenter_config())  # a new movement id
+        self._slot.clear()  # snapshots not taken yet: nothing more of that movement
+        if not self._outputs.forecaster.release(movement):  # its late forecasts left out
+            self.get_logger().warning("deactivate: the commitment's release took over 1 s")
 
     def cleanup(self) -> None:
         """Undo ``configure``: the threads joined, the publishers and services destroyed, the
         model let go."""
         self.stop()
         destroy(self, self._made)
-        self.remove_post_set_parameters_callback(self._publish.on_parameters)  # (its own)
-        self._made, self._adaptation = {}, None
+        if self._publish is not None:
+            self.remove_post_set_parameters_callback(self._publish.on_parameters)  # its own
+        self._made, self._slot, self._swap, self._publish = {}, None, None, None
+        self._outputs = self._adaptation = None
         self._active = self._target = self._prepared = None
 
     def _extra_parameters(self) -> set[str]:

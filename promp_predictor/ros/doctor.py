@@ -208,8 +208,9 @@ def doctor(node_name: str = f"/{NODE_NAME}", duration_s: float = 3.0,
         watched_s = time.monotonic() - watch
         listens = f"{d.target} listens on {topic} ({qos_words(info.qos_profile)})"
         silent = "" if d.values is not None else (
-            f" but sent no /diagnostics in {time.monotonic() - watch:.0f} s: is it stuck? (its "
-            "log says why)")
+            f" but sent no /diagnostics in {time.monotonic() - watch:.0f} s: with "
+            "use_sim_time, is /clock published (its diagnostics follow ROS time)? Else is it "
+            "stuck? (its log says why)")
         listens = Finding(NODE_CHECK, not silent, listens + silent)
         subscription = endpoint(d.target, POSE_TYPE, info.qos_profile)
         return [listens, *d.findings(topic, subscription, watched_s)]

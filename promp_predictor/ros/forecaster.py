@@ -140,11 +140,13 @@ class Forecaster:
         while not self._stop.is_set():
             ends, snap = self._slot.take(timeout=0.5)
             try:
-                for movement in ends:  # a movement ended, a model swapped in: released
-                    self._send(self._commitment.end(movement))
-                with self._sent:
-                    self._ends_sent += len(ends)
-                    self._sent.notify_all()
+                try:
+                    for movement in ends:  # a movement ended, a model swapped in: released
+                        self._send(self._commitment.end(movement))
+                finally:  # counted even when a release failed, so that ``release`` returns
+                    with self._sent:
+                        self._ends_sent += len(ends)
+                        self._sent.notify_all()
                 if snap is None:  # idle (or closed): let a swapped-out model go
                     self._predictor.retain(self._active())
                     continue
@@ -154,11 +156,11 @@ class Forecaster:
                     return
                 self._error("forecast", "forecast_errors", exc)
 
-    def release(self, timeout: float = 1.0) -> bool:
-        """End the movement under way and wait until its commitment, if one stands, is released
-        on ``~/commitment`` (a lifecycle node deactivating); False if that took over
-        ``timeout`` s."""
-        wanted = self._slot.end(None)
+    def release(self, movement_id: int | None, timeout: float = 1.0) -> bool:
+        """End ``movement_id`` (the movement under way: its later forecasts are left out) and
+        wait until its commitment, if one stands, is released on ``~/commitment`` (a lifecycle
+        node deactivating); False if that took over ``timeout`` s."""
+        wanted = self._slot.end(movement_id)
         with self._sent:
             return self._sent.wait_for(lambda: self._ends_sent >= wanted or self._stop.is_set(),
                                        timeout)

@@ -29,6 +29,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 
 from promp_predictor.ros.node import PredictorNode, StartupError
 from promp_predictor.ros.node import main as run_node
+from promp_predictor.ros.parameters import declare_parameters
 
 AUTOSTART = "autostart"
 
@@ -42,7 +43,12 @@ class ManagedPredictorNode(PredictorNode, LifecycleNode):
         self._autostart = bool(self.declare_parameter(AUTOSTART, False, ParameterDescriptor(
             description="configure and activate at start, without a lifecycle manager",
             read_only=True)).value)
-        self._configured = False
+        self._autostarted = False  # configured by autostart, before the state machine's turn
+        self._failure = ""  # why the last transition failed
+        try:  # declared now, so that `ros2 param` sees and sets them before configure
+            declare_parameters(self, extra=self._extra_parameters())
+        except ValueError:
+            pass  # a bad value: configure fails with the reason (and it can be set meanwhile)
 
     def _extra_parameters(self) -> set[str]:
         return {AUTOSTART}
@@ -55,26 +61,28 @@ class ManagedPredictorNode(PredictorNode, LifecycleNode):
                                    "(ros2 lifecycle set <node> configure)")
             return
         self.configure()
-        self._configured = True
+        self._autostarted = True
         self.trigger_configure()  # the state machine follows (configure is then a no-op)
         if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
-            raise StartupError("activate failed")
+            raise StartupError(self._failure)
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if not self._configured:
+        if not self._autostarted:
             try:
                 self.configure()
             except StartupError as exc:
                 self.get_logger().error(f"configure failed: {exc}")
                 return TransitionCallbackReturn.FAILURE
-        self._configured = False  # autostart's configure is taken once
+        self._autostarted = False  # autostart's configure is taken once
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             self.activate()
         except StartupError as exc:
-            self.get_logger().error(f"activate failed: {exc}")
+            self._failure = f"activate failed: {exc}"
+            if not self._autostart:  # (with autostart: the one fatal line)
+                self.get_logger().error(self._failure)
             return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)  # the publishers live
         self._publish.classes(self._active.classes)  # latched for who comes from now on
@@ -96,7 +104,7 @@ class ManagedPredictorNode(PredictorNode, LifecycleNode):
         return super().on_shutdown(state)
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.get_logger().error(f"error in {state.label}: cleaning up")
+        self.get_logger().error(f"error in a transition from {state.label}: cleaning up")
         return self.on_shutdown(state)
 
 

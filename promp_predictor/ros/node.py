@@ -145,6 +145,7 @@ class PredictorNode(BringUp, Node):
         self._worker: threading.Thread | None = None
         self._adaptation: NodeAdaptation | None = None
         self._sub = self._diag_timer = None
+        self._slot = self._swap = self._publish = self._outputs = None  # made by configure
         self._made: dict[str, list] = {}  # the entities configure made, for cleanup
         self._callbacks_added = False
         self._reverting = False  # True while the node sets its parameters back itself
@@ -311,19 +312,19 @@ class PredictorNode(BringUp, Node):
 
     # ----- shutdown -----
     def stop(self) -> None:
-        """Close the slot and join the worker, then the forecast thread (idempotent)."""
+        """Close the slot and join the worker, then the forecast thread (idempotent; what was
+        never made is skipped)."""
         self._stop.set()
-        if self._adaptation is None:  # not configured
-            return
-        self._swap.close()
-        self._adaptation.close()
-        self._slot.close()
+        for part in (self._swap, self._adaptation, self._slot):
+            if part is not None:
+                part.close()
         if self._worker is not None:
             try:
                 self._worker.join(timeout=10.0)
             except RuntimeError:  # SIGINT hit Thread.start(): a thread that runs at all finds
                 pass  # the slot closed and returns at once (and it is a daemon)
             self._worker = None
+        if self._outputs is not None:
             self._outputs.close()  # the forecast thread, once the worker offers no more
 
 

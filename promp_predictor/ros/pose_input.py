@@ -12,7 +12,6 @@ from rclpy.qos import HistoryPolicy, QoSPolicyKind, QoSProfile, qos_profile_sens
 from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 from rclpy.subscription import Subscription
 
-POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 # The policies a user may override, read when the subscription is made.
 POSE_QOS_OVERRIDES = QoSOverridingOptions(policy_kinds=(
     QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY, QoSPolicyKind.HISTORY,
@@ -44,3 +43,11 @@ def subscribe_poses(node: Node, topic: str, callback: Callable,
             event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible))
     except (InvalidQosOverridesError, RuntimeError, ValueError, TypeError) as exc:
         raise ValueError(f"pose subscription: {exc} ({QOS_CHOICES})") from None
+
+
+def stray_overrides(names, topic: str) -> list[str]:
+    """The QoS override parameters among ``names`` that name another topic than the pose
+    subscription's ``topic`` (rclpy names them by the topic after remapping, and ignores the
+    others without a word)."""
+    return sorted(n for n in names if n.startswith("qos_overrides.")
+                  and not n.startswith(f"qos_overrides.{topic}.subscription."))

@@ -71,7 +71,7 @@ class SelfCheck:
         found = topic_findings(topic, self.subscription, publishers_on(self._node, topic),
                                time.monotonic() - self._since)
         refused = self._recently_refused(int(values.get("frame_id", 0)))
-        found.append(frame_finding(values["expected_frame"],
+        found.append(frame_finding(values["expected_frame"] or values["followed_frame"],
                                    self.refused_frame if refused else values["followed_frame"],
                                    refused))
         found.append(rate_finding(values["pose_rate_hz"] or None, rates))
@@ -104,7 +104,7 @@ class SelfCheck:
                 lines.append((True, f"self-check: {f.message}"))
         return lines
 
-    def incompatible(self, policy: QoSPolicyKind) -> str | None:
+    def incompatible(self, policy) -> str | None:
         """The line to log, the first time, for a publisher whose QoS the subscription cannot
         take (``policy``: the policy rclpy names), with the fix; None after that."""
         if self._qos_logged:
@@ -114,6 +114,16 @@ class SelfCheck:
         fixes = [fix for p in publishers_on(self._node, topic)
                  if p.topic_type == self.subscription.topic_type
                  and (fix := qos_fix(topic, self.subscription, p))]
+        name = policy_name(policy)
         return ("incompatible QoS on " + topic + ": " + ("; ".join(fixes) or (
-            f"a publisher's {policy.name.lower()} does not match the subscription's; set "
-            f"qos_overrides.{topic}.subscription.{policy.name.lower()} to the publisher's")))
+            f"a publisher's {name} does not match the subscription's; set "
+            f"qos_overrides.{topic}.subscription.{name} to the publisher's")))
+
+
+def policy_name(policy) -> str:
+    """The QoS policy an incompatible-QoS event names (rclpy hands its C enum), as the override
+    parameters spell it: ``reliability``, ``durability``, ..."""
+    try:
+        return QoSPolicyKind(int(policy)).name.lower()
+    except (TypeError, ValueError):
+        return str(policy).lower()
