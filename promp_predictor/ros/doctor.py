@@ -38,14 +38,13 @@ from promp_predictor.online.self_check import (
     stamp_rate_hz,
     topic_findings,
 )
-from promp_predictor.ros.self_check import endpoint, publishers_on
+from promp_predictor.ros.self_check import UNKNOWN_NODE, endpoint, publishers_on
 
 DISCOVERY_S = 5.0  # how long to look for the node and its pose subscription in the graph
 # After the watch, how much longer to wait for what may come late: the node's diagnostics and
 # parameter, and a publisher discovery brings late (DDS announces a participant every 3 s) with
 # poses enough to name their rate.
 SETTLE_S = 3.5
-UNKNOWN_NAME = "_NODE_NAME_UNKNOWN_"  # the graph's name of a node it knows the endpoints of only
 # Best effort and volatile: matches every publisher, reliable or not, transient local or not.
 WATCH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
@@ -133,7 +132,7 @@ class Doctor:
         publishers = publishers_on(self.node, topic)
         return len(self.stamps) > MIN_RATE_STEPS and any(
             p.topic_type == POSE_TYPE for p in publishers) and not any(
-            UNKNOWN_NAME in p.node for p in publishers)
+            p.node == UNKNOWN_NODE for p in publishers)
 
     def pose_subscription(self) -> tuple[str, TopicEndpointInfo] | None:
         """The PoseStamped topic the node subscribes to (its ``~/pose``, remapped or not) and

@@ -23,6 +23,7 @@ from promp_predictor.online.self_check import (
 from promp_predictor.ros.fault_log import Throttle
 
 LOG_EVERY_S = 30.0
+UNKNOWN_NODE = "a publisher (its node not known yet)"  # the graph knows its endpoint only
 REFUSED_S = 5.0  # poses refused for their frame this recently are a finding
 
 
@@ -42,7 +43,7 @@ def node_of(namespace: str, name: str) -> str:
     """A node's fully qualified name, or "a publisher" while DDS does not yet know it (rclpy's
     ``_NODE_NAME_UNKNOWN_``)."""
     if name.startswith("_NODE_NAME_UNKNOWN_"):
-        return "a publisher (its node not known yet)"
+        return UNKNOWN_NODE
     return f"{namespace.rstrip('/')}/{name}"
 
 
