@@ -42,7 +42,7 @@ class OnlineCommitment:
         self._movement: int | None = None
         self._state: Commitment | None = None
         self._start_ns = 0
-        self._ended: int | None = None  # the movement ended last: its late predictions go
+        self._ended: int | None = None  # the newest movement ended: late predictions of it go
 
     @property
     def standing(self) -> Event | None:
@@ -79,8 +79,8 @@ class OnlineCommitment:
 
     def _feed(self, movement_id: int, stamp_ns: int, start_ns: int, classes, proba: np.ndarray,
               known: bool, arrival_s: float, label: int | None) -> list[dict]:
-        if movement_id == self._ended:
-            return []  # a prediction of a movement that has ended, come late
+        if self._ended is not None and movement_id <= self._ended:
+            return []  # a prediction of a movement that has ended (ids increase), come late
         out = []
         if movement_id != self._movement:
             if self._movement is not None:
@@ -99,8 +99,8 @@ class OnlineCommitment:
         prediction starts a movement afresh, even of the same id (a model swapped in);
         ``movement_id``: the movement that ended (ids increase), whose later predictions are
         then left out; a newer movement under way goes on."""
-        if movement_id is not None:
-            self._ended = movement_id
+        if movement_id is not None:  # the newest ended: a late end of an older one is no news
+            self._ended = movement_id if self._ended is None else max(self._ended, movement_id)
             if self._movement is not None and self._movement > movement_id:
                 return []
         state, movement = self._state, self._movement
