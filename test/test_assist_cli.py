@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 from test_cli import PNG_MAGIC
-from test_forecast_cli import run
+from test_forecast_cli import make_sets, run
 
-from promp_predictor.core import synth, write_dataset
+from promp_predictor.core import synth
 from promp_predictor.core.assist.policies import POLICIES
 from promp_predictor.recordings import bagfile
 
@@ -21,14 +21,7 @@ SCORES = {"reaches", "task_s", "idle_s", "wait_s", "safety_s", "lead_median_s",
 
 @pytest.fixture(scope="module")
 def sets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("assist_cli")
-    movements = synth.table_set(3, {"Box": 12, "LT": 12})
-    write_dataset(root / "persons", [m for m in movements if m.person != "dmitri"])
-    write_dataset(root / "test", [m for m in movements if m.person == "dmitri"])
-    rc, _, err = run(["train", str(root / "persons"), "-o", str(root / "model.npz")])
-    assert rc == 0, err
-    return {"persons": root / "persons", "test": root / "test", "model": root / "model.npz",
-            "root": root}
+    return make_sets(tmp_path_factory.mktemp("assist_cli"))
 
 
 def test_evaluate_assist_lopo_scores_every_policy_with_rules_tuned_per_fold(

@@ -38,7 +38,11 @@ def run(argv: list[str]) -> tuple[int, str, str]:
 def sets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """``persons``: 18 movements (3 per class of anna, ben and carla); ``test``: dmitri's 6;
     ``model``: trained on ``persons``."""
-    root = tmp_path_factory.mktemp("forecast_cli")
+    return make_sets(tmp_path_factory.mktemp("forecast_cli"))
+
+
+def make_sets(root: Path) -> dict[str, Path]:
+    """``sets`` in ``root`` (test_assist_cli's too)."""
     movements = synth.table_set(3, {"Box": 12, "LT": 12})
     write_dataset(root / "persons", [m for m in movements if m.person != "dmitri"])
     write_dataset(root / "test", [m for m in movements if m.person == "dmitri"])

@@ -181,15 +181,18 @@ class Client(OwnContext):
         msg.pose.orientation.w = 1.0
         return msg
 
-    def send(self, msgs: list[PoseStamped], period_s: float = 0.005) -> None:
-        """Publish at a steady pace from a thread while this one spins."""
+    def send(self, msgs: list[PoseStamped], period_s: float = 0.005, pub=None) -> None:
+        """Publish at a steady pace from a thread while this one spins (with ``pub``, default
+        the client's reliable pose publisher)."""
+        pub = pub or self.pose_pub
+
         def run() -> None:
             start = time.monotonic()
             for i, msg in enumerate(msgs):
                 delay = start + i * period_s - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                self.pose_pub.publish(msg)
+                pub.publish(msg)
 
         thread = threading.Thread(target=run, daemon=True)
         thread.start()

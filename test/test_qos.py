@@ -27,11 +27,7 @@ def poses_arrive(side: Client, node, reliability: ReliabilityPolicy,
                     or "incompatible QoS" in node.stderr(), 30.0, "the publisher matched", node)
     side.spin_for(0.5)
     before = int(side.settle(node)["received"])
-    side.pose_pub, own = pub, side.pose_pub  # send through this one
-    try:
-        side.send(side.stamped([(0.0, 0.0, 0.0)] * POSES))
-    finally:
-        side.pose_pub = own
+    side.send(side.stamped([(0.0, 0.0, 0.0)] * POSES), pub=pub)
     side.spin_for(1.5)
     n = len(side.diagnostics)
     side.spin_until(lambda: len(side.diagnostics) > n, 10.0, "diagnostics", node)

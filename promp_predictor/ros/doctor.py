@@ -11,15 +11,11 @@ import os
 import time
 from collections.abc import Callable
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from promp_predictor.constants import DIAGNOSTICS_TOPIC, NODE_NAME, NS
@@ -38,6 +34,8 @@ from promp_predictor.online.self_check import (
     stamp_rate_hz,
     topic_findings,
 )
+from promp_predictor.ros.outputs import RELIABLE
+from promp_predictor.ros.replay_client import OwnContext
 from promp_predictor.ros.self_check import UNKNOWN_NODE, endpoint, publishers_on
 
 DISCOVERY_S = 5.0  # how long to look for the node and its pose subscription in the graph
@@ -48,7 +46,6 @@ SETTLE_S = 3.5
 # Best effort and volatile: matches every publisher, reliable or not, transient local or not.
 WATCH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def fully_qualified(name: str) -> str:
@@ -63,7 +60,7 @@ def qos_words(qos: QoSProfile) -> str:
             f"{qos.durability.name.lower().replace('_', ' ')}")
 
 
-class Doctor:
+class Doctor(OwnContext):
     """An rclpy context of its own (no signal handlers) in this process's environment, and what
     it has seen of the node ``target`` (fully qualified): its last diagnostics values, its
     ``frame_id`` parameter, and the stamps and frames of the poses on its topic."""
@@ -72,12 +69,8 @@ class Doctor:
         self.target = target
         self.namespace, _, self.name = target.rpartition("/")
         self.namespace = self.namespace or "/"
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(f"{NODE_NAME}_doctor_{os.getpid()}", context=self.context,
-                                      start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(None, f"{NODE_NAME}_doctor_{os.getpid()}",
+                         start_parameter_services=False)
         self.values: dict[str, str] | None = None  # the node's newest /diagnostics status
         self.frame_id: str | None = None  # the node's frame_id parameter, once it answered
         self.stamps: list[int] = []
@@ -87,11 +80,6 @@ class Doctor:
                                       RELIABLE)
         self._parameters = self.node.create_client(GetParameters, f"{target}/get_parameters")
         self._asked = None  # the parameter request's future, once sent
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

@@ -304,8 +304,9 @@ class PredictorNode(BringUp, Node):
             else:
                 self.get_logger().info(line)
         level = health(stats, elapsed, self._segmenter.frame_rate_hz, rates)
-        if level[0] == DiagnosticStatus.OK and problems(findings):
-            level = DiagnosticStatus.WARN, problems(findings)[0].message
+        found = problems(findings)
+        if level[0] == DiagnosticStatus.OK and found:
+            level = DiagnosticStatus.WARN, found[0].message
         self._publish.diagnostics(diagnostic_array(
             self.get_fully_qualified_name().lstrip("/"), level, values,
             self.get_clock().now().to_msg()))

@@ -131,11 +131,13 @@ class OwnContext:
 
     EXECUTOR: Callable = SingleThreadedExecutor
 
-    def __init__(self, domain_id: int, node_name: str) -> None:
+    def __init__(self, domain_id: int | None, node_name: str, **node_options) -> None:
+        """``domain_id`` None: the environment's (``ROS_DOMAIN_ID``); ``node_options`` go to
+        ``rclpy.create_node``."""
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(node_name, context=self.context)
+        self.node = rclpy.create_node(node_name, context=self.context, **node_options)
         self.executor = type(self).EXECUTOR(context=self.context)
         self.executor.add_node(self.node)
 
